@@ -1,0 +1,205 @@
+"""The answer: one tour per UAV, and every figure about it computed from the instance.
+
+A :class:`Plan` never trusts the planner that made it: tour times, the visited set,
+coverage, score and the list of violations are all recomputed here from the
+instance's flight times. The checks are written independently of every planner.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping, Sequence
+from functools import cached_property
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from swarmsearch.errors import InvalidInstanceError, InvalidPlanError
+from swarmsearch.instance import Instance, read_json, write_json_atomic
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Plan:
+    """One tour per UAV for an instance.
+
+    Parameters
+    ----------
+    instance
+        The instance the plan was made for (embedded when saved).
+    tours
+        Tour ``k`` is a list of node indices from UAV ``k``'s start to the source,
+        e.g. ``[s, 4, 7, s]``; a UAV that stays home flies ``[s, s]``.
+    algorithm
+        Name of the planner that made it.
+    runtime
+        Wall-clock planning time in seconds, measured by the front door.
+    info
+        What the planner reports about itself (status, bound, ...), for display only.
+    """
+
+    instance: Instance
+    tours: tuple[tuple[int, ...], ...]
+    algorithm: str = ""
+    runtime: float | None = None
+    info: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        inst = self.instance
+        if not isinstance(self.tours, Sequence) or isinstance(self.tours, (str, bytes)):
+            raise InvalidPlanError("tours: must be a list of tours")
+        if len(self.tours) != inst.n_uavs:
+            raise InvalidPlanError(
+                f"tours: the plan has {len(self.tours)} tours but the instance has "
+                f"{inst.n_uavs} UAVs"
+            )
+        tours = []
+        for k, tour in enumerate(self.tours):
+            if isinstance(tour, (str, bytes)) or not isinstance(tour, (Sequence, np.ndarray)):
+                raise InvalidPlanError(f"tours[{k}]: must be a list of node indices")
+            clean = []
+            for v in tour:
+                if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
+                    raise InvalidPlanError(f"tours[{k}]: {v!r} is not a node index")
+                if not 0 <= int(v) < inst.n:
+                    raise InvalidPlanError(
+                        f"tours[{k}]: unknown node {v} (nodes 0..{inst.n - 1})"
+                    )
+                clean.append(int(v))
+            if not clean:
+                raise InvalidPlanError(f"tours[{k}]: empty tour")
+            tours.append(tuple(clean))
+        object.__setattr__(self, "tours", tuple(tours))
+
+    # -- figures, all computed from the instance -------------------------------------------
+    @cached_property
+    def tour_times(self) -> np.ndarray:
+        """Flight time of each tour in seconds."""
+        return np.array([self.instance.path_time(t) for t in self.tours])
+
+    @property
+    def total_time(self) -> float:
+        """Sum of the tour times in seconds (P1's objective)."""
+        return float(self.tour_times.sum())
+
+    @property
+    def makespan(self) -> float:
+        """Time until the last UAV is home, in seconds."""
+        return float(self.tour_times.max())
+
+    @cached_property
+    def visited(self) -> np.ndarray:
+        """Sorted distinct nodes on the tours (starts and source included)."""
+        return np.unique(np.concatenate([np.asarray(t, dtype=np.intp) for t in self.tours]))
+
+    @property
+    def coverage(self) -> float:
+        """Fraction of the instance's nodes visited, the source included."""
+        return len(self.visited) / self.instance.n
+
+    @property
+    def score(self) -> float:
+        """Total score of the distinct nodes visited."""
+        return float(self.instance.scores[self.visited].sum())
+
+    def violations(self) -> list[str]:
+        """Every way the plan breaks the instance's rules (empty when feasible)."""
+        inst = self.instance
+        out = []
+        for k, tour in enumerate(self.tours):
+            if len(tour) < 2:
+                out.append(f"UAV {k}: a tour needs at least its start and the source, got {list(tour)}")
+            if tour[0] != inst.starts[k]:
+                out.append(f"UAV {k}: starts at node {tour[0]}, not at its start node {inst.starts[k]}")
+            if tour[-1] != inst.source:
+                out.append(f"UAV {k}: ends at node {tour[-1]}, not at the source {inst.source}")
+            time = float(self.tour_times[k])
+            if not inst.within_budget(time, k):
+                out.append(
+                    f"UAV {k}: flies {time:.3f} s, over its budget of {inst.budgets[k]:.3f} s"
+                )
+        return out
+
+    def is_feasible(self) -> bool:
+        """Whether the plan breaks no rule of its instance."""
+        return not self.violations()
+
+    def figures(self) -> dict[str, Any]:
+        """The computed figures as a JSON-ready dict."""
+        return {
+            "tour_times": self.tour_times.tolist(),
+            "budgets": list(self.instance.budgets),
+            "total_time": self.total_time,
+            "makespan": self.makespan,
+            "visited": len(self.visited),
+            "nodes": self.instance.n,
+            "coverage": self.coverage,
+            "score": self.score,
+            "feasible": self.is_feasible(),
+            "violations": self.violations(),
+        }
+
+    # -- JSON --------------------------------------------------------------------------------
+    def to_dict(self) -> dict[str, Any]:
+        """JSON form: algorithm, tours, computed figures and the embedded instance."""
+        return {
+            "algorithm": self.algorithm,
+            "tours": [list(t) for t in self.tours],
+            "runtime": self.runtime,
+            **self.figures(),
+            "info": dict(self.info),
+            "instance_digest": self.instance.digest,
+            "instance": self.instance.to_dict(),
+        }
+
+    @classmethod
+    def from_dict(cls, data: Any, instance: Instance | None = None) -> Plan:
+        """Rebuild a plan; its figures are recomputed, never read back."""
+        if not isinstance(data, Mapping):
+            raise InvalidPlanError("a plan must be a JSON object")
+        if "tours" not in data:
+            raise InvalidPlanError("tours: missing")
+        embedded = data.get("instance")
+        if embedded is not None:
+            try:
+                own = Instance.from_dict(embedded)
+            except InvalidInstanceError as err:
+                raise InvalidPlanError(f"instance: {err}") from None
+            if instance is not None and own.digest != instance.digest:
+                raise InvalidPlanError(
+                    "the plan was made for another instance than the one given "
+                    f"(digest {own.digest} vs {instance.digest})"
+                )
+            instance = own
+        if instance is None:
+            raise InvalidPlanError("the plan embeds no instance: give the instance file too")
+        runtime = data.get("runtime")
+        info = data.get("info") or {}
+        if not isinstance(info, Mapping):
+            raise InvalidPlanError("info: must be an object")
+        return cls(
+            instance=instance,
+            tours=data["tours"],
+            algorithm=str(data.get("algorithm", "")),
+            runtime=float(runtime) if isinstance(runtime, (int, float)) else None,
+            info=info,
+        )
+
+    def save(self, path: str | Path) -> None:
+        """Write the plan as JSON (atomically)."""
+        write_json_atomic(path, self.to_dict())
+
+    @classmethod
+    def load(cls, path: str | Path, instance: Instance | None = None) -> Plan:
+        """Read a plan file written by :meth:`save`."""
+        path = Path(path)
+        try:
+            return cls.from_dict(read_json(path), instance)
+        except InvalidPlanError as err:
+            raise InvalidPlanError(f"{path}: {err}") from None
+
+    def __repr__(self) -> str:
+        return (
+            f"Plan(algorithm={self.algorithm!r}, uavs={len(self.tours)}, "
+            f"coverage={self.coverage:.3f}, feasible={self.is_feasible()})"
+        )

@@ -1,0 +1,94 @@
+"""The paper's two nearest-neighbour heuristics, GB (Alg. 2) and DP (Alg. 3).
+
+Both are round robins over the UAVs in index order, built on one query, the
+nearest unvisited node (ties to the lowest index), and both retire a UAV the first
+time its test fails: they do not look further for a node that would still fit.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from swarmsearch.instance import Instance
+from swarmsearch.planners._nearest import nearest_oracle
+from swarmsearch.planners.registry import Output, register
+
+
+def _initially_visited(instance: Instance) -> np.ndarray:
+    visited = np.zeros(instance.n, dtype=bool)
+    visited[instance.source] = True
+    visited[list(instance.starts)] = True
+    return visited
+
+
+@register("gb", "greedy best (paper Alg. 2): extend to the nearest unvisited node while it can fly home")
+def greedy_best(instance: Instance, **_: Any) -> Output:
+    """GB: each UAV in turn extends its path to the nearest unvisited node ``j``.
+
+    UAV ``k`` at node ``i`` with path time ``t`` takes ``j`` only if
+    ``t + c(i, j) + c(j, s) <= B(k)``; otherwise it retires. The tour closes with the
+    arc back to ``s``.
+    """
+    s = instance.source
+    oracle = nearest_oracle(instance, _initially_visited(instance))
+    paths = [[start] for start in instance.starts]
+    times = [0.0] * instance.n_uavs
+    active = list(range(instance.n_uavs))
+    while active:
+        still = []
+        for k in active:
+            i = paths[k][-1]
+            j = oracle.nearest(i)
+            if j is None:
+                continue
+            step = oracle.arc(i, j)
+            if times[k] + step + oracle.arc(j, s) > instance.budgets[k]:
+                continue
+            paths[k].append(j)
+            times[k] += step
+            oracle.visit(j)
+            still.append(k)
+        active = still
+    return Output([path + [s] for path in paths])
+
+
+@register("dp", "dual path (paper Alg. 3): grow an outbound and a return path and join them")
+def dual_path(instance: Instance, **_: Any) -> Output:
+    """DP: each UAV grows an outbound path P1 from its start and a return path P2 from ``s``.
+
+    In its turn UAV ``k`` adds the nearest unvisited node ``j`` to the end ``a`` of P1
+    if ``|P1| + c(a, j) + |P2| + c(j, b) <= B(k)`` (``b`` the end of P2), then the
+    nearest unvisited node to ``b`` under the symmetric test. A failed test retires
+    the UAV. Tour = P1, the joining arc, P2 reversed.
+    """
+    s = instance.source
+    oracle = nearest_oracle(instance, _initially_visited(instance))
+    out_paths = [[start] for start in instance.starts]
+    back_paths = [[s] for _ in instance.starts]
+    out_times = [0.0] * instance.n_uavs
+    back_times = [0.0] * instance.n_uavs
+
+    def grow(k: int, grown: list[list[int]], grown_t: list[float], other: list[list[int]], other_t: list[float]) -> bool:
+        a, b = grown[k][-1], other[k][-1]
+        j = oracle.nearest(a)
+        if j is None:
+            return False
+        step = oracle.arc(a, j)
+        if grown_t[k] + step + other_t[k] + oracle.arc(j, b) > instance.budgets[k]:
+            return False
+        grown[k].append(j)
+        grown_t[k] += step
+        oracle.visit(j)
+        return True
+
+    active = list(range(instance.n_uavs))
+    while active:
+        active = [
+            k
+            for k in active
+            if grow(k, out_paths, out_times, back_paths, back_times)
+            and grow(k, back_paths, back_times, out_paths, out_times)
+        ]
+    return Output([p1 + p2[::-1] for p1, p2 in zip(out_paths, back_paths)])

@@ -1,0 +1,201 @@
+"""The planner registry and the one front door, :func:`plan`.
+
+Each planner registers a :class:`PlannerSpec` saying what it supports; :func:`plan`
+checks the request against it, applies the battery reserve, times the run and wraps
+the tours in a :class:`~swarmsearch.plan.Plan` whose figures are computed from the
+instance. The CLI, the experiments and the C2 server all come through here.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import time
+from collections.abc import Callable, Mapping
+from typing import Any, NamedTuple, Protocol
+
+import numpy as np
+
+from swarmsearch.errors import InfeasibleError, TooLargeError, UnsupportedError
+from swarmsearch.instance import Instance
+from swarmsearch.plan import Plan
+
+logger = logging.getLogger("swarmsearch")
+
+Seed = int | np.random.Generator | None
+
+
+class Output(NamedTuple):
+    """What a planner function returns: the tours, and what it says about itself."""
+
+    tours: list[list[int]]
+    info: dict[str, Any] = {}
+
+
+class PlannerFunc(Protocol):
+    def __call__(
+        self,
+        instance: Instance,
+        *,
+        rng: np.random.Generator,
+        time_limit: float | None,
+        **options: Any,
+    ) -> Output: ...
+
+
+@dataclasses.dataclass(frozen=True)
+class PlannerSpec:
+    """A registered planner and what it can do.
+
+    Attributes
+    ----------
+    name
+        Registry name (``gb``, ``cv-opt``, ...).
+    func
+        The planner function.
+    summary
+        One line for ``--help`` and listings.
+    starts
+        Handles UAV start nodes other than the source.
+    scores
+        Maximises score; otherwise it treats every node alike (still feasible).
+    time_limit
+        Takes a time limit (anytime or exact with a limit); ``default_time_limit``
+        is used when none is given.
+    exact
+        Proves optimality (within its time limit).
+    max_nodes
+        Largest instance it accepts, or ``None``.
+    options
+        Names of the extra keyword options it accepts.
+    """
+
+    name: str
+    func: PlannerFunc
+    summary: str
+    starts: bool = True
+    scores: bool = False
+    time_limit: bool = False
+    default_time_limit: float | None = None
+    exact: bool = False
+    max_nodes: int | None = None
+    options: tuple[str, ...] = ()
+
+
+_REGISTRY: dict[str, PlannerSpec] = {}
+
+
+def register(name: str, summary: str, **capabilities: Any) -> Callable[[PlannerFunc], PlannerFunc]:
+    """Decorator adding a planner function to the registry."""
+
+    def deco(func: PlannerFunc) -> PlannerFunc:
+        if name in _REGISTRY:
+            raise ValueError(f"planner {name!r} registered twice")
+        _REGISTRY[name] = PlannerSpec(name=name, func=func, summary=summary, **capabilities)
+        return func
+
+    return deco
+
+
+def planners() -> Mapping[str, PlannerSpec]:
+    """All registered planners by name, in registration order."""
+    return dict(_REGISTRY)
+
+
+def get_planner(method: str) -> PlannerSpec:
+    """The spec of a registered planner, or a clear error listing the names."""
+    try:
+        return _REGISTRY[method]
+    except KeyError:
+        raise UnsupportedError(
+            f"unknown algorithm {method!r} (choose from: {', '.join(_REGISTRY)})"
+        ) from None
+
+
+def plan(
+    instance: Instance,
+    method: str = "gb",
+    *,
+    rng: Seed = 0,
+    time_limit: float | None = None,
+    reserve: float = 0.0,
+    **options: Any,
+) -> Plan:
+    """Plan one tour per UAV with a registered planner.
+
+    Parameters
+    ----------
+    instance
+        The problem.
+    method
+        A registry name, see :func:`planners`.
+    rng
+        Seed or generator for planners that use randomness.
+    time_limit
+        Seconds, for planners that take a limit.
+    reserve
+        Fraction of each budget kept back for safety (0 <= reserve < 1): the planner
+        sees budgets ``B(k) * (1 - reserve)``; the plan is checked against the full ones.
+    **options
+        Planner-specific options (see the planner's ``options``).
+
+    Returns
+    -------
+    Plan
+        The tours with figures computed from ``instance``.
+
+    Examples
+    --------
+    >>> from swarmsearch import generators
+    >>> p = plan(generators.grid(10, 10, 1000, 1000, rng=0), "gb")
+    >>> p.is_feasible()
+    True
+    """
+    spec = get_planner(method)
+    if not 0.0 <= reserve < 1.0:
+        raise UnsupportedError(f"reserve: must be in [0, 1), got {reserve}")
+    unknown = sorted(set(options) - set(spec.options))
+    if unknown:
+        raise UnsupportedError(
+            f"{spec.name} has no option {unknown[0]!r}"
+            + (f" (options: {', '.join(spec.options)})" if spec.options else "")
+        )
+    if time_limit is not None:
+        if not spec.time_limit:
+            raise UnsupportedError(f"{spec.name} does not take a time limit")
+        if not time_limit > 0:
+            raise UnsupportedError(f"time limit: must be positive, got {time_limit}")
+    elif spec.time_limit:
+        time_limit = spec.default_time_limit
+    if spec.max_nodes is not None and instance.n > spec.max_nodes:
+        hint = " — use a heuristic such as gb or dp" if spec.exact else ""
+        raise TooLargeError(
+            f"{spec.name} is limited to {spec.max_nodes} nodes, the instance has {instance.n}{hint}"
+        )
+    if not spec.starts and any(s != instance.source for s in instance.starts):
+        raise UnsupportedError(f"{spec.name} needs every UAV to start at the source")
+    if not spec.scores and np.ptp(instance.scores) > 0:
+        logger.warning("%s ignores node scores: it treats every node alike", spec.name)
+
+    working = instance
+    if reserve > 0:
+        working = instance.replace(budgets=[b * (1.0 - reserve) for b in instance.budgets])
+    for k, start in enumerate(working.starts):
+        home = working.travel_time(start, working.source)
+        if not working.within_budget(home, k):
+            raise InfeasibleError(
+                f"UAV {k} cannot fly home: {home:.1f} s from its start node {start} to the "
+                f"source, budget {working.budgets[k]:.1f} s"
+            )
+
+    generator = np.random.default_rng(rng)
+    began = time.perf_counter()
+    out = spec.func(working, rng=generator, time_limit=time_limit, **options)
+    runtime = time.perf_counter() - began
+    info = dict(out.info)
+    if reserve > 0:
+        info["reserve"] = reserve
+    result = Plan(instance=instance, tours=out.tours, algorithm=spec.name, runtime=runtime, info=info)
+    if not result.is_feasible():
+        logger.warning("%s returned an infeasible plan: %s", spec.name, result.violations())
+    return result
