@@ -1,0 +1,1 @@
+"""Experiments: pure functions of (scenario, seed, planner) -> rows of metrics."""
