@@ -22,8 +22,8 @@ from swarmsearch.planners import plan, planners
 __version__ = "0.1.0"
 
 __all__ = [
-    "Instance",
     "InfeasibleError",
+    "Instance",
     "InvalidInstanceError",
     "InvalidPlanError",
     "Plan",

@@ -80,8 +80,11 @@ def _cmd_generate(args: argparse.Namespace) -> int:
     else:
         inst = generators.random(args.nodes, args.width, args.height, **common)
     inst.save(args.output)
-    print(f"wrote {args.output}: {inst.n} nodes, {inst.n_uavs} UAVs, budgets "
-          + ", ".join(f"{b / 60:.1f}" for b in inst.budgets) + " min")
+    print(
+        f"wrote {args.output}: {inst.n} nodes, {inst.n_uavs} UAVs, budgets "
+        + ", ".join(f"{b / 60:.1f}" for b in inst.budgets)
+        + " min"
+    )
     return 0
 
 
@@ -156,7 +159,10 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         result.save(outdir / f"plan-{name}.json")
         save_plan_figure(result, str(outdir / f"plan-{name}.png"))
         rows.append(result)
-    print(f"{'algorithm':<9} {'coverage':>9} {'total flight (min)':>19} {'run time (ms)':>14} {'feasible':>9}")
+    print(
+        f"{'algorithm':<9} {'coverage':>9} {'total flight (min)':>19} "
+        f"{'run time (ms)':>14} {'feasible':>9}"
+    )
     for r in rows:
         print(
             f"{r.algorithm:<9} {r.coverage:>9.1%} {r.total_time / 60:>19.1f} "
@@ -192,11 +198,23 @@ def build_parser() -> argparse.ArgumentParser:
     names = list(planners())
     pl = sub.add_parser("plan", help="plan tours for an instance")
     pl.add_argument("instance", help="INSTANCE.json, or a TOP benchmark .txt file")
-    pl.add_argument("--algorithm", "-a", choices=names, default="gb", metavar="NAME",
-                    help=f"one of: {', '.join(names)} (default gb)")
-    pl.add_argument("--time-limit", type=_positive_float, help="seconds, for planners that take one")
-    pl.add_argument("--reserve", type=_nonneg_float, default=0.0,
-                    help="fraction of each budget kept back (default 0)")
+    pl.add_argument(
+        "--algorithm",
+        "-a",
+        choices=names,
+        default="gb",
+        metavar="NAME",
+        help=f"one of: {', '.join(names)} (default gb)",
+    )
+    pl.add_argument(
+        "--time-limit", type=_positive_float, help="seconds, for planners that take one"
+    )
+    pl.add_argument(
+        "--reserve",
+        type=_nonneg_float,
+        default=0.0,
+        help="fraction of each budget kept back (default 0)",
+    )
     pl.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     pl.add_argument("-o", "--output", required=True, help="PLAN.json to write")
     pl.add_argument("--plot", help="also draw the plan to PLAN.png or .svg")

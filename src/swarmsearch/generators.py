@@ -55,7 +55,9 @@ def grid(
     if rows < 1 or cols < 1:
         raise InvalidInstanceError(f"grid: rows and cols must be >= 1, got {rows} x {cols}")
     if width <= 0 or height <= 0:
-        raise InvalidInstanceError(f"grid: width and height must be positive, got {width} x {height}")
+        raise InvalidInstanceError(
+            f"grid: width and height must be positive, got {width} x {height}"
+        )
     gen = np.random.default_rng(rng)
     r, c = np.meshgrid(np.arange(rows), np.arange(cols), indexing="ij")
     coords = np.column_stack([r.ravel() * (width / rows), c.ravel() * (height / cols)])

@@ -31,7 +31,7 @@ BUDGET_RTOL = 1e-9
 _FIELDS = ("nodes", "source", "speed", "budgets", "name", "scores", "starts", "frame", "meta")
 
 
-@dataclasses.dataclass(frozen=True, eq=False)
+@dataclasses.dataclass(frozen=True, eq=False, init=False)
 class Instance:
     """A multi-UAV search problem on a complete graph of waypoints.
 
@@ -69,43 +69,56 @@ class Instance:
     source: int
     speed: float
     budgets: tuple[float, ...]
-    scores: np.ndarray = None  # type: ignore[assignment]  # normalised in __post_init__
-    starts: tuple[int, ...] = None  # type: ignore[assignment]
-    name: str = ""
-    frame: Mapping[str, Any] | None = None
-    meta: Mapping[str, Any] | None = None
+    scores: np.ndarray
+    starts: tuple[int, ...]
+    name: str
+    frame: Mapping[str, Any] | None
+    meta: Mapping[str, Any] | None
 
-    def __post_init__(self) -> None:
-        coords = _coords(self.coords)
-        n = len(coords)
-        source = _index(self.source, n, "source")
-        speed = _positive(self.speed, "speed")
-        budgets = _budgets(self.budgets)
-        scores = _scores(self.scores, n)
-        if self.starts is None:
-            starts = (source,) * len(budgets)
+    def __init__(
+        self,
+        coords: Any,
+        source: int,
+        speed: float,
+        budgets: Sequence[float] | np.ndarray,
+        scores: Sequence[float] | np.ndarray | None = None,
+        starts: Sequence[int] | None = None,
+        name: str = "",
+        frame: Mapping[str, Any] | None = None,
+        meta: Mapping[str, Any] | None = None,
+    ) -> None:
+        # All validation lives here, so every way of building an instance is checked.
+        xy = _coords(coords)
+        n = len(xy)
+        s = _index(source, n, "source")
+        fleet = _budgets(budgets)
+        if starts is None:
+            begin = (s,) * len(fleet)
         else:
-            if isinstance(self.starts, (str, bytes)) or not isinstance(self.starts, Sequence):
+            if isinstance(starts, (str, bytes)) or not isinstance(starts, Sequence):
                 raise InvalidInstanceError("starts: must be a list of node indices, one per UAV")
-            if len(self.starts) != len(budgets):
+            if len(starts) != len(fleet):
                 raise InvalidInstanceError(
-                    f"starts: has {len(self.starts)} entries but there are {len(budgets)} budgets"
+                    f"starts: has {len(starts)} entries but there are {len(fleet)} budgets"
                 )
-            starts = tuple(_index(v, n, f"starts[{k}]") for k, v in enumerate(self.starts))
-        if not isinstance(self.name, str):
+            begin = tuple(_index(v, n, f"starts[{k}]") for k, v in enumerate(starts))
+        if not isinstance(name, str):
             raise InvalidInstanceError("name: must be a string")
-        for label in ("frame", "meta"):
-            value = getattr(self, label)
+        for label, value in (("frame", frame), ("meta", meta)):
             if value is not None and not isinstance(value, Mapping):
                 raise InvalidInstanceError(f"{label}: must be an object")
-        for field, value in (
-            ("coords", coords),
-            ("source", source),
-            ("speed", speed),
-            ("budgets", budgets),
-            ("scores", scores),
-            ("starts", starts),
-        ):
+        values: tuple[tuple[str, Any], ...] = (
+            ("coords", xy),
+            ("source", s),
+            ("speed", _positive(speed, "speed")),
+            ("budgets", fleet),
+            ("scores", _scores(scores, n)),
+            ("starts", begin),
+            ("name", name),
+            ("frame", frame),
+            ("meta", meta),
+        )
+        for field, value in values:
             object.__setattr__(self, field, value)
 
     # -- sizes ---------------------------------------------------------------------------

@@ -19,7 +19,7 @@ from swarmsearch.errors import InvalidInstanceError, InvalidPlanError
 from swarmsearch.instance import Instance, read_json, write_json_atomic
 
 
-@dataclasses.dataclass(frozen=True, eq=False)
+@dataclasses.dataclass(frozen=True, eq=False, init=False)
 class Plan:
     """One tour per UAV for an instance.
 
@@ -40,21 +40,27 @@ class Plan:
 
     instance: Instance
     tours: tuple[tuple[int, ...], ...]
-    algorithm: str = ""
-    runtime: float | None = None
-    info: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+    algorithm: str
+    runtime: float | None
+    info: Mapping[str, Any]
 
-    def __post_init__(self) -> None:
-        inst = self.instance
-        if not isinstance(self.tours, Sequence) or isinstance(self.tours, (str, bytes)):
+    def __init__(
+        self,
+        instance: Instance,
+        tours: Sequence[Sequence[int]],
+        algorithm: str = "",
+        runtime: float | None = None,
+        info: Mapping[str, Any] | None = None,
+    ) -> None:
+        inst = instance
+        if not isinstance(tours, Sequence) or isinstance(tours, (str, bytes)):
             raise InvalidPlanError("tours: must be a list of tours")
-        if len(self.tours) != inst.n_uavs:
+        if len(tours) != inst.n_uavs:
             raise InvalidPlanError(
-                f"tours: the plan has {len(self.tours)} tours but the instance has "
-                f"{inst.n_uavs} UAVs"
+                f"tours: the plan has {len(tours)} tours but the instance has {inst.n_uavs} UAVs"
             )
-        tours = []
-        for k, tour in enumerate(self.tours):
+        clean_tours = []
+        for k, tour in enumerate(tours):
             if isinstance(tour, (str, bytes)) or not isinstance(tour, (Sequence, np.ndarray)):
                 raise InvalidPlanError(f"tours[{k}]: must be a list of node indices")
             clean = []
@@ -62,14 +68,16 @@ class Plan:
                 if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
                     raise InvalidPlanError(f"tours[{k}]: {v!r} is not a node index")
                 if not 0 <= int(v) < inst.n:
-                    raise InvalidPlanError(
-                        f"tours[{k}]: unknown node {v} (nodes 0..{inst.n - 1})"
-                    )
+                    raise InvalidPlanError(f"tours[{k}]: unknown node {v} (nodes 0..{inst.n - 1})")
                 clean.append(int(v))
             if not clean:
                 raise InvalidPlanError(f"tours[{k}]: empty tour")
-            tours.append(tuple(clean))
-        object.__setattr__(self, "tours", tuple(tours))
+            clean_tours.append(tuple(clean))
+        object.__setattr__(self, "instance", instance)
+        object.__setattr__(self, "tours", tuple(clean_tours))
+        object.__setattr__(self, "algorithm", algorithm)
+        object.__setattr__(self, "runtime", runtime)
+        object.__setattr__(self, "info", dict(info or {}))
 
     # -- figures, all computed from the instance -------------------------------------------
     @cached_property
@@ -108,9 +116,13 @@ class Plan:
         out = []
         for k, tour in enumerate(self.tours):
             if len(tour) < 2:
-                out.append(f"UAV {k}: a tour needs at least its start and the source, got {list(tour)}")
+                out.append(
+                    f"UAV {k}: a tour needs at least its start and the source, got {list(tour)}"
+                )
             if tour[0] != inst.starts[k]:
-                out.append(f"UAV {k}: starts at node {tour[0]}, not at its start node {inst.starts[k]}")
+                out.append(
+                    f"UAV {k}: starts at node {tour[0]}, not at its start node {inst.starts[k]}"
+                )
             if tour[-1] != inst.source:
                 out.append(f"UAV {k}: ends at node {tour[-1]}, not at the source {inst.source}")
             time = float(self.tour_times[k])

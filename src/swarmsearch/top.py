@@ -51,13 +51,17 @@ def read_top(path: str | Path) -> Instance:
         raise InvalidInstanceError(f"{path}: bad TOP header {header}") from None
     points = lines[3:]
     if len(points) != n:
-        raise InvalidInstanceError(f"{path}: header says n = {n} but the file has {len(points)} points")
+        raise InvalidInstanceError(
+            f"{path}: header says n = {n} but the file has {len(points)} points"
+        )
     coords, scores = [], []
     for lineno, row in enumerate(points, start=4):
         try:
             x, y, score = (float(v) for v in row)
         except ValueError:
-            raise InvalidInstanceError(f"{path}: point line {lineno}: expected 'x y score'") from None
+            raise InvalidInstanceError(
+                f"{path}: point line {lineno}: expected 'x y score'"
+            ) from None
         coords.append([x, y])
         scores.append(score)
     try:

@@ -13,6 +13,7 @@ import importlib.util
 _MODULES = (
     "swarmsearch.experiments.optimality",
     "swarmsearch.experiments.paper",
+    "swarmsearch.experiments.top",
 )
 
 

@@ -51,20 +51,26 @@ Matching = Callable[[np.ndarray], list[tuple[int, int]]]
 def greedy_matching(cost: np.ndarray) -> list[tuple[int, int]]:
     """Greedy perfect matching on a symmetric cost matrix of even size (local indices).
 
-    Pairs are taken in order of (cost, i, j), so the result is deterministic.
+    Greedy (always match the closest free pair) is computed in rounds: every pair of
+    mutual nearest free neighbours is a pair greedy takes, so each round matches all
+    of them at once (ties go to the lowest index, so the result is deterministic).
     """
     m = len(cost)
-    iu, ju = np.triu_indices(m, 1)
-    w = cost[iu, ju]
-    order = np.lexsort((ju, iu, w))
-    free = np.ones(m, dtype=bool)
-    pairs = []
-    for a, b in zip(iu[order].tolist(), ju[order].tolist()):
-        if free[a] and free[b]:
-            free[a] = free[b] = False
-            pairs.append((a, b))
-            if len(pairs) * 2 == m:
-                break
+    work = cost.astype(np.float64, copy=True)
+    np.fill_diagonal(work, np.inf)
+    free = np.arange(m)
+    pairs: list[tuple[int, int]] = []
+    while len(free):
+        sub = work[np.ix_(free, free)]
+        nearest = np.argmin(sub, axis=1)
+        mutual = np.flatnonzero(
+            (nearest[nearest] == np.arange(len(free))) & (np.arange(len(free)) < nearest)
+        )
+        pairs.extend(zip(free[mutual].tolist(), free[nearest[mutual]].tolist()))
+        keep = np.ones(len(free), dtype=bool)
+        keep[mutual] = False
+        keep[nearest[mutual]] = False
+        free = free[keep]
     return pairs
 
 
@@ -148,15 +154,32 @@ def christofides_tour(
     if len(nodes) == 1:
         return [a, b]
     pairs = _match(instance, _wrong_parity(nodes, edges, a, b), matching)
-    multi = nx.MultiGraph()
-    multi.add_nodes_from(nodes)
-    multi.add_edges_from(edges)
-    multi.add_edges_from(pairs)
-    if a == b:
-        trail = [u for u, _ in nx.eulerian_circuit(multi, source=a)]
-    else:
-        trail = [u for u, _ in nx.eulerian_path(multi, source=a)]
-    return _shortcut(trail, a, b)
+    return _shortcut(euler_trail(edges + pairs, a), a, b)
+
+
+def euler_trail(edges: list[tuple[int, int]], a: int) -> list[int]:
+    """Euler circuit (or trail, when ``a`` has odd degree) of a multigraph, from ``a``.
+
+    Hierholzer's algorithm on adjacency lists. Written here because networkx's
+    ``eulerian_circuit`` copies the multigraph first and was 3/4 of CV's run time.
+    """
+    adjacency: dict[int, list[tuple[int, int]]] = {}
+    for idx, (u, v) in enumerate(edges):
+        adjacency.setdefault(u, []).append((v, idx))
+        adjacency.setdefault(v, []).append((u, idx))
+    used = [False] * len(edges)
+    stack, trail = [a], []
+    while stack:
+        around = adjacency.get(stack[-1], [])
+        while around and used[around[-1][1]]:
+            around.pop()
+        if around:
+            u, idx = around.pop()
+            used[idx] = True
+            stack.append(u)
+        else:
+            trail.append(stack.pop())
+    return trail[::-1]
 
 
 def _shortcut(trail: list[int], a: int, b: int) -> list[int]:
@@ -170,7 +193,9 @@ def _shortcut(trail: list[int], a: int, b: int) -> list[int]:
     return tour
 
 
-def double_tree_tour(instance: Instance, nodes: list[int], edges: list[tuple[int, int]], a: int) -> list[int]:
+def double_tree_tour(
+    instance: Instance, nodes: list[int], edges: list[tuple[int, int]], a: int
+) -> list[int]:
     """Preorder walk of the tree from ``a``, visiting the branch holding the source last.
 
     It costs at most twice the tree, so it fits whenever the tree is within half the budget.
@@ -192,7 +217,9 @@ def double_tree_tour(instance: Instance, nodes: list[int], edges: list[tuple[int
     return _shortcut(order, a, b)
 
 
-def _christofides_variant(instance: Instance, matching: Matching, threshold: Callable[[float], float]) -> Output:
+def _christofides_variant(
+    instance: Instance, matching: Matching, threshold: Callable[[float], float]
+) -> Output:
     n, s = instance.n, instance.source
     taken = np.zeros(n, dtype=bool)
     taken[s] = True
@@ -216,9 +243,12 @@ def _christofides_variant(instance: Instance, matching: Matching, threshold: Cal
                 checks += 1
                 nodes, edges = tree.nodes + [j], tree.edges + [(parent, j)]
                 odd = _wrong_parity(nodes, edges, tree.start, s)
-                quick = tree.cost + arc + _matching_cost(instance, _match(instance, odd, greedy_matching))
-                if quick > budget:
-                    tour = christofides_tour(instance, nodes, edges, tree.start, matching)
+                greedy = _match(instance, odd, greedy_matching)
+                if tree.cost + arc + _matching_cost(instance, greedy) > budget:
+                    pairs = (
+                        greedy if matching is greedy_matching else _match(instance, odd, matching)
+                    )
+                    tour = _shortcut(euler_trail(edges + pairs, tree.start), tree.start, s)
                     if instance.path_time(tour) > budget:
                         continue
             tree.add(instance, parent, j, arc)

@@ -23,7 +23,9 @@ def _initially_visited(instance: Instance) -> np.ndarray:
     return visited
 
 
-@register("gb", "greedy best (paper Alg. 2): extend to the nearest unvisited node while it can fly home")
+@register(
+    "gb", "greedy best (paper Alg. 2): extend to the nearest unvisited node while it can fly home"
+)
 def greedy_best(instance: Instance, **_: Any) -> Output:
     """GB: each UAV in turn extends its path to the nearest unvisited node ``j``.
 
@@ -70,7 +72,13 @@ def dual_path(instance: Instance, **_: Any) -> Output:
     out_times = [0.0] * instance.n_uavs
     back_times = [0.0] * instance.n_uavs
 
-    def grow(k: int, grown: list[list[int]], grown_t: list[float], other: list[list[int]], other_t: list[float]) -> bool:
+    def grow(
+        k: int,
+        grown: list[list[int]],
+        grown_t: list[float],
+        other: list[list[int]],
+        other_t: list[float],
+    ) -> bool:
         a, b = grown[k][-1], other[k][-1]
         j = oracle.nearest(a)
         if j is None:

@@ -29,7 +29,7 @@ class Output(NamedTuple):
     """What a planner function returns: the tours, and what it says about itself."""
 
     tours: list[list[int]]
-    info: dict[str, Any] = {}
+    info: dict[str, Any] | None = None
 
 
 class PlannerFunc(Protocol):
@@ -192,10 +192,12 @@ def plan(
     began = time.perf_counter()
     out = spec.func(working, rng=generator, time_limit=time_limit, **options)
     runtime = time.perf_counter() - began
-    info = dict(out.info)
+    info = dict(out.info or {})
     if reserve > 0:
         info["reserve"] = reserve
-    result = Plan(instance=instance, tours=out.tours, algorithm=spec.name, runtime=runtime, info=info)
+    result = Plan(
+        instance=instance, tours=out.tours, algorithm=spec.name, runtime=runtime, info=info
+    )
     if not result.is_feasible():
         logger.warning("%s returned an infeasible plan: %s", spec.name, result.violations())
     return result

@@ -37,19 +37,30 @@ def plot_plan(plan: Plan, ax: Axes | None = None, *, title: str | None = None) -
     visited = np.zeros(inst.n, dtype=bool)
     visited[plan.visited] = True
     small = max(1.0, min(12.0, 4000.0 / inst.n))
-    ax.scatter(*xy[~visited].T, s=small, c="0.75", marker="x", linewidths=0.8, label="not visited", zorder=1)
+    ax.scatter(
+        xy[~visited, 0],
+        xy[~visited, 1],
+        s=small,
+        c="0.75",
+        marker="x",
+        linewidths=0.8,
+        label="not visited",
+        zorder=1,
+    )
     colours = plt.get_cmap("tab10" if len(plan.tours) <= 10 else "tab20")
     for k, tour in enumerate(plan.tours):
         pts = xy[list(tour)]
         colour = colours(k % colours.N)
-        label = f"UAV {k + 1}: {len(set(tour))} nodes, {plan.tour_times[k] / 60:.1f}/{inst.budgets[k] / 60:.1f} min"
-        ax.plot(*pts.T, "-", color=colour, lw=1.2, label=label, zorder=2)
-        ax.scatter(*pts.T, s=small, color=colour, zorder=3)
+        minutes = f"{plan.tour_times[k] / 60:.1f}/{inst.budgets[k] / 60:.1f} min"
+        label = f"UAV {k + 1}: {len(set(tour))} nodes, {minutes}"
+        ax.plot(pts[:, 0], pts[:, 1], "-", color=colour, lw=1.2, label=label, zorder=2)
+        ax.scatter(pts[:, 0], pts[:, 1], s=small, color=colour, zorder=3)
     src = xy[inst.source]
     ax.scatter([src[0]], [src[1]], s=140, marker="*", c="black", label="source s", zorder=4)
     starts = {s for s in inst.starts if s != inst.source}
     if starts:
-        ax.scatter(*xy[sorted(starts)].T, s=80, marker="^", c="black", label="start", zorder=4)
+        idx = sorted(starts)
+        ax.scatter(xy[idx, 0], xy[idx, 1], s=80, marker="^", c="black", label="start", zorder=4)
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")

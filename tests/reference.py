@@ -1,0 +1,88 @@
+"""Plain re-statements of the paper's rules, written independently of the planners.
+
+They are slow on purpose (no matrices, no spatial index): the tests compare the
+planners' tours with these, step by step.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+
+
+def arc(coords: np.ndarray, speed: float, i: int, j: int) -> float:
+    dx, dy = coords[j] - coords[i]
+    return float(np.hypot(dx, dy) / speed)
+
+
+def nearest_unvisited(coords, speed, i, visited) -> int | None:
+    best = None
+    for j in range(len(coords)):
+        if j in visited:
+            continue
+        key = (arc(coords, speed, i, j), j)
+        if best is None or key < best:
+            best = key
+    return None if best is None else best[1]
+
+
+def reference_gb(inst) -> list[list[int]]:
+    """Paper Alg. 2, one UAV turn at a time."""
+    c, v, s = inst.coords, inst.speed, inst.source
+    visited = {s, *inst.starts}
+    paths = [[p] for p in inst.starts]
+    t = [0.0] * inst.n_uavs
+    retired = [False] * inst.n_uavs
+    while not all(retired):
+        for k in range(inst.n_uavs):
+            if retired[k]:
+                continue
+            i = paths[k][-1]
+            j = nearest_unvisited(c, v, i, visited)
+            if j is None or t[k] + arc(c, v, i, j) + arc(c, v, j, s) > inst.budgets[k]:
+                retired[k] = True
+                continue
+            t[k] += arc(c, v, i, j)
+            paths[k].append(j)
+            visited.add(j)
+    return [p + [s] for p in paths]
+
+
+def reference_dp(inst) -> list[list[int]]:
+    """Paper Alg. 3: outbound path then return path, each UAV in turn."""
+    c, v, s = inst.coords, inst.speed, inst.source
+    visited = {s, *inst.starts}
+    p1 = [[p] for p in inst.starts]
+    p2 = [[s] for _ in inst.starts]
+    t1 = [0.0] * inst.n_uavs
+    t2 = [0.0] * inst.n_uavs
+    retired = [False] * inst.n_uavs
+    while not all(retired):
+        for k in range(inst.n_uavs):
+            if retired[k]:
+                continue
+            for grow, gt, other, ot in ((p1, t1, p2, t2), (p2, t2, p1, t1)):
+                a, b = grow[k][-1], other[k][-1]
+                j = nearest_unvisited(c, v, a, visited)
+                if j is None or gt[k] + arc(c, v, a, j) + ot[k] + arc(c, v, j, b) > inst.budgets[k]:
+                    retired[k] = True
+                    break
+                gt[k] += arc(c, v, a, j)
+                grow[k].append(j)
+                visited.add(j)
+    return [a + b[::-1] for a, b in zip(p1, p2)]
+
+
+def tour_time(inst, tour) -> float:
+    return math.fsum(arc(inst.coords, inst.speed, a, b) for a, b in itertools.pairwise(tour))
+
+
+def best_path_time(inst, start: int, nodes: tuple[int, ...]) -> float:
+    """Shortest time from ``start`` through all ``nodes`` (any order) to the source."""
+    s = inst.source
+    best = math.inf
+    for order in itertools.permutations(nodes):
+        best = min(best, tour_time(inst, (start, *order, s)))
+    return best

@@ -1,0 +1,83 @@
+from __future__ import annotations
+
+import pytest
+
+from swarmsearch import Instance, InvalidPlanError, Plan
+
+INST = Instance.from_dict(
+    {
+        "nodes": [[0, 0], [30, 40], [60, 80], [0, 50]],
+        "source": 0,
+        "speed": 10.0,
+        "budgets": [21.0, 10.0],
+        "scores": [0, 1, 2, 4],
+    }
+)
+
+
+def test_figures_are_computed_from_the_instance():
+    plan = Plan(INST, [[0, 1, 2, 0], [0, 3, 0]], algorithm="hand")
+    assert plan.tour_times.tolist() == [20.0, 10.0]
+    assert plan.visited.tolist() == [0, 1, 2, 3]
+    assert plan.coverage == 1.0
+    assert plan.score == 7.0
+    assert plan.total_time == 30.0 and plan.makespan == 20.0
+    assert plan.is_feasible() and plan.violations() == []
+
+
+def test_violations_name_the_uav_and_the_rule():
+    plan = Plan(INST, [[1, 2, 0], [0, 3, 2]])
+    text = "\n".join(plan.violations())
+    assert "UAV 0: starts at node 1" in text
+    assert "UAV 1: ends at node 2" in text
+    assert "UAV 1: flies" in text and "over its budget" in text
+    assert not plan.is_feasible()
+
+
+def test_over_budget_by_rounding_only_is_feasible():
+    inst = INST.replace(budgets=[20.0 * (1 - 1e-12), 10.0])
+    assert Plan(inst, [[0, 1, 2, 0], [0, 3, 0]]).is_feasible()
+    inst = INST.replace(budgets=[19.99, 10.0])
+    assert not Plan(inst, [[0, 1, 2, 0], [0, 3, 0]]).is_feasible()
+
+
+def test_repeated_nodes_count_once():
+    plan = Plan(INST, [[0, 1, 0, 1, 0], [0, 1, 0]])
+    assert plan.coverage == 0.5 and plan.score == 1.0
+
+
+@pytest.mark.parametrize(
+    ("tours", "message"),
+    [
+        ([[0, 1, 0]], "2 UAVs"),
+        ([[0, 9, 0], [0, 0]], "unknown node 9"),
+        ([[0, "a", 0], [0, 0]], "not a node index"),
+        ([[], [0, 0]], "empty tour"),
+        ("0,1", "list of tours"),
+    ],
+)
+def test_malformed_plans_are_refused(tours, message):
+    with pytest.raises(InvalidPlanError, match=message):
+        Plan(INST, tours)
+
+
+def test_json_round_trip_recomputes_figures(tmp_path):
+    plan = Plan(INST, [[0, 1, 2, 0], [0, 3, 0]], algorithm="hand", runtime=0.5)
+    path = tmp_path / "plan.json"
+    plan.save(path)
+    data = path.read_text()
+    assert '"coverage": 1.0' in data
+    tampered = data.replace('"coverage": 1.0', '"coverage": 0.1')
+    path.write_text(tampered)
+    back = Plan.load(path)
+    assert back.coverage == 1.0 and back.tours == plan.tours and back.algorithm == "hand"
+    assert Plan.load(path, INST).tours == plan.tours
+
+
+def test_plan_for_another_instance_is_refused(tmp_path):
+    plan = Plan(INST, [[0, 1, 2, 0], [0, 3, 0]])
+    path = tmp_path / "plan.json"
+    plan.save(path)
+    other = INST.replace(speed=5.0)
+    with pytest.raises(InvalidPlanError, match="another instance"):
+        Plan.load(path, other)

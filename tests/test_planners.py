@@ -1,0 +1,295 @@
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import swarmsearch
+from reference import reference_dp, reference_gb
+from strategies import instances
+from swarmsearch import (
+    InfeasibleError,
+    Instance,
+    TooLargeError,
+    UnsupportedError,
+    generators,
+)
+from swarmsearch.planners import _nearest, christofides
+
+HEURISTICS = ("gb", "dp", "cv-opt", "cv-ax")
+
+
+def independent_violations(inst: Instance, tours) -> list[str]:
+    """Feasibility re-checked here, without the Plan class."""
+    problems = []
+    for k, tour in enumerate(tours):
+        if tour[0] != inst.starts[k] or tour[-1] != inst.source:
+            problems.append(f"UAV {k}: bad ends {tour[0]}..{tour[-1]}")
+        time = sum(
+            float(np.hypot(*(inst.coords[b] - inst.coords[a]))) / inst.speed
+            for a, b in itertools.pairwise(tour)
+        )
+        if time > inst.budgets[k] * (1 + 1e-9) + 1e-9:
+            problems.append(f"UAV {k}: {time} > {inst.budgets[k]}")
+    return problems
+
+
+# -- GB and DP follow the paper's rules step by step ------------------------------------------
+@settings(max_examples=150, deadline=None)
+@given(instances(max_nodes=14))
+def test_gb_is_the_papers_algorithm_2(inst):
+    assert [list(t) for t in swarmsearch.plan(inst, "gb").tours] == reference_gb(inst)
+
+
+@settings(max_examples=150, deadline=None)
+@given(instances(max_nodes=14))
+def test_dp_is_the_papers_algorithm_3(inst):
+    assert [list(t) for t in swarmsearch.plan(inst, "dp").tours] == reference_dp(inst)
+
+
+@pytest.mark.parametrize("method", ["gb", "dp"])
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_spatial_index_gives_the_same_tours_as_the_matrix(monkeypatch, method, seed):
+    inst = (
+        generators.grid(15, 15, 1500, 1500, n_uavs=3, rng=seed)
+        if seed == 0
+        else generators.random(400, 2000, 3000, n_uavs=4, rng=seed)
+    )
+    dense = swarmsearch.plan(inst, method).tours
+    monkeypatch.setattr(_nearest, "SPATIAL_THRESHOLD", 0)
+    spatial = swarmsearch.plan(inst, method).tours
+    assert spatial == dense
+
+
+def test_spatial_nearest_survives_rebuilds():
+    inst = generators.random(300, 1000, 1000, rng=5)
+    visited = np.zeros(inst.n, dtype=bool)
+    visited[0] = True
+    spatial = _nearest.SpatialNearest(inst, visited)
+    dense = _nearest.DenseNearest(inst, visited)
+    rng = np.random.default_rng(0)
+    for _ in range(inst.n - 1):
+        i = int(rng.integers(inst.n))
+        j = dense.nearest(i)
+        assert spatial.nearest(i) == j
+        dense.visit(j)
+        spatial.visit(j)
+    assert spatial.nearest(3) is None and dense.nearest(3) is None
+
+
+# -- the pieces of the Christofides variants --------------------------------------------------
+def all_perfect_matchings(items):
+    if not items:
+        yield []
+        return
+    first, rest = items[0], items[1:]
+    for idx, other in enumerate(rest):
+        for tail in all_perfect_matchings(rest[:idx] + rest[idx + 1 :]):
+            yield [(first, other), *tail]
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_exact_matching_is_minimum(seed):
+    rng = np.random.default_rng(seed)
+    m = int(rng.choice([2, 4, 6, 8]))
+    pts = rng.uniform(0, 100, (m, 2))
+    cost = np.hypot(*(pts[:, None] - pts[None]).transpose(2, 0, 1))
+    best = min(sum(cost[a, b] for a, b in mt) for mt in all_perfect_matchings(list(range(m))))
+    got = christofides.exact_matching(cost)
+    assert sorted(v for p in got for v in p) == list(range(m))
+    assert sum(cost[a, b] for a, b in got) == pytest.approx(best, rel=1e-6)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_greedy_matching_is_the_closest_pair_rule(seed):
+    rng = np.random.default_rng(seed)
+    m = 2 * int(rng.integers(1, 12))
+    pts = rng.uniform(0, 100, (m, 2))
+    cost = np.hypot(*(pts[:, None] - pts[None]).transpose(2, 0, 1))
+    # the textbook greedy: sort all pairs, take each pair whose ends are both free
+    free, want = set(range(m)), set()
+    for a, b in sorted(itertools.combinations(range(m), 2), key=lambda p: cost[p]):
+        if a in free and b in free:
+            free -= {a, b}
+            want.add((a, b))
+    assert set(christofides.greedy_matching(cost)) == want
+
+
+@given(st.lists(st.tuples(st.integers(0, 5), st.integers(0, 5)), min_size=1, max_size=25))
+def test_euler_trail_uses_every_edge_once(edges):
+    degree = np.zeros(6, dtype=int)
+    for u, v in edges:
+        degree[u] += 1
+        degree[v] += 1
+    odd = np.flatnonzero(degree % 2)
+    import networkx as nx
+
+    g = nx.MultiGraph(edges)
+    if len(odd) not in (0, 2) or not nx.is_connected(g):
+        return
+    start = int(odd[0]) if len(odd) else edges[0][0]
+    trail = christofides.euler_trail(list(edges), start)
+    assert trail[0] == start and len(trail) == len(edges) + 1
+    walked = sorted(tuple(sorted(p)) for p in itertools.pairwise(trail))
+    assert walked == sorted(tuple(sorted(e)) for e in edges)
+    if len(odd) == 2:
+        assert trail[-1] == int(odd[1])
+
+
+@settings(max_examples=60, deadline=None)
+@given(instances(max_nodes=10, max_uavs=1))
+def test_christofides_tour_is_short_and_complete(inst):
+    # tree: a spanning path in index order, so there is something to match
+    a = inst.starts[0]
+    nodes = list(range(inst.n))
+    edges = list(itertools.pairwise(nodes))
+    for match in (christofides.exact_matching, christofides.greedy_matching):
+        tour = christofides.christofides_tour(inst, nodes, edges, a, match)
+        assert tour[0] == a and tour[-1] == inst.source
+        assert sorted(set(tour)) == nodes
+        inner = tour[1:-1]
+        assert len(inner) == len(set(inner))
+        tree = inst.path_time(nodes)
+        assert inst.path_time(tour) <= 2 * tree + 1e-9
+
+
+@settings(max_examples=60, deadline=None)
+@given(instances(max_nodes=10, max_uavs=1))
+def test_double_tree_tour_costs_at_most_twice_the_tree(inst):
+    a = inst.starts[0]
+    rng = np.random.default_rng(inst.n)
+    nodes = [a] if a == inst.source else [a, inst.source]
+    edges = [] if a == inst.source else [(a, inst.source)]
+    for v in rng.permutation(inst.n).tolist():
+        if v not in nodes:
+            edges.append((int(rng.choice(nodes)), v))
+            nodes.append(v)
+    tour = christofides.double_tree_tour(inst, nodes, edges, a)
+    assert tour[0] == a and tour[-1] == inst.source
+    assert sorted(set(tour)) == sorted(nodes)
+    tree = sum(inst.travel_time(u, v) for u, v in edges)
+    assert inst.path_time(tour) <= 2 * tree + 1e-9
+
+
+def round_robin_prim(inst: Instance) -> list[set[int]]:
+    """The CV growth rule alone (no budget ever binds): cheapest arc per UAV in turn."""
+    taken = {inst.source, *inst.starts}
+    trees = [{p, inst.source} for p in inst.starts]
+    while len(taken) < inst.n:
+        for tree in trees:
+            best = min(
+                (
+                    (inst.travel_time(i, j), j)
+                    for i in tree
+                    for j in range(inst.n)
+                    if j not in taken
+                ),
+                default=None,
+            )
+            if best is None:
+                break
+            tree.add(best[1])
+            taken.add(best[1])
+    return trees
+
+
+@pytest.mark.parametrize("method", ["cv-opt", "cv-ax"])
+@pytest.mark.parametrize("seed", range(4))
+def test_cv_subtrees_grow_round_robin_by_cheapest_arc(method, seed):
+    inst = generators.random(40, 1000, 1000, n_uavs=3, rng=seed)
+    inst = inst.replace(budgets=[1e9] * 3)
+    plan = swarmsearch.plan(inst, method)
+    assert [set(t) for t in plan.tours] == round_robin_prim(inst)
+    assert plan.coverage == 1.0
+
+
+@pytest.mark.parametrize("method", ["cv-opt", "cv-ax"])
+@pytest.mark.parametrize("maker", [generators.grid, generators.random])
+def test_cv_quick_bound_does_not_change_decisions(monkeypatch, method, maker):
+    inst = maker(n_uavs=4, rng=3).replace(budgets=[600.0, 900.0, 700.0, 800.0])
+    fast = swarmsearch.plan(inst, method)
+    # without the tree + greedy-matching bound, every check builds the real tour
+    monkeypatch.setattr(christofides, "_matching_cost", lambda instance, pairs: np.inf)
+    slow = swarmsearch.plan(inst, method)
+    assert slow.tours == fast.tours
+    assert fast.is_feasible() and fast.coverage < 1.0
+    assert slow.info["tour_checks"] == fast.info["tour_checks"] > 0
+
+
+# -- every planner: feasible and deterministic -------------------------------------------------
+def registered():
+    return list(swarmsearch.planners())
+
+
+@pytest.mark.parametrize("method", registered())
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(inst=instances(max_nodes=7, max_uavs=2))
+def test_every_planner_is_feasible_and_deterministic(method, inst):
+    spec = swarmsearch.planners()[method]
+    if not spec.starts and any(s != inst.source for s in inst.starts):
+        with pytest.raises(UnsupportedError):
+            swarmsearch.plan(inst, method)
+        return
+    try:
+        first = swarmsearch.plan(inst, method, rng=1)
+    except UnsupportedError as err:
+        if "pip install" in str(err):
+            pytest.skip(str(err))
+        raise
+    except InfeasibleError:
+        assert spec.exact or "objective" in spec.options
+        return
+    assert first.is_feasible(), first.violations()
+    assert independent_violations(inst, first.tours) == []
+    if spec.time_limit and not spec.exact:
+        return  # anytime planners are deterministic for a fixed iteration count only
+    assert swarmsearch.plan(inst, method, rng=1).tours == first.tours
+
+
+@pytest.mark.parametrize("method", HEURISTICS)
+@pytest.mark.parametrize("maker", [generators.grid, generators.random])
+def test_heuristics_on_paper_sized_instances(method, maker):
+    inst = maker(n_uavs=5, rng=11)
+    plan = swarmsearch.plan(inst, method)
+    assert independent_violations(inst, plan.tours) == []
+    assert plan.coverage > 0.5
+
+
+# -- the front door ------------------------------------------------------------------------------
+def test_front_door_refuses_what_a_planner_cannot_do():
+    inst = generators.grid(5, 5, 500, 500, n_uavs=2, rng=0)
+    with pytest.raises(UnsupportedError, match="unknown algorithm 'nope'"):
+        swarmsearch.plan(inst, "nope")
+    with pytest.raises(UnsupportedError, match="time limit"):
+        swarmsearch.plan(inst, "gb", time_limit=1.0)
+    with pytest.raises(UnsupportedError, match="no option 'depth'"):
+        swarmsearch.plan(inst, "gb", depth=3)
+    with pytest.raises(UnsupportedError, match="reserve"):
+        swarmsearch.plan(inst, "gb", reserve=1.5)
+
+
+def test_uav_that_cannot_fly_home_is_infeasible():
+    inst = Instance([[0, 0], [100, 0]], source=0, speed=1.0, budgets=[50.0], starts=[1])
+    with pytest.raises(InfeasibleError, match="UAV 0 cannot fly home"):
+        swarmsearch.plan(inst, "gb")
+
+
+def test_too_large_for_a_dense_matrix_is_refused(monkeypatch):
+    from swarmsearch import instance as instance_module
+
+    monkeypatch.setattr(instance_module, "DENSE_LIMIT", 10)
+    inst = generators.grid(5, 5, 500, 500, rng=0)
+    with pytest.raises(TooLargeError):
+        inst.cost_matrix()
+
+
+@pytest.mark.parametrize("method", HEURISTICS)
+def test_reserve_keeps_part_of_each_budget(method):
+    inst = generators.grid(12, 12, 1200, 1200, n_uavs=3, budget_min=6, budget_max=8, rng=2)
+    plan = swarmsearch.plan(inst, method, reserve=0.3)
+    assert plan.is_feasible() and plan.info["reserve"] == 0.3
+    assert all(t <= 0.7 * b * (1 + 1e-9) for t, b in zip(plan.tour_times, inst.budgets))
+    assert plan.coverage <= swarmsearch.plan(inst, method).coverage
