@@ -126,6 +126,11 @@ def test_usage_errors(tmp_path, capsys):
     assert code == 2 and "time limit" in err
     code, _, err = run(["plot", str(inst), str(inst), "-o", str(tmp_path / "x.png")], capsys)
     assert code == 2 and "tours" in err
+    plan = tmp_path / "p.json"
+    assert main(["plan", str(inst), "-o", str(plan)]) == 0
+    capsys.readouterr()
+    code, _, err = run(["plot", str(inst), str(plan), "-o", str(tmp_path / "no" / "x.png")], capsys)
+    assert code == 1 and err.count("\n") == 1 and "Traceback" not in err
     with pytest.raises(SystemExit) as info:
         main(["plan", str(inst), "-a", "nope", "-o", str(tmp_path / "p.json")])
     assert info.value.code == 2

@@ -233,8 +233,13 @@ def test_every_planner_is_feasible_and_deterministic(method, inst):
         with pytest.raises(UnsupportedError):
             swarmsearch.plan(inst, method)
         return
+    options: dict = {}
+    if spec.time_limit and not spec.exact:
+        options["time_limit"] = 0.05  # anytime planners: a short run is enough here
+    if "iterations" in spec.options:
+        options["iterations"] = 30  # ... and deterministic for a fixed iteration count
     try:
-        first = swarmsearch.plan(inst, method, rng=1)
+        first = swarmsearch.plan(inst, method, rng=1, **options)
     except UnsupportedError as err:
         if "pip install" in str(err):
             pytest.skip(str(err))
@@ -244,9 +249,9 @@ def test_every_planner_is_feasible_and_deterministic(method, inst):
         return
     assert first.is_feasible(), first.violations()
     assert independent_violations(inst, first.tours) == []
-    if spec.time_limit and not spec.exact:
-        return  # anytime planners are deterministic for a fixed iteration count only
-    assert swarmsearch.plan(inst, method, rng=1).tours == first.tours
+    if spec.time_limit and not spec.exact and "iterations" not in spec.options:
+        return  # a pure time limit is not deterministic
+    assert swarmsearch.plan(inst, method, rng=1, **options).tours == first.tours
 
 
 @pytest.mark.parametrize("method", HEURISTICS)

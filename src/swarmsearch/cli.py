@@ -255,6 +255,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("swarmsearch: interrupted", file=sys.stderr)
         return 130
+    except OSError as err:
+        print(f"swarmsearch: error: {err}", file=sys.stderr)
+        return 1
     except MemoryError:
         print("swarmsearch: error: out of memory", file=sys.stderr)
         return 1
