@@ -1,0 +1,167 @@
+"""DJI WPML missions (``.kmz``) for DJI Pilot 2: one per flying UAV.
+
+A KMZ is a zip holding ``wpmz/template.kml`` (the editable template) and
+``wpmz/waylines.wpml`` (what the aircraft executes), both KML 2.2 with DJI's WPML
+extension namespace. Heights are relative to the take-off point; after the last
+waypoint the aircraft goes home (``finishAction goHome``), and on a lost RC link it
+goes back too. The aircraft model is :data:`DRONE` (Mavic 3 Enterprise); DJI Pilot 2
+asks to convert a mission made for another model.
+"""
+
+from __future__ import annotations
+
+import io
+import time
+import xml.etree.ElementTree as ET
+import zipfile
+
+import numpy as np
+
+from swarmsearch.export._common import geo_frame, uav_name
+from swarmsearch.plan import Plan
+from swarmsearch.vehicles.mission import flying_uavs, mission_nodes
+
+KML_NS = "http://www.opengis.net/kml/2.2"
+WPML_NS = "http://www.dji.com/wpmz/1.0.2"
+#: ``(droneEnumValue, droneSubEnumValue)``: 77/0 is the Mavic 3E (M30 is 67/0, M3D 91/0).
+DRONE = (77, 0)
+#: Height in metres the aircraft climbs to before flying to the first waypoint.
+TAKEOFF_SECURITY_HEIGHT = 20.0
+TURN_MODE = "toPointAndStopWithDiscontinuityCurvature"
+
+
+def _k(parent: ET.Element, tag: str, text: str | None = None) -> ET.Element:
+    child = ET.SubElement(parent, f"{{{KML_NS}}}{tag}")
+    child.text = text
+    return child
+
+
+def _w(parent: ET.Element, tag: str, text: object = None) -> ET.Element:
+    child = ET.SubElement(parent, f"{{{WPML_NS}}}{tag}")
+    if text is not None:
+        child.text = str(text)
+    return child
+
+
+def _num(value: float) -> str:
+    return f"{value:.6g}" if abs(value) < 1e6 else f"{value:.1f}"
+
+
+def _mission_config(doc: ET.Element, speed: float) -> None:
+    config = _w(doc, "missionConfig")
+    _w(config, "flyToWaylineMode", "safely")
+    _w(config, "finishAction", "goHome")
+    _w(config, "exitOnRCLost", "executeLostAction")
+    _w(config, "executeRCLostAction", "goBack")
+    _w(config, "takeOffSecurityHeight", _num(TAKEOFF_SECURITY_HEIGHT))
+    _w(config, "globalTransitionalSpeed", _num(speed))
+    drone = _w(config, "droneInfo")
+    _w(drone, "droneEnumValue", DRONE[0])
+    _w(drone, "droneSubEnumValue", DRONE[1])
+
+
+def _document(author: bool) -> tuple[ET.Element, ET.Element]:
+    root = ET.Element(f"{{{KML_NS}}}kml")
+    doc = _k(root, "Document")
+    if author:
+        now = str(int(time.time() * 1000))
+        _w(doc, "author", "swarmsearch")
+        _w(doc, "createTime", now)
+        _w(doc, "updateTime", now)
+    return root, doc
+
+
+def _point(parent: ET.Element, lon: float, lat: float, index: int) -> ET.Element:
+    mark = _k(parent, "Placemark")
+    _k(_k(mark, "Point"), "coordinates", f"{lon!r},{lat!r}")
+    _w(mark, "index", index)
+    return mark
+
+
+def template_kml(plan: Plan, k: int) -> ET.Element:
+    """The ``template.kml`` of UAV ``k``."""
+    frame = geo_frame(plan)
+    speed, h = plan.instance.speed, frame.altitude
+    root, doc = _document(author=True)
+    _mission_config(doc, speed)
+    folder = _k(doc, "Folder")
+    _w(folder, "templateType", "waypoint")
+    _w(folder, "templateId", 0)
+    sys_param = _w(folder, "waylineCoordinateSysParam")
+    _w(sys_param, "coordinateMode", "WGS84")
+    _w(sys_param, "heightMode", "relativeToStartPoint")
+    _w(folder, "autoFlightSpeed", _num(speed))
+    _w(folder, "globalHeight", _num(h))
+    _w(folder, "caliFlightEnable", 0)
+    _w(folder, "gimbalPitchMode", "manual")
+    heading = _w(folder, "globalWaypointHeadingParam")
+    _w(heading, "waypointHeadingMode", "followWayline")
+    _w(folder, "globalWaypointTurnMode", TURN_MODE)
+    _w(folder, "globalUseStraightLine", 1)
+    for i, (lon, lat) in enumerate(_lonlat(plan, k)):
+        mark = _point(folder, lon, lat, i)
+        _w(mark, "height", _num(h))
+        for flag in (
+            "useGlobalHeight",
+            "useGlobalSpeed",
+            "useGlobalHeadingParam",
+            "useGlobalTurnParam",
+            "useStraightLine",
+        ):
+            _w(mark, flag, 1)
+    return root
+
+
+def waylines_wpml(plan: Plan, k: int) -> ET.Element:
+    """The ``waylines.wpml`` of UAV ``k``."""
+    frame = geo_frame(plan)
+    speed, h = plan.instance.speed, frame.altitude
+    nodes = mission_nodes(plan, k)
+    root, doc = _document(author=False)
+    _mission_config(doc, speed)
+    folder = _k(doc, "Folder")
+    _w(folder, "templateId", 0)
+    _w(folder, "executeHeightMode", "relativeToStartPoint")
+    _w(folder, "waylineId", 0)
+    distance = plan.instance.path_time(nodes) * speed
+    _w(folder, "distance", _num(distance))
+    _w(folder, "duration", _num(distance / speed))
+    _w(folder, "autoFlightSpeed", _num(speed))
+    for i, (lon, lat) in enumerate(_lonlat(plan, k)):
+        mark = _point(folder, lon, lat, i)
+        _w(mark, "executeHeight", _num(h))
+        _w(mark, "waypointSpeed", _num(speed))
+        heading = _w(mark, "waypointHeadingParam")
+        _w(heading, "waypointHeadingMode", "followWayline")
+        turn = _w(mark, "waypointTurnParam")
+        _w(turn, "waypointTurnMode", TURN_MODE)
+        _w(turn, "waypointTurnDampingDist", 0)
+        _w(mark, "useStraightLine", 1)
+    return root
+
+
+def _lonlat(plan: Plan, k: int) -> list[tuple[float, float]]:
+    frame = geo_frame(plan)
+    nodes = np.asarray(mission_nodes(plan, k), dtype=np.intp)
+    return [(float(lon), float(lat)) for lon, lat in frame.to_lonlat(plan.instance.coords[nodes])]
+
+
+def _xml(root: ET.Element) -> bytes:
+    ET.register_namespace("", KML_NS)
+    ET.register_namespace("wpml", WPML_NS)
+    ET.indent(root)
+    return ET.tostring(root, encoding="utf-8", xml_declaration=True)
+
+
+def kmz(plan: Plan, k: int) -> bytes:
+    """The ``.kmz`` archive of UAV ``k``."""
+    buffer = io.BytesIO()
+    with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as archive:
+        archive.writestr("wpmz/template.kml", _xml(template_kml(plan, k)))
+        archive.writestr("wpmz/waylines.wpml", _xml(waylines_wpml(plan, k)))
+    return buffer.getvalue()
+
+
+def render(plan: Plan, stem: str) -> dict[str, bytes]:
+    """One ``.kmz`` file per flying UAV."""
+    return {uav_name(stem, k, ".kmz"): kmz(plan, k) for k in flying_uavs(plan)}

@@ -1,0 +1,551 @@
+"""Real geography: search areas in latitude/longitude become instances in local metres.
+
+A geographic instance carries a *frame* (see :class:`GeoFrame`) saying how its local
+metres map to WGS 84 latitude/longitude. The local frame is an azimuthal equidistant
+projection centred on the launch point: the launch point is ``(0, 0)``, ``x`` points
+east and ``y`` north, and distances from the launch point are exact (elsewhere the
+scale error is below ``(d / R)^2 / 6``, under one part in a million within 15 km),
+with no UTM zone boundaries to worry about. The projection is stored as a PROJ string
+so that plans map back to latitude/longitude exactly (:func:`to_lonlat`).
+
+Coordinates follow GeoJSON: ``[longitude, latitude]`` pairs, while the command line
+takes the launch point as ``LAT,LON`` like most maps show it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+from collections.abc import Mapping, Sequence
+from functools import lru_cache
+from pathlib import Path
+from typing import Any, TypeAlias
+
+import numpy as np
+import pyproj
+import shapely
+from shapely.geometry import MultiPolygon, Point, Polygon, mapping, shape
+from shapely.validation import explain_validity
+
+from swarmsearch.errors import InvalidInstanceError, SwarmSearchError
+from swarmsearch.instance import Instance, read_json
+
+logger = logging.getLogger("swarmsearch")
+
+#: Value of ``frame["type"]`` for frames written by this module.
+FRAME_TYPE = "swarmsearch.geo"
+#: Version of the frame format.
+FRAME_VERSION = 1
+
+#: Longest edge (degrees) of the area before projection: GeoJSON edges are straight in
+#: longitude/latitude, so long edges are split before they are projected.
+_SEGMENT_DEG = 1e-4
+
+#: Above this many candidate grid cells the waypoint count is estimated, not counted.
+_COUNT_LIMIT = 20_000_000
+
+Area: TypeAlias = Polygon | MultiPolygon
+
+
+# -- the frame ------------------------------------------------------------------------------
+@dataclasses.dataclass(frozen=True)
+class GeoFrame:
+    """How an instance's local metres map to latitude/longitude, and the search area.
+
+    Parameters
+    ----------
+    lat, lon
+        The launch point (the source node, local ``(0, 0)``) in WGS 84 degrees.
+    altitude
+        Flight altitude in metres above the launch point.
+    area
+        The search area as a GeoJSON Polygon or MultiPolygon geometry (lon/lat).
+    exclusions
+        No-fly or already-searched zones as a GeoJSON geometry, or ``None``.
+    spacing
+        Distance between neighbouring waypoints in metres.
+    """
+
+    lat: float
+    lon: float
+    altitude: float
+    area: Mapping[str, Any]
+    exclusions: Mapping[str, Any] | None = None
+    spacing: float | None = None
+
+    @property
+    def crs(self) -> str:
+        """The PROJ string of the local azimuthal equidistant frame."""
+        return local_crs(self.lat, self.lon)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON form stored as ``Instance.frame``."""
+        return {
+            "type": FRAME_TYPE,
+            "version": FRAME_VERSION,
+            "crs": self.crs,
+            "origin": {"lat": self.lat, "lon": self.lon},
+            "altitude": self.altitude,
+            "altitude_reference": "launch",
+            "area": dict(self.area),
+            "exclusions": None if self.exclusions is None else dict(self.exclusions),
+            "spacing": self.spacing,
+        }
+
+    @classmethod
+    def from_dict(cls, data: Any) -> GeoFrame:
+        """Read a frame written by :meth:`to_dict`, checking that it is one of ours."""
+        if not isinstance(data, Mapping) or data.get("type") != FRAME_TYPE:
+            raise InvalidInstanceError(
+                "frame: not a geographic frame (make the instance with `swarmsearch area`)"
+            )
+        if data.get("version") != FRAME_VERSION:
+            raise InvalidInstanceError(f"frame: unsupported version {data.get('version')!r}")
+        try:
+            origin = data["origin"]
+            frame = cls(
+                lat=float(origin["lat"]),
+                lon=float(origin["lon"]),
+                altitude=float(data["altitude"]),
+                area=data["area"],
+                exclusions=data.get("exclusions"),
+                spacing=None if data.get("spacing") is None else float(data["spacing"]),
+            )
+        except (KeyError, TypeError, ValueError) as err:
+            raise InvalidInstanceError(f"frame: malformed ({err!r})") from None
+        if data.get("crs") != frame.crs:
+            raise InvalidInstanceError(
+                f"frame: crs {data.get('crs')!r} does not match the origin ({frame.crs!r})"
+            )
+        return frame
+
+    def to_lonlat(self, xy: np.ndarray) -> np.ndarray:
+        """Local metres ``(m, 2)`` to ``(m, 2)`` longitude/latitude degrees."""
+        xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+        lon, lat = _transformers(self.lat, self.lon)[1].transform(xy[:, 0], xy[:, 1])
+        return np.column_stack([lon, lat])
+
+    def from_lonlat(self, lonlat: np.ndarray) -> np.ndarray:
+        """Longitude/latitude degrees ``(m, 2)`` to ``(m, 2)`` local metres."""
+        ll = np.asarray(lonlat, dtype=np.float64).reshape(-1, 2)
+        x, y = _transformers(self.lat, self.lon)[0].transform(ll[:, 0], ll[:, 1])
+        return np.column_stack([x, y])
+
+    def area_geometry(self) -> Area:
+        """The search area as a shapely geometry in longitude/latitude."""
+        return _as_area(shape(self.area), "frame area")
+
+    def exclusion_geometry(self) -> Area | None:
+        """The exclusion zones as a shapely geometry in longitude/latitude, if any."""
+        return None if self.exclusions is None else _as_area(shape(self.exclusions), "frame")
+
+
+def local_crs(lat: float, lon: float) -> str:
+    """PROJ string of the azimuthal equidistant frame centred on ``(lat, lon)``."""
+    return (
+        f"+proj=aeqd +lat_0={lat!r} +lon_0={lon!r} +x_0=0 +y_0=0 "
+        "+datum=WGS84 +units=m +no_defs +type=crs"
+    )
+
+
+@lru_cache(maxsize=64)
+def _transformers(lat: float, lon: float) -> tuple[pyproj.Transformer, pyproj.Transformer]:
+    """Forward (lon/lat to metres) and inverse transformers for a launch point."""
+    local = pyproj.CRS.from_proj4(local_crs(lat, lon))
+    forward = pyproj.Transformer.from_crs("EPSG:4326", local, always_xy=True)
+    inverse = pyproj.Transformer.from_crs(local, "EPSG:4326", always_xy=True)
+    return forward, inverse
+
+
+def frame_of(instance: Instance) -> GeoFrame:
+    """The geographic frame of an instance.
+
+    Raises
+    ------
+    SwarmSearchError
+        If the instance has no (valid) geographic frame.
+    """
+    if instance.frame is None:
+        raise SwarmSearchError(
+            "the instance has no geographic frame (local metres only): make it from a "
+            "search area with `swarmsearch area`"
+        )
+    return GeoFrame.from_dict(instance.frame)
+
+
+def to_lonlat(instance: Instance, nodes: Sequence[int] | np.ndarray | None = None) -> np.ndarray:
+    """Longitude/latitude of nodes (default all) of a geographic instance, shape ``(m, 2)``.
+
+    Examples
+    --------
+    >>> area = {"type": "Polygon", "coordinates": [[[8.54, 47.37], [8.55, 47.37],
+    ...         [8.55, 47.38], [8.54, 47.38], [8.54, 47.37]]]}
+    >>> inst = area_instance(parse_area(area), (47.37, 8.54), [600.0], spacing=200.0)
+    >>> to_lonlat(inst, [inst.source]).round(6).tolist()
+    [[8.54, 47.37]]
+    """
+    frame = frame_of(instance)
+    idx = np.arange(instance.n) if nodes is None else np.asarray(nodes, dtype=np.intp)
+    return frame.to_lonlat(instance.coords[idx])
+
+
+def from_lonlat(instance: Instance, lonlat: np.ndarray | Sequence[Sequence[float]]) -> np.ndarray:
+    """Local metres of longitude/latitude points in a geographic instance's frame."""
+    return frame_of(instance).from_lonlat(np.asarray(lonlat, dtype=np.float64))
+
+
+# -- reading GeoJSON ------------------------------------------------------------------------
+def read_area(path: str | Path, label: str = "area") -> Area:
+    """Read a GeoJSON file holding Polygons/MultiPolygons (Feature, collection or geometry).
+
+    Raises
+    ------
+    SwarmSearchError
+        On malformed JSON or GeoJSON, unclosed or self-intersecting rings, or
+        coordinates that are out of range or look swapped.
+    """
+    path = Path(path)
+    try:
+        return parse_area(read_json(path), label)
+    except SwarmSearchError as err:
+        raise SwarmSearchError(f"{path}: {err}") from None
+
+
+def parse_area(data: Any, label: str = "area") -> Area:
+    """Parse GeoJSON data (already loaded from JSON) into one (Multi)Polygon in lon/lat."""
+    geometries = _geometries(data, label)
+    if not geometries:
+        raise SwarmSearchError(f"{label}: no Polygon or MultiPolygon found")
+    parts: list[Polygon] = []
+    for where, geometry in geometries:
+        _check_rings(geometry, where)
+        try:
+            geom = shape(geometry)
+        except (ValueError, TypeError, AttributeError, IndexError) as err:
+            raise SwarmSearchError(f"{where}: malformed geometry ({err})") from None
+        if not geom.is_valid:
+            raise SwarmSearchError(f"{where}: invalid polygon: {explain_validity(geom)}")
+        parts.extend(geom.geoms if isinstance(geom, MultiPolygon) else [geom])
+    if len(parts) == 1:
+        return parts[0]
+    merged = shapely.union_all(parts)
+    return _as_area(merged, label)
+
+
+def _geometries(data: Any, label: str) -> list[tuple[str, Mapping[str, Any]]]:
+    """The Polygon/MultiPolygon geometries of a GeoJSON object, each with a location."""
+    if not isinstance(data, Mapping) or not isinstance(data.get("type"), str):
+        raise SwarmSearchError(f"{label}: not a GeoJSON object (no 'type')")
+    kind = data["type"]
+    if kind == "FeatureCollection":
+        features = data.get("features")
+        if not isinstance(features, list):
+            raise SwarmSearchError(f"{label}: FeatureCollection without a 'features' list")
+        out = []
+        for i, feature in enumerate(features):
+            out.extend(_geometries(feature, f"{label} feature {i}"))
+        return out
+    if kind == "Feature":
+        geometry = data.get("geometry")
+        if geometry is None:
+            return []
+        return _geometries(geometry, label)
+    if kind == "GeometryCollection":
+        out = []
+        for i, geometry in enumerate(data.get("geometries") or []):
+            out.extend(_geometries(geometry, f"{label} geometry {i}"))
+        return out
+    if kind in ("Polygon", "MultiPolygon"):
+        return [(label, data)]
+    if kind in ("Point", "MultiPoint", "LineString", "MultiLineString"):
+        logger.info("%s: ignoring a %s (only polygons define an area)", label, kind)
+        return []
+    raise SwarmSearchError(f"{label}: unknown GeoJSON type {kind!r}")
+
+
+def _check_rings(geometry: Mapping[str, Any], where: str) -> None:
+    """Check every ring's structure, closure and coordinate ranges before shapely."""
+    coords = geometry.get("coordinates")
+    polygons = [coords] if geometry["type"] == "Polygon" else coords
+    if not isinstance(polygons, list):
+        raise SwarmSearchError(f"{where}: 'coordinates' must be a list")
+    for p, rings in enumerate(polygons):
+        if not isinstance(rings, list) or not rings:
+            raise SwarmSearchError(f"{where}: polygon {p} has no rings")
+        for r, ring in enumerate(rings):
+            name = f"{where}: polygon {p} ring {r}" if len(polygons) > 1 else f"{where}: ring {r}"
+            if not isinstance(ring, list) or len(ring) < 4:
+                raise SwarmSearchError(f"{name}: a ring needs at least 4 positions")
+            for i, pos in enumerate(ring):
+                _check_position(pos, f"{name} position {i}")
+            if list(ring[0][:2]) != list(ring[-1][:2]):
+                raise SwarmSearchError(
+                    f"{name}: the ring does not close (first position {ring[0][:2]} "
+                    f"!= last {ring[-1][:2]}); GeoJSON rings must repeat the first position"
+                )
+
+
+def _check_position(pos: Any, where: str) -> None:
+    if (
+        not isinstance(pos, list)
+        or len(pos) < 2
+        or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in pos)
+    ):
+        raise SwarmSearchError(f"{where}: must be [longitude, latitude], got {pos!r}")
+    lon, lat = float(pos[0]), float(pos[1])
+    if not (math.isfinite(lon) and math.isfinite(lat)):
+        raise SwarmSearchError(f"{where}: coordinates must be finite")
+    if abs(lat) > 90:
+        hint = (
+            " - the coordinates look swapped: GeoJSON positions are [longitude, latitude]"
+            if abs(lon) <= 90
+            else ""
+        )
+        raise SwarmSearchError(f"{where}: latitude {lat} is outside [-90, 90]{hint}")
+    if abs(lon) > 180:
+        raise SwarmSearchError(f"{where}: longitude {lon} is outside [-180, 180]")
+
+
+def _as_area(geom: Any, label: str) -> Area:
+    if isinstance(geom, (Polygon, MultiPolygon)):
+        return geom
+    polys = [g for g in getattr(geom, "geoms", []) if isinstance(g, Polygon)]
+    if not polys:
+        raise SwarmSearchError(f"{label}: not a polygon area ({geom.geom_type})")
+    return MultiPolygon(polys)
+
+
+# -- launch point -------------------------------------------------------------------------------
+def parse_latlon(text: str) -> tuple[float, float]:
+    """Parse ``"LAT,LON"`` into ``(lat, lon)`` degrees.
+
+    Examples
+    --------
+    >>> parse_latlon("47.37, 8.54")
+    (47.37, 8.54)
+    """
+    parts = text.replace(";", ",").split(",")
+    try:
+        lat, lon = (float(p) for p in parts)
+    except ValueError:
+        raise SwarmSearchError(
+            f"launch point {text!r}: expected LAT,LON in degrees, e.g. 47.3769,8.5417"
+        ) from None
+    if not (math.isfinite(lat) and math.isfinite(lon)):
+        raise SwarmSearchError(f"launch point {text!r}: coordinates must be finite")
+    return lat, lon
+
+
+def _check_launch(lat: float, lon: float) -> None:
+    if abs(lat) > 90:
+        hint = (
+            f" - it looks like LON,LAT: give the launch point as {lon:g},{lat:g}"
+            if abs(lon) <= 90
+            else ""
+        )
+        raise SwarmSearchError(f"launch point: latitude {lat:g} is outside [-90, 90]{hint}")
+    if abs(lon) > 180:
+        raise SwarmSearchError(f"launch point: longitude {lon:g} is outside [-180, 180]")
+
+
+def _project(area: Area, lat: float, lon: float) -> Area:
+    """The area in the local frame of ``(lat, lon)``, its edges split before projection."""
+    forward = _transformers(lat, lon)[0]
+
+    def apply(ll: np.ndarray) -> np.ndarray:
+        x, y = forward.transform(ll[:, 0], ll[:, 1])
+        return np.column_stack([x, y])
+
+    out = shapely.transform(shapely.segmentize(area, _SEGMENT_DEG), apply)
+    return _as_area(out.buffer(0) if not out.is_valid else out, "area")
+
+
+def launch_distance(area: Area, lat: float, lon: float) -> float:
+    """Distance in metres from ``(lat, lon)`` to the area (0 inside it)."""
+    return float(_project(area, lat, lon).distance(Point(0.0, 0.0)))
+
+
+def _check_launch_near(area: Area, lat: float, lon: float, max_distance: float) -> float:
+    distance = launch_distance(area, lat, lon)
+    if distance <= max_distance:
+        return distance
+    swapped = abs(lon) <= 90 and launch_distance(area, lon, lat) <= max_distance
+    if swapped:
+        raise SwarmSearchError(
+            f"launch point {lat:g},{lon:g} is {distance / 1000:.1f} km from the search area, "
+            f"but {lon:g},{lat:g} is near it: the latitude and longitude look swapped "
+            "(the launch point is LAT,LON; GeoJSON positions are [longitude, latitude])"
+        )
+    raise SwarmSearchError(
+        f"launch point {lat:g},{lon:g} is {distance / 1000:.2f} km from the search area "
+        f"(limit {max_distance / 1000:g} km; raise it with --max-launch-distance)"
+    )
+
+
+# -- the waypoint grid ---------------------------------------------------------------------
+def camera_spacing(altitude: float, hfov: float, overlap: float) -> float:
+    """Waypoint spacing from a camera footprint.
+
+    The footprint width is ``2 * altitude * tan(hfov / 2)`` and neighbouring footprints
+    overlap by ``overlap`` percent.
+
+    Examples
+    --------
+    >>> round(camera_spacing(50.0, 90.0, 20.0), 6)
+    80.0
+    """
+    if not altitude > 0:
+        raise SwarmSearchError(f"altitude: must be positive, got {altitude}")
+    if not 0 < hfov < 180:
+        raise SwarmSearchError(f"hfov: must be between 0 and 180 degrees, got {hfov}")
+    if not 0 <= overlap < 100:
+        raise SwarmSearchError(f"overlap: must be in [0, 100) percent, got {overlap}")
+    footprint = 2.0 * altitude * math.tan(math.radians(hfov) / 2.0)
+    return footprint * (1.0 - overlap / 100.0)
+
+
+def _axis(lo: float, hi: float, spacing: float) -> np.ndarray:
+    """Grid positions ``spacing`` apart, centred on ``[lo, hi]``."""
+    count = math.floor((hi - lo) / spacing) + 1
+    return (lo + hi) / 2.0 + (np.arange(count) - (count - 1) / 2.0) * spacing
+
+
+def _cell_count(region: Area, spacing: float) -> int:
+    minx, miny, maxx, maxy = region.bounds
+    return (int((maxx - minx) // spacing) + 1) * (int((maxy - miny) // spacing) + 1)
+
+
+def grid_points(region: Area, spacing: float) -> np.ndarray:
+    """Points of a square grid (east/north axes) strictly inside ``region``, shape ``(m, 2)``."""
+    minx, miny, maxx, maxy = region.bounds
+    xs, ys = np.meshgrid(_axis(minx, maxx, spacing), _axis(miny, maxy, spacing))
+    x, y = xs.ravel(), ys.ravel()
+    inside = shapely.contains_xy(region, x, y)
+    return np.column_stack([x[inside], y[inside]])
+
+
+def _count(region: Area, spacing: float) -> tuple[int, bool]:
+    """Number of grid points in ``region`` and whether it is exact (else estimated)."""
+    if _cell_count(region, spacing) > _COUNT_LIMIT:
+        return int(region.area / spacing**2), False
+    return len(grid_points(region, spacing)), True
+
+
+def _suggest_spacing(region: Area, spacing: float, max_waypoints: int) -> float:
+    """A spacing (rounded up to 0.1 m) giving at most ``max_waypoints`` points."""
+    guess = max(spacing, math.sqrt(region.area / max_waypoints))
+    for _ in range(50):
+        guess = math.ceil(guess * 10.0) / 10.0
+        if _count(region, guess)[0] <= max_waypoints:
+            return guess
+        guess *= 1.03
+    return guess
+
+
+def area_instance(
+    area: Area,
+    launch: tuple[float, float],
+    budgets: Sequence[float],
+    *,
+    spacing: float,
+    altitude: float = 40.0,
+    speed: float = 10.0,
+    exclusions: Area | None = None,
+    max_waypoints: int = 5000,
+    max_launch_distance: float = 5000.0,
+    name: str = "",
+    meta: Mapping[str, Any] | None = None,
+) -> Instance:
+    """A geographic instance: a waypoint grid over a search area, launched from a point.
+
+    Parameters
+    ----------
+    area
+        Search area in longitude/latitude (holes respected).
+    launch
+        Launch point ``(lat, lon)``; it becomes the source node 0 at local ``(0, 0)``.
+    budgets
+        Flight-time budget of each UAV in seconds.
+    spacing
+        Grid spacing in metres.
+    altitude
+        Flight altitude in metres above the launch point (stored in the frame).
+    speed
+        Cruise speed in m/s.
+    exclusions
+        No-fly or already-searched zones: no waypoint is put inside them.
+    max_waypoints
+        Refuse grids with more waypoints than this (the message suggests a spacing).
+    max_launch_distance
+        Refuse launch points further than this many metres from the area.
+    name, meta
+        Passed to the :class:`Instance`.
+
+    Raises
+    ------
+    SwarmSearchError
+        For a launch point that is out of range, swapped or too far, a spacing that
+        gives too many or no waypoints, or an area that vanishes under the exclusions.
+    """
+    lat, lon = float(launch[0]), float(launch[1])
+    _check_launch(lat, lon)
+    if not spacing > 0 or not math.isfinite(spacing):
+        raise SwarmSearchError(f"spacing: must be a positive number of metres, got {spacing}")
+    if not altitude > 0:
+        raise SwarmSearchError(f"altitude: must be positive, got {altitude}")
+    distance = _check_launch_near(area, lat, lon, max_launch_distance)
+    local = _project(area, lat, lon)
+    region: Any = local
+    if exclusions is not None:
+        region = local.difference(_project(exclusions, lat, lon))
+        if region.is_empty:
+            raise SwarmSearchError("the exclusion zones cover the whole search area")
+        region = _as_area(region, "area minus exclusions")
+    count, exact = _count(region, spacing)
+    if count > max_waypoints:
+        better = _suggest_spacing(region, spacing, max_waypoints)
+        raise SwarmSearchError(
+            f"spacing {spacing:g} m would make {'' if exact else 'about '}{count} waypoints "
+            f"over {region.area / 1e6:.3f} km², more than --max-waypoints {max_waypoints}; "
+            f"use a spacing of at least {better:g} m (or raise --max-waypoints)"
+        )
+    points = grid_points(region, spacing)
+    if len(points) == 0:
+        raise SwarmSearchError(
+            f"spacing {spacing:g} m leaves no waypoint inside the search area "
+            f"({region.area:.0f} m²); use a smaller spacing"
+        )
+    frame = GeoFrame(
+        lat=lat,
+        lon=lon,
+        altitude=float(altitude),
+        area=mapping(area),
+        exclusions=None if exclusions is None else mapping(exclusions),
+        spacing=float(spacing),
+    )
+    logger.info(
+        "area %.3f km², %d waypoints %g m apart, launch %.0f m from the area",
+        region.area / 1e6,
+        len(points),
+        spacing,
+        distance,
+    )
+    return Instance(
+        coords=np.vstack([[0.0, 0.0], points]),
+        source=0,
+        speed=speed,
+        budgets=budgets,
+        name=name,
+        frame=_json_ready(frame.to_dict()),
+        meta=meta,
+    )
+
+
+def _json_ready(value: Any) -> Any:
+    """Tuples (from shapely's ``mapping``) to lists, so frames compare equal after JSON."""
+    if isinstance(value, Mapping):
+        return {k: _json_ready(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_ready(v) for v in value]
+    return value

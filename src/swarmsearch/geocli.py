@@ -1,0 +1,181 @@
+"""The ``swarmsearch area``, ``export`` and ``upload`` commands (real geography and drones)."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+from pathlib import Path
+
+from swarmsearch.errors import SwarmSearchError
+from swarmsearch.generators import draw_budgets
+
+logger = logging.getLogger("swarmsearch")
+
+
+def _number(kind: type, check: str) -> object:
+    """An argparse type: ``kind`` (int or float) that is positive or non-negative."""
+
+    def parse(text: str) -> float:
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not a {kind.__name__}: {text!r}") from None
+        if not (value > 0 if check == "positive" else value >= 0):
+            raise argparse.ArgumentTypeError(f"must be {check}: {text!r}")
+        return value
+
+    return parse
+
+
+_positive = _number(float, "positive")
+_nonneg = _number(float, "non-negative")
+_count = _number(int, "positive")
+
+
+def _budgets(args: argparse.Namespace) -> list[float]:
+    """Budgets in seconds from ``--budgets`` (minutes) or the ``--budget-min/max`` range."""
+    if args.budgets is not None:
+        try:
+            minutes = [float(b) for b in args.budgets.split(",")]
+        except ValueError:
+            raise SwarmSearchError(
+                f"--budgets {args.budgets!r}: expected minutes separated by commas, e.g. 25,30"
+            ) from None
+        if args.uavs is not None and args.uavs != len(minutes):
+            raise SwarmSearchError(
+                f"--budgets gives {len(minutes)} budgets but --uavs is {args.uavs}"
+            )
+        return [m * 60.0 for m in minutes]
+    if args.uavs is None:
+        raise SwarmSearchError("give --uavs K (and --budget-min/--budget-max), or --budgets")
+    return draw_budgets(args.uavs, args.budget_min, args.budget_max, args.seed)
+
+
+def _spacing(args: argparse.Namespace) -> float:
+    from swarmsearch import geo
+
+    if args.spacing is not None:
+        if args.hfov is not None:
+            raise SwarmSearchError("give either --spacing or --hfov/--overlap, not both")
+        return float(args.spacing)
+    if args.hfov is None:
+        raise SwarmSearchError("give --spacing M, or the camera's --hfov DEG (and --overlap PCT)")
+    return geo.camera_spacing(args.altitude, args.hfov, args.overlap)
+
+
+def _cmd_area(args: argparse.Namespace) -> int:
+    from swarmsearch import geo
+
+    out = Path(args.output)
+    if out.suffix.lower() != ".json":
+        raise SwarmSearchError(f"{out}: the file name must end in .json")
+    area = geo.read_area(args.area, "area")
+    exclusions = geo.read_area(args.exclude, "exclusions") if args.exclude else None
+    spacing = _spacing(args)
+    inst = geo.area_instance(
+        area,
+        geo.parse_latlon(args.launch),
+        _budgets(args),
+        spacing=spacing,
+        altitude=args.altitude,
+        speed=args.speed,
+        exclusions=exclusions,
+        max_waypoints=args.max_waypoints,
+        max_launch_distance=args.max_launch_distance,
+        name=Path(args.area).stem,
+        meta={"generator": "area", "area_file": Path(args.area).name, "seed": args.seed},
+    )
+    inst.save(out)
+    print(
+        f"wrote {out}: {inst.n - 1} waypoints {spacing:.1f} m apart + launch point, "
+        f"{inst.n_uavs} UAVs, budgets "
+        + ", ".join(f"{b / 60:.1f}" for b in inst.budgets)
+        + f" min, altitude {args.altitude:g} m"
+    )
+    return 0
+
+
+def _cmd_export(args: argparse.Namespace) -> int:
+    from swarmsearch import export
+    from swarmsearch.plan import Plan
+    from swarmsearch.vehicles.mission import flying_uavs
+
+    plan = Plan.load(args.plan)
+    stem = args.name or Path(args.plan).stem
+    paths = export.export(plan, args.format, args.output, stem)
+    idle = len(plan.tours) - len(flying_uavs(plan)) if args.format in _PER_UAV else 0
+    for path in paths:
+        print(f"wrote {path}")
+    if idle:
+        print(f"({idle} UAV(s) stay home in this plan: no mission file for them)")
+    return 0
+
+
+_PER_UAV = ("qgc", "wpl", "dji")
+
+
+def _cmd_upload(args: argparse.Namespace) -> int:
+    from swarmsearch import vehicles
+    from swarmsearch.geo import frame_of
+    from swarmsearch.plan import Plan
+    from swarmsearch.vehicles.mission import with_home
+
+    plan = Plan.load(args.plan)
+    k = args.uav - 1
+    items = vehicles.uav_mission(plan, k)
+    vehicle = vehicles.connect(args.connection, args.timeout)
+    try:
+        if getattr(vehicle, "is_ardupilot", False):
+            items = with_home(items, frame_of(plan.instance))
+        vehicle.upload_mission(items)
+        print(
+            f"uploaded UAV {args.uav}'s mission ({len(items)} items) to system "
+            f"{vehicle.system_id} on {args.connection}"
+        )
+    finally:
+        vehicle.close()
+    return 0
+
+
+def add_parsers(sub: argparse._SubParsersAction) -> None:
+    """Add the ``area``, ``export`` and ``upload`` commands."""
+    ar = sub.add_parser("area", help="make an instance from a GeoJSON search area")
+    ar.add_argument("area", help="AREA.geojson: Polygon/MultiPolygon in longitude/latitude")
+    ar.add_argument("--launch", required=True, metavar="LAT,LON", help="launch point (source)")
+    ar.add_argument("--uavs", type=_count, help="number of UAVs")
+    ar.add_argument("--budgets", metavar="M1,M2,...", help="budget of each UAV in minutes")
+    ar.add_argument("--budget-min", type=_nonneg, default=20.0, help="minutes (default 20)")
+    ar.add_argument("--budget-max", type=_nonneg, default=30.0, help="minutes (default 30)")
+    ar.add_argument("--altitude", type=_positive, default=40.0, help="m above launch (default 40)")
+    ar.add_argument("--spacing", type=_positive, help="waypoint spacing in metres")
+    ar.add_argument("--hfov", type=_positive, help="camera horizontal field of view, degrees")
+    ar.add_argument("--overlap", type=_nonneg, default=20.0, help="footprint overlap %% (20)")
+    ar.add_argument("--exclude", metavar="ZONES.geojson", help="no-fly/already-searched zones")
+    ar.add_argument("--speed", type=_positive, default=10.0, help="m/s (default 10)")
+    ar.add_argument("--max-waypoints", type=_count, default=5000, help="default 5000")
+    ar.add_argument(
+        "--max-launch-distance", type=_positive, default=5000.0, help="metres (default 5000)"
+    )
+    ar.add_argument("--seed", type=int, default=0, help="seed for drawn budgets (default 0)")
+    ar.add_argument("-o", "--output", required=True, help="INSTANCE.json to write")
+    ar.set_defaults(func=_cmd_area)
+
+    from swarmsearch.export import FORMATS
+
+    ex = sub.add_parser("export", help="write mission files of a geographic plan")
+    ex.add_argument("plan", help="PLAN.json (of an instance made by `area`)")
+    ex.add_argument("--format", "-f", required=True, choices=list(FORMATS))
+    ex.add_argument("--name", help="file name stem (default: the plan's)")
+    ex.add_argument("-o", "--output", required=True, metavar="OUTDIR", help="folder to write to")
+    ex.set_defaults(func=_cmd_export)
+
+    up = sub.add_parser("upload", help="upload one UAV's mission to a vehicle over MAVLink")
+    up.add_argument("plan", help="PLAN.json (of an instance made by `area`)")
+    up.add_argument("--uav", type=_count, required=True, metavar="K", help="UAV number, from 1")
+    up.add_argument(
+        "--connection",
+        default="udpin://0.0.0.0:14540",
+        help="MAVSDK connection URL (default udpin://0.0.0.0:14540)",
+    )
+    up.add_argument("--timeout", type=_positive, default=10.0, help="seconds (default 10)")
+    up.set_defaults(func=_cmd_upload)

@@ -1,0 +1,136 @@
+"""One UAV's tour as a MAVLink mission: take off, fly the waypoints, return to launch.
+
+This is the single definition of the mission every MAVLink consumer gets (the
+QGroundControl ``.plan`` and ``QGC WPL 110`` exports and the upload), so a file and
+an upload of the same tour never differ.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from swarmsearch.errors import SwarmSearchError
+from swarmsearch.geo import GeoFrame, frame_of
+from swarmsearch.plan import Plan
+
+#: MAVLink commands and frames used here.
+MAV_CMD_NAV_WAYPOINT = 16
+MAV_CMD_NAV_RETURN_TO_LAUNCH = 20
+MAV_CMD_NAV_TAKEOFF = 22
+MAV_FRAME_GLOBAL = 0
+MAV_FRAME_GLOBAL_RELATIVE_ALT = 3
+MAV_FRAME_MISSION = 2
+MAV_MISSION_TYPE_MISSION = 0
+
+
+@dataclasses.dataclass(frozen=True)
+class MissionItem:
+    """A MAVLink mission item (the fields of ``MISSION_ITEM_INT``), position in degrees.
+
+    ``lat``/``lon`` are WGS 84 degrees and ``alt`` metres in ``frame``; :attr:`x` and
+    :attr:`y` give the ``1e7``-scaled integers MAVLink sends.
+    """
+
+    seq: int
+    command: int
+    frame: int = MAV_FRAME_GLOBAL_RELATIVE_ALT
+    current: int = 0
+    autocontinue: int = 1
+    param1: float = 0.0
+    param2: float = 0.0
+    param3: float = 0.0
+    param4: float = 0.0
+    lat: float = 0.0
+    lon: float = 0.0
+    alt: float = 0.0
+    mission_type: int = MAV_MISSION_TYPE_MISSION
+
+    @property
+    def x(self) -> int:
+        """Latitude in degrees * 1e7, as sent in ``MISSION_ITEM_INT``."""
+        return round(self.lat * 1e7)
+
+    @property
+    def y(self) -> int:
+        """Longitude in degrees * 1e7, as sent in ``MISSION_ITEM_INT``."""
+        return round(self.lon * 1e7)
+
+
+def mission_nodes(plan: Plan, k: int) -> list[int]:
+    """The nodes UAV ``k`` flies to as waypoints: its tour without the source at either end."""
+    if not 0 <= k < len(plan.tours):
+        raise SwarmSearchError(f"UAV {k + 1}: the plan has UAVs 1..{len(plan.tours)}")
+    tour = list(plan.tours[k])
+    s = plan.instance.source
+    while tour and tour[0] == s:
+        tour.pop(0)
+    while tour and tour[-1] == s:
+        tour.pop()
+    return tour
+
+
+def home_item(frame: GeoFrame, seq: int = 0) -> MissionItem:
+    """The home position (launch point) as an absolute-frame waypoint at ground level."""
+    return MissionItem(
+        seq=seq, command=MAV_CMD_NAV_WAYPOINT, frame=MAV_FRAME_GLOBAL, lat=frame.lat, lon=frame.lon
+    )
+
+
+def uav_mission(plan: Plan, k: int) -> list[MissionItem]:
+    """UAV ``k``'s mission: takeoff over the launch point, one waypoint per node, RTL.
+
+    Altitudes are relative to the launch point (``MAV_FRAME_GLOBAL_RELATIVE_ALT``).
+
+    Raises
+    ------
+    SwarmSearchError
+        If the instance has no geographic frame or UAV ``k`` stays home in this plan.
+    """
+    frame = frame_of(plan.instance)
+    nodes = mission_nodes(plan, k)
+    if not nodes:
+        raise SwarmSearchError(f"UAV {k + 1} stays home in this plan: it has no waypoints")
+    lonlat = frame.to_lonlat(plan.instance.coords[np.asarray(nodes, dtype=np.intp)])
+    h = frame.altitude
+    items = [
+        MissionItem(
+            seq=0,
+            command=MAV_CMD_NAV_TAKEOFF,
+            current=1,
+            param4=float("nan"),
+            lat=frame.lat,
+            lon=frame.lon,
+            alt=h,
+        )
+    ]
+    for lon, lat in lonlat:
+        items.append(
+            MissionItem(
+                seq=len(items),
+                command=MAV_CMD_NAV_WAYPOINT,
+                param4=float("nan"),
+                lat=float(lat),
+                lon=float(lon),
+                alt=h,
+            )
+        )
+    items.append(
+        MissionItem(seq=len(items), command=MAV_CMD_NAV_RETURN_TO_LAUNCH, frame=MAV_FRAME_MISSION)
+    )
+    return items
+
+
+def flying_uavs(plan: Plan) -> list[int]:
+    """Indices of the UAVs that leave home in this plan."""
+    return [k for k in range(len(plan.tours)) if mission_nodes(plan, k)]
+
+
+def with_home(items: list[MissionItem], frame: GeoFrame) -> list[MissionItem]:
+    """``items`` after a home item at seq 0 (the ArduPilot and ``QGC WPL`` convention).
+
+    The home item is the current one; the autopilot replaces it with its real home.
+    """
+    shifted = [dataclasses.replace(it, seq=it.seq + 1, current=0) for it in items]
+    return [dataclasses.replace(home_item(frame), current=1), *shifted]
