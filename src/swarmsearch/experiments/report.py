@@ -1,0 +1,324 @@
+"""From the raw table to ``summary.csv``, the figures and ``report.md``."""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from swarmsearch.experiments.runner import RAW, TIMING_COLUMNS
+from swarmsearch.experiments.scenario import (
+    Experiment,
+    build_instance,
+    is_paper_setup,
+    planner_rng,
+)
+from swarmsearch.planners import plan, planners
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+logger = logging.getLogger("swarmsearch")
+
+SUMMARY = "summary.csv"
+REPORT = "report.md"
+
+#: The paper's published mean coverage with 5 UAVs (network -> algorithm -> fraction).
+PAPER_COVERAGE: dict[str, dict[str, float]] = {
+    "grid": {"gb": 1.00, "cv-opt": 0.86, "cv-ax": 0.84, "dp": 0.97},
+    "random": {"gb": 1.00, "cv-opt": 0.63, "cv-ax": 0.63, "dp": 0.95},
+}
+PAPER_FLEET = 5
+
+#: Summary statistics: (output column, raw column, statistic).
+_STATS = (
+    ("coverage_mean", "coverage", "mean"),
+    ("coverage_std", "coverage", "std"),
+    ("coverage_min", "coverage", "min"),
+    ("coverage_median", "coverage", "median"),
+    ("coverage_max", "coverage", "max"),
+    ("runtime_mean_s", "runtime_s", "mean"),
+    ("runtime_max_s", "runtime_s", "max"),
+    ("flight_total_mean_s", "flight_total_s", "mean"),
+    ("flight_mean_mean_s", "flight_mean_s", "mean"),
+    ("flight_max_mean_s", "flight_max_s", "mean"),
+    ("budget_used_mean", "budget_used", "mean"),
+    ("mean_node_distance_mean_m", "mean_node_distance_m", "mean"),
+    ("battery30_distance_mean_m", "battery30_distance_m", "mean"),
+    ("battery30_reached", "battery30_reached", "mean"),
+    ("battery25_distance_mean_m", "battery25_distance_m", "mean"),
+    ("battery25_reached", "battery25_reached", "mean"),
+    ("feasible_share", "feasible", "mean"),
+)
+
+
+def load_raw(outdir: Path) -> pd.DataFrame:
+    """The raw table of ``outdir``."""
+    import pandas as pd
+
+    raw = pd.read_csv(outdir / RAW, keep_default_na=False, na_values=["nan", ""])
+    raw["feasible"] = raw["feasible"].astype(str).str.lower() == "true"
+    return raw
+
+
+def summarise(raw: pd.DataFrame, exp: Experiment) -> pd.DataFrame:
+    """One row per (network, fleet size, algorithm) in experiment order.
+
+    Means skip NaN (a battery threshold never reached); ``batteryXX_reached`` is the
+    share of plans in which at least one UAV reached the threshold.
+    """
+    import pandas as pd
+
+    data = raw.copy()
+    data["budget_used"] = data["flight_total_s"] / data["budget_total_s"]
+    for q in ("30", "25"):
+        data[f"battery{q}_reached"] = np.isfinite(data[f"battery{q}_distance_m"]).astype(float)
+    data["feasible"] = data["feasible"].astype(float)
+    rows = []
+    for net in exp.networks:
+        for k in exp.fleets:
+            for alg in exp.algorithms:
+                part = data[
+                    (data["network"] == net.name) & (data["uavs"] == k) & (data["algorithm"] == alg)
+                ]
+                row: dict[str, Any] = {"network": net.name, "uavs": k, "algorithm": alg}
+                row["runs"] = len(part)
+                for out, col, stat in _STATS:
+                    row[out] = getattr(part[col], stat)() if len(part) else math.nan
+                rows.append(row)
+    return pd.DataFrame(rows)
+
+
+# -- markdown ------------------------------------------------------------------------------------
+def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def _fmt(value: float, spec: str, scale: float = 1.0) -> str:
+    return "–" if value is None or not math.isfinite(value) else format(value * scale, spec)
+
+
+def _pivot(summary: pd.DataFrame, exp: Experiment, column: str, spec: str, scale: float) -> str:
+    rows = []
+    for net in exp.networks:
+        for k in exp.fleets:
+            cells = [net.name, str(k)]
+            for alg in exp.algorithms:
+                sel = summary[
+                    (summary["network"] == net.name)
+                    & (summary["uavs"] == k)
+                    & (summary["algorithm"] == alg)
+                ]
+                cells.append(_fmt(float(sel[column].iloc[0]), spec, scale))
+            rows.append(cells)
+    return _table(["network", "UAVs", *exp.algorithms], rows)
+
+
+def paper_comparison(summary: pd.DataFrame) -> list[dict[str, Any]]:
+    """Our mean coverage with 5 UAVs beside the paper's, per network and algorithm."""
+    out = []
+    for net, published in PAPER_COVERAGE.items():
+        for alg, theirs in published.items():
+            sel = summary[
+                (summary["network"] == net)
+                & (summary["uavs"] == PAPER_FLEET)
+                & (summary["algorithm"] == alg)
+            ]
+            if sel.empty or not sel["runs"].iloc[0]:
+                continue
+            ours = float(sel["coverage_mean"].iloc[0])
+            std = float(sel["coverage_std"].iloc[0])
+            out.append(
+                {"network": net, "algorithm": alg, "ours": ours, "std": std, "paper": theirs}
+            )
+    return out
+
+
+def _comparison_section(summary: pd.DataFrame) -> list[str]:
+    comparison = paper_comparison(summary)
+    rows = [
+        [
+            c["network"],
+            c["algorithm"],
+            f"{c['ours']:.1%} ± {_fmt(c['std'], '.1%')}",
+            f"{c['paper']:.0%}",
+            f"{100 * (c['ours'] - c['paper']):+.1f} pp",
+        ]
+        for c in comparison
+    ]
+    header = ["network", "algorithm", "ours (mean ± sd)", "paper", "difference"]
+    gaps = [c for c in comparison if abs(c["ours"] - c["paper"]) >= 0.02]
+    facts = [
+        f"- {c['network']}, {c['algorithm']}: {100 * (c['ours'] - c['paper']):+.1f} pp "
+        f"({'above' if c['ours'] > c['paper'] else 'below'} the paper)"
+        for c in gaps
+    ]
+    for net in PAPER_COVERAGE:
+        ours = sorted((c for c in comparison if c["network"] == net), key=lambda c: -c["ours"])
+        if ours:
+            facts.append(
+                f"- {net}: our ranking by mean coverage is "
+                + " > ".join(f"{c['algorithm']} ({c['ours']:.1%})" for c in ours)
+            )
+    return [
+        f"## Coverage with {PAPER_FLEET} UAVs against the paper",
+        "",
+        _table(header, rows),
+        "",
+        "## Differences",
+        "",
+        "Gaps of 2 percentage points or more (computed):",
+        "",
+        *(facts or ["- none"]),
+        "",
+        "<!-- explanations supported by the results go here -->",
+        "",
+    ]
+
+
+def _timed_note(exp: Experiment) -> str:
+    known = planners()
+    timed = [
+        a
+        for a in exp.algorithms
+        if known[a].time_limit and "iterations" not in exp.options.get(a, {})
+    ]
+    if not timed:
+        return ""
+    return (
+        f", except the plans of {', '.join(timed)}, which stop at a time limit and so "
+        "depend on the machine's speed and load"
+    )
+
+
+def write_report(
+    outdir: Path,
+    exp: Experiment,
+    summary: pd.DataFrame,
+    raw: pd.DataFrame,
+    figures: Sequence[Path],
+    tours: Sequence[Path],
+) -> Path:
+    """Write ``report.md``: setup, the paper comparison, generated tables and figures."""
+    infeasible = int((~raw["feasible"]).sum())
+    nets = ", ".join(
+        (
+            f"{n.name}: {n.rows} x {n.cols} grid"
+            if n.kind == "grid"
+            else f"{n.name}: {n.nodes} random nodes"
+        )
+        + f" over {n.width:g} m x {n.height:g} m"
+        for n in exp.networks
+    )
+    lines = [
+        f"# Experiment `{exp.name}`",
+        "",
+        f"- Networks: {nets}; source at the corner (0, 0)"
+        + (
+            "; a fresh random network per draw"
+            if any(n.kind == "random" for n in exp.networks)
+            else ""
+        ),
+        f"- Fleets: {', '.join(map(str, exp.fleets))} UAVs at {exp.speed:g} m/s; "
+        f"budgets B(k) ~ U[{exp.budget_min:g}, {exp.budget_max:g}] min",
+        f"- {exp.runs} Monte Carlo draws per (network, fleet), seed {exp.seed}; "
+        f"{len(raw)} plans, {infeasible} infeasible",
+        f"- Algorithms: {', '.join(exp.algorithms)}"
+        + (f" (time limit {exp.time_limit:g} s)" if exp.time_limit is not None else ""),
+        "- Coverage counts the source as a visited node, as `Plan.coverage` does.",
+        "",
+    ]
+    if is_paper_setup(exp):
+        lines += _comparison_section(summary)
+    lines += [
+        "## Mean coverage (%)",
+        "",
+        _pivot(summary, exp, "coverage_mean", ".1f", 100.0),
+        "",
+        "## Minimum coverage over the draws (%)",
+        "",
+        _pivot(summary, exp, "coverage_min", ".1f", 100.0),
+        "",
+        "## Mean planner run time (ms) — Fig. 7a",
+        "",
+        _pivot(summary, exp, "runtime_mean_s", ".1f", 1000.0),
+        "",
+        "## Share of the total budget flown (%)",
+        "",
+        _pivot(summary, exp, "budget_used_mean", ".1f", 100.0),
+        "",
+        "## Mean distance from s of the nodes on the tours (m) — Fig. 7b",
+        "",
+        _pivot(summary, exp, "mean_node_distance_mean_m", ".0f", 1.0),
+        "",
+        "## Distance from s where the battery first drops below 30 % (m) — Fig. 7c",
+        "",
+        "Per UAV, the first node of its tour reached with battery level "
+        "1 − flight time / B(k) < 30 % (its final return to s included, at distance 0); "
+        "mean over the UAVs that reach it, then over the draws.",
+        "",
+        _pivot(summary, exp, "battery30_distance_mean_m", ".0f", 1.0),
+        "",
+        "## Distance from s where the battery first drops below 25 % (m) — Fig. 7d",
+        "",
+        _pivot(summary, exp, "battery25_distance_mean_m", ".0f", 1.0),
+        "",
+        "## Figures",
+        "",
+        *[f"![{p.stem}]({p.name})" for p in figures if p.suffix == ".png"],
+        "",
+        "Example tours (draw 0):",
+        "",
+        *[f"![{p.stem}]({p.name})" for p in tours],
+        "",
+        f"Raw data: `{RAW}` (one row per plan), summary: `{SUMMARY}`. "
+        f"Column {', '.join(TIMING_COLUMNS)} varies between runs; everything else is "
+        "reproducible" + _timed_note(exp) + ".",
+        "",
+    ]
+    path = outdir / REPORT
+    path.write_text("\n".join(lines), encoding="utf-8")
+    return path
+
+
+def save_tour_examples(outdir: Path, exp: Experiment, draw: int = 0) -> list[Path]:
+    """Plot draw ``draw`` of each network with every algorithm (like the paper's Figs. 3-5)."""
+    from swarmsearch.plotting import save_plan_figure
+
+    k = PAPER_FLEET if PAPER_FLEET in exp.fleets else sorted(exp.fleets)[len(exp.fleets) // 2]
+    known = planners()
+    written = []
+    for j, net in enumerate(exp.networks):
+        inst = build_instance(exp, j, draw, k)
+        for alg in exp.algorithms:
+            limit = exp.time_limit if known[alg].time_limit else None
+            rng = planner_rng(exp, j, draw, k)
+            result = plan(inst, alg, rng=rng, time_limit=limit, **exp.options.get(alg, {}))
+            path = outdir / f"tours-{net.name}-{k}uavs-{alg}.png"
+            save_plan_figure(
+                result,
+                str(path),
+                title=f"{alg}, {net.name} network, {k} UAVs (draw {draw}): "
+                f"coverage {result.coverage:.1%}",
+            )
+            written.append(path)
+    return written
+
+
+def write_outputs(outdir: Path, exp: Experiment, *, tours: bool = True) -> dict[str, Any]:
+    """Summary, figures, example tours and report from the raw table of ``outdir``."""
+    from swarmsearch.plotting import save_experiment_figures
+
+    raw = load_raw(outdir)
+    summary = summarise(raw, exp)
+    summary.to_csv(outdir / SUMMARY, index=False)
+    figures = save_experiment_figures(raw, outdir, algorithms=exp.algorithms)
+    examples = save_tour_examples(outdir, exp) if tours else []
+    report = write_report(outdir, exp, summary, raw, figures, examples)
+    return {"raw": raw, "summary": summary, "figures": figures, "tours": examples, "report": report}
