@@ -26,7 +26,7 @@ from swarmsearch.planners import planners
 logger = logging.getLogger("swarmsearch")
 
 #: Modules that add subcommands: each has ``add_parsers(subparsers)``.
-_EXTENSIONS = ("swarmsearch.experiments.cli", "swarmsearch.geocli")
+_EXTENSIONS = ("swarmsearch.experiments.cli", "swarmsearch.geocli", "swarmsearch.c2.cli")
 
 
 def _positive_float(text: str) -> float:

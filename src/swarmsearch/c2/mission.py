@@ -1,0 +1,583 @@
+"""The mission engine: flies plans on a fleet and replans them in flight.
+
+A :class:`MissionEngine` owns one mission: its instance, its fleet backend, which
+nodes have been visited (when, by whom), each UAV's track and the plan versions. It
+reads no wall clock; :meth:`MissionEngine.step` moves mission time on by ``dt``:
+
+1. the fleet advances and reports telemetry; reached nodes become visited (for good);
+2. events are detected from telemetry alone: a UAV silent for ``lost_after`` seconds
+   is lost, one turning home by itself returns early, a new one has joined, a battery
+   dropped suddenly or reads lower than the model predicted;
+3. while running, any event, a shrinking battery margin or ``replan_every`` seconds
+   since the last plan replan the residual instance through the front door
+   (:func:`swarmsearch.plan` with ``reserve``): every replan is kept with its reason.
+
+Battery is modelled per UAV as a consumption rate (battery seconds per second of
+flight), estimated from telemetry with a prior of 1 (the model); a UAV's remaining
+flight time per the model is its battery divided by that rate.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import numpy as np
+
+import swarmsearch
+from swarmsearch.c2.fleet import Fleet, Telemetry
+from swarmsearch.errors import SwarmSearchError
+from swarmsearch.instance import Instance
+from swarmsearch.replan import residual_instance
+
+logger = logging.getLogger("swarmsearch")
+
+STATES = ("created", "running", "paused", "completed", "aborted")
+AIRBORNE = ("flying", "holding", "rtl")
+_MODE_STATUS = {
+    "idle": "idle",
+    "mission": "flying",
+    "hold": "holding",
+    "rtl": "rtl",
+    "landed": "home",
+    "depleted": "depleted",
+}
+#: Seconds of flight the rate prior weighs (the model's rate 1 until data says otherwise).
+RATE_PRIOR = 20.0
+#: Least mission time between two replans caused by a shrinking margin.
+MARGIN_COOLDOWN = 5.0
+
+
+class _QuietScores(logging.Filter):
+    """Drops the front door's 'ignores node scores' warning while replanning.
+
+    A residual instance scores its source and UAV position nodes 0, which is no
+    reason to warn the operator on every replan.
+    """
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return "ignores node scores" not in record.getMessage()
+
+
+_QUIET = _QuietScores()
+
+
+def _xy(instance: Instance, node: int) -> tuple[float, float]:
+    x, y = instance.coords[node]
+    return float(x), float(y)
+
+
+class UnknownUavError(SwarmSearchError):
+    """A command names a UAV the mission does not have."""
+
+
+class MissionStateError(SwarmSearchError):
+    """A command does not fit the mission's state (e.g. pausing a finished mission)."""
+
+
+@dataclasses.dataclass
+class Track:
+    """What the engine knows of one UAV."""
+
+    uav: int
+    capacity: float
+    x: float
+    y: float
+    status: str = "idle"
+    battery: float = 1.0
+    route: list[int] = dataclasses.field(default_factory=list)
+    last_seen: float = 0.0
+    used: float = 0.0
+    airtime: float = 0.0
+    anchor_battery: float = 0.0
+    anchor_airtime: float = 0.0
+    anchor_rate: float = 1.0
+    commanded_rtl: bool = False
+
+    @property
+    def battery_s(self) -> float:
+        """Remaining battery in seconds of flight at the model's rate."""
+        return self.battery * self.capacity
+
+    @property
+    def rate(self) -> float:
+        """Estimated consumption rate (1 = the model)."""
+        return (self.used + RATE_PRIOR) / (self.airtime + RATE_PRIOR)
+
+    @property
+    def available(self) -> float:
+        """Remaining flight time in seconds per the model and the estimated rate."""
+        return self.battery_s / self.rate
+
+
+@dataclasses.dataclass
+class Outbox:
+    """What happened since the store last saved the mission."""
+
+    visits: list[dict[str, Any]] = dataclasses.field(default_factory=list)
+    events: list[dict[str, Any]] = dataclasses.field(default_factory=list)
+    plans: list[dict[str, Any]] = dataclasses.field(default_factory=list)
+    telemetry: list[dict[str, Any]] = dataclasses.field(default_factory=list)
+
+    def __bool__(self) -> bool:
+        return bool(self.visits or self.events or self.plans)
+
+
+class MissionEngine:
+    """One mission flown by one fleet (see the module docstring).
+
+    Parameters
+    ----------
+    mission_id
+        Identifier used by the store and the API.
+    instance
+        The mission's instance; it grows by one UAV whenever one joins.
+    fleet
+        The fleet backend flying it, one vehicle per UAV of ``instance``.
+    planner
+        Registry name of the planner used for the first plan and every replan.
+    reserve
+        Fraction of remaining flight time kept back at every (re)plan.
+    replan_every
+        Seconds of mission time between periodic replans.
+    seed
+        Planner seed (plan version ``i`` uses ``seed + i``).
+    lost_after
+        Seconds of silence after which a UAV is declared lost.
+    telemetry_every
+        Seconds of mission time between stored telemetry samples.
+    replan_time_limit
+        Time limit in seconds of a replan by a planner that takes one (the fleet is
+        flying meanwhile; the first plan uses the planner's default).
+    """
+
+    def __init__(
+        self,
+        mission_id: str,
+        instance: Instance,
+        fleet: Fleet,
+        planner: str = "dp",
+        reserve: float = 0.1,
+        replan_every: float = 30.0,
+        seed: int = 0,
+        lost_after: float = 5.0,
+        telemetry_every: float = 1.0,
+        replan_time_limit: float = 2.0,
+        name: str = "",
+    ) -> None:
+        if planner not in swarmsearch.planners():
+            names = ", ".join(swarmsearch.planners())
+            raise SwarmSearchError(f"unknown planner {planner!r} (choose from: {names})")
+        if not 0 <= reserve < 1:
+            raise SwarmSearchError(f"reserve: must be in [0, 1), got {reserve}")
+        if not min(replan_every, lost_after, telemetry_every, replan_time_limit) > 0:
+            raise SwarmSearchError(
+                "replan_every, lost_after, telemetry_every and replan_time_limit must be > 0"
+            )
+        self.id = mission_id
+        self.name = name or instance.name or mission_id
+        self.instance = instance
+        self.fleet = fleet
+        self.planner = planner
+        self.reserve = float(reserve)
+        self.replan_every = float(replan_every)
+        self.seed = int(seed)
+        self.lost_after = float(lost_after)
+        self.telemetry_every = float(telemetry_every)
+        self.replan_time_limit = float(replan_time_limit)
+        self.state = "created"
+        self.clock = 0.0
+        self.version = 0
+        self.last_plan = 0.0
+        self.last_margin = -math.inf
+        self.last_sample = -math.inf
+        self.visited: dict[int, tuple[float, int]] = {}
+        self.tracks = [
+            Track(k, float(b), *_xy(instance, instance.starts[k]))
+            for k, b in enumerate(instance.budgets)
+        ]
+        self.outbox = Outbox()
+        #: Local metres to (lon, lat), set by the service for geographic instances.
+        self.lonlat: Callable[[float, float], tuple[float, float]] | None = None
+
+    # -- first plan and commands ---------------------------------------------------------------
+    def initial_plan(self) -> None:
+        """Plan the whole instance (raises a :class:`SwarmSearchError` if it cannot)."""
+        plan = swarmsearch.plan(self.instance, self.planner, rng=self.seed, reserve=self.reserve)
+        routes = {k: list(t[1:]) for k, t in enumerate(plan.tours)}
+        for k, route in routes.items():
+            self._set_route(self.tracks[k], route)
+        self._record_plan("initial", routes, [], plan.runtime)
+
+    def start(self) -> None:
+        """Take off: mark the start nodes visited and upload the routes."""
+        self._require("created", "start")
+        self.state = "running"
+        self._event("started", None, "mission started")
+        for t in self.tracks:
+            self._visit(self.instance.starts[t.uav], t.uav)
+            if t.route and not self._idle_at_home(t):
+                self.fleet.upload(t.uav, t.route)
+        self.last_plan = self.clock
+
+    def pause(self) -> None:
+        """Every flying UAV holds where it is (batteries still drain)."""
+        self._require("running", "pause")
+        self.state = "paused"
+        for t in self.tracks:
+            if t.status == "flying":
+                self.fleet.hold(t.uav)
+        self._event("paused", None, "mission paused: UAVs hold position")
+
+    def resume(self) -> None:
+        """Replan from where everyone is and fly on."""
+        self._require("paused", "resume")
+        self.state = "running"
+        self._event("resumed", None, "mission resumed")
+        self.replan("resumed")
+
+    def abort(self) -> None:
+        """Stop the mission: every UAV in the air returns to launch."""
+        if self.state in ("completed", "aborted"):
+            raise MissionStateError(f"mission {self.id} is already {self.state}")
+        self.state = "aborted"
+        for t in self.tracks:
+            if t.status in AIRBORNE:
+                self._send_home(t, "abort")
+        self._event("aborted", None, "mission aborted: all UAVs return to launch")
+
+    def rtl(self, uav: int | None = None) -> None:
+        """Return to launch: one UAV (the others replan) or, with ``None``, all of them."""
+        if self.state not in ("running", "paused"):
+            raise MissionStateError(f"RTL needs a running or paused mission, it is {self.state}")
+        if uav is None:
+            for t in self.tracks:
+                if t.status in ("flying", "holding"):
+                    self._send_home(t, "operator RTL (all)")
+            return
+        t = self.track(uav)
+        if t.status not in ("flying", "holding"):
+            raise MissionStateError(f"UAV {uav} is {t.status}, not flying: nothing to return")
+        self._send_home(t, "operator RTL")
+        if self.state == "running":
+            self.replan(f"UAV {uav} returning to launch")
+
+    def inject(self, fault: Mapping[str, Any]) -> dict[str, Any]:
+        """Pass a fault to the fleet (a simulator); the engine finds out from telemetry."""
+        if self.state in ("completed", "aborted"):
+            raise MissionStateError(f"mission {self.id} is {self.state}: no faults to inject")
+        if not isinstance(fault, Mapping):
+            raise SwarmSearchError("a fault must be a JSON object")
+        uav = fault.get("uav")
+        if isinstance(uav, int) and not isinstance(uav, bool):
+            self.track(uav)
+        done = self.fleet.inject(fault)
+        self._event("fault", done.get("uav"), f"fault injected: {done}")
+        return done
+
+    def track(self, uav: int) -> Track:
+        """The track of UAV ``uav`` or a clear :class:`UnknownUavError`."""
+        if not 0 <= uav < len(self.tracks):
+            raise UnknownUavError(f"unknown UAV {uav} (UAVs 0..{len(self.tracks) - 1})")
+        return self.tracks[uav]
+
+    @property
+    def active(self) -> bool:
+        """Whether stepping the mission still changes anything."""
+        if self.state in ("running", "paused"):
+            return True
+        return self.state == "aborted" and any(t.status in AIRBORNE for t in self.tracks)
+
+    # -- time ----------------------------------------------------------------------------------
+    def step(self, dt: float) -> None:
+        """Move mission time on by ``dt`` seconds (no wall clock involved)."""
+        if not self.active or dt <= 0:
+            return
+        self.clock += dt
+        reasons: list[str] = []
+        seen = set()
+        for tel in self.fleet.advance(dt):
+            while tel.uav >= len(self.tracks):
+                reasons.append(self._join(tel))
+            seen.add(tel.uav)
+            reasons.extend(self._absorb(self.tracks[tel.uav], tel, dt))
+        for t in self.tracks:
+            if t.uav not in seen and t.status in (*AIRBORNE, "idle"):
+                if self.clock - t.last_seen > self.lost_after:
+                    t.status, t.route = "lost", []
+                    self._event("lost", t.uav, f"UAV {t.uav} lost: silent for {self.lost_after} s")
+                    reasons.append(f"UAV {t.uav} lost")
+        if self.state == "running":
+            reasons.extend(self._margins())
+            if not reasons and self.clock - self.last_plan >= self.replan_every:
+                reasons.append("periodic")
+            if reasons:
+                self.replan("; ".join(dict.fromkeys(reasons)))
+            if not any(t.status in AIRBORNE for t in self.tracks):
+                self.state = "completed"
+                self._event("completed", None, f"mission completed: coverage {self.coverage:.1%}")
+        elif self.state == "paused":
+            self._paused_watchdog()
+        self._sample()
+
+    def _absorb(self, t: Track, tel: Telemetry, dt: float) -> list[str]:
+        reasons = []
+        before, battery_before = t.status, t.battery_s
+        t.x, t.y, t.battery, t.last_seen = tel.x, tel.y, tel.battery, self.clock
+        for node in tel.reached:
+            self._visit(node, t.uav)
+            if node in t.route:
+                t.route = t.route[t.route.index(node) + 1 :]
+        status = _MODE_STATUS.get(tel.mode, before)
+        if before in AIRBORNE and status in AIRBORNE:
+            used = battery_before - t.battery_s
+            if used > 2.5 * dt * max(t.rate, 1.0) + 0.01 * t.capacity:
+                self._event("battery_drop", t.uav, f"UAV {t.uav} battery dropped by {used:.0f} s")
+                reasons.append(f"UAV {t.uav} battery drop")
+            else:
+                t.used += max(used, 0.0)
+                t.airtime += dt
+        if status == "rtl" and before != "rtl" and not t.commanded_rtl:
+            self._event("return_early", t.uav, f"UAV {t.uav} is returning early on its own")
+            reasons.append(f"UAV {t.uav} returns early")
+        if status == "depleted" and before != "depleted":
+            self._event("depleted", t.uav, f"UAV {t.uav} ran out of battery away from the source")
+            reasons.append(f"UAV {t.uav} down")
+        if status == "home" and before in AIRBORNE:
+            self._event("landed", t.uav, f"UAV {t.uav} landed at the source")
+        t.status = status
+        if status in ("home", "rtl", "depleted"):
+            t.route = []
+        if status == "flying" and t.airtime > t.anchor_airtime:
+            predicted = t.anchor_battery - t.anchor_rate * (t.airtime - t.anchor_airtime)
+            if t.battery_s < predicted - max(0.03 * t.capacity, 5.0):
+                self._event(
+                    "battery_low",
+                    t.uav,
+                    f"UAV {t.uav} battery {t.battery_s:.0f} s, model predicted {predicted:.0f} s",
+                )
+                t.anchor_battery, t.anchor_airtime = t.battery_s, t.airtime
+                t.anchor_rate = t.rate
+                reasons.append(f"UAV {t.uav} battery below model")
+        return reasons
+
+    def _join(self, tel: Telemetry) -> str:
+        k = len(self.tracks)
+        inst = self.instance
+        self.instance = inst.replace(
+            budgets=[*inst.budgets, tel.capacity], starts=[*inst.starts, inst.source]
+        )
+        sx, sy = _xy(inst, inst.source)
+        self.tracks.append(Track(k, tel.capacity, sx, sy, last_seen=self.clock))
+        self._event("joined", k, f"UAV {k} joined with {tel.capacity:.0f} s of flight")
+        return f"UAV {k} joined"
+
+    def _margins(self) -> list[str]:
+        """Replan when a flying UAV's route home no longer fits its battery with margin."""
+        hard, soft = False, False
+        for t in self.tracks:
+            if t.status != "flying":
+                continue
+            need = self.route_time(t)
+            hard |= need > t.available
+            soft |= need > t.available * (1.0 - self.reserve / 2)
+        if hard or (soft and self.clock - self.last_margin >= MARGIN_COOLDOWN):
+            self.last_margin = self.clock
+            return ["battery margin"]
+        return []
+
+    def _paused_watchdog(self) -> None:
+        for t in self.tracks:
+            if t.status == "holding" and t.available * (1 - self.reserve) < self.home_time(t):
+                self._send_home(t, "battery low while paused")
+
+    # -- replanning ----------------------------------------------------------------------------
+    def replan(self, reason: str) -> None:
+        """Plan the residual instance through the front door and upload the new routes."""
+        positions: list[tuple[float, float] | None] = []
+        remaining: list[float] = []
+        home_now: list[int] = []
+        for t in self.tracks:
+            plannable = t.status in ("flying", "holding", "idle")
+            if plannable and t.available * (1 - self.reserve) < self.home_time(t):
+                home_now.append(t.uav)
+                plannable = False
+            positions.append((t.x, t.y) if plannable else None)
+            remaining.append(t.available if plannable else 0.0)
+        routes: dict[int, list[int]] = {}
+        runtime = None
+        if any(p is not None for p in positions):
+            res = residual_instance(self.instance, self.visited, positions, remaining)
+            logger.addFilter(_QUIET)
+            try:
+                rng = self.seed + self.version
+                spec = swarmsearch.planners()[self.planner]
+                limit = {"time_limit": self.replan_time_limit} if spec.time_limit else {}
+                plan = swarmsearch.plan(
+                    res.instance, self.planner, rng=rng, reserve=self.reserve, **limit
+                )
+            except SwarmSearchError as err:
+                self._event("planner_fallback", None, f"{self.planner} failed ({err}); used gb")
+                plan = swarmsearch.plan(res.instance, "gb", reserve=self.reserve)
+            finally:
+                logger.removeFilter(_QUIET)
+            runtime = plan.runtime
+            routes = res.to_original(plan)
+            home_now.extend(res.stranded)
+        for k, route in routes.items():
+            t = self.tracks[k]
+            self._set_route(t, route)
+            if self._idle_at_home(t):
+                continue
+            self.fleet.upload(k, route)
+            if t.status == "holding":
+                t.status = "flying"
+        for k in home_now:
+            self._send_home(self.tracks[k], "cannot keep the reserve")
+        self._record_plan(reason, routes, home_now, runtime)
+
+    def _set_route(self, t: Track, route: list[int]) -> None:
+        t.route = list(route)
+        t.anchor_battery, t.anchor_airtime, t.anchor_rate = t.battery_s, t.airtime, t.rate
+
+    def _idle_at_home(self, t: Track) -> bool:
+        """An idle UAV at the source with nowhere to go stays on the ground."""
+        return t.status == "idle" and t.route == [self.instance.source] and self.home_time(t) == 0
+
+    def _send_home(self, t: Track, why: str) -> None:
+        t.commanded_rtl, t.route = True, []
+        if t.status in AIRBORNE:
+            t.status = "rtl"
+            self.fleet.rtl(t.uav)
+            self._event("rtl", t.uav, f"UAV {t.uav} returns to launch: {why}")
+
+    def _record_plan(
+        self, reason: str, routes: Mapping[int, list[int]], home: list[int], runtime: float | None
+    ) -> None:
+        self.version += 1
+        self.last_plan = self.clock
+        planned = set(self.visited) | {v for r in routes.values() for v in r}
+        planned.add(self.instance.source)
+        entry = {
+            "version": self.version,
+            "clock": self.clock,
+            "reason": reason,
+            "planner": self.planner,
+            "routes": {str(k): r for k, r in routes.items()},
+            "home": sorted(set(home)),
+            "planned_coverage": len(planned) / self.instance.n,
+            "runtime": runtime,
+        }
+        self.outbox.plans.append(entry)
+        logger.info("mission %s: plan v%d (%s)", self.id, self.version, reason)
+
+    # -- figures -------------------------------------------------------------------------------
+    def home_time(self, t: Track) -> float:
+        """Flight time in seconds from the UAV's position straight to the source."""
+        sx, sy = self.instance.coords[self.instance.source]
+        return math.hypot(t.x - float(sx), t.y - float(sy)) / self.instance.speed
+
+    def route_time(self, t: Track) -> float:
+        """Flight time in seconds from the UAV's position along its route (to the source)."""
+        route = t.route or [self.instance.source]
+        pts = np.vstack([[t.x, t.y], self.instance.coords[route]])
+        d = np.diff(pts, axis=0)
+        return float(np.hypot(d[:, 0], d[:, 1]).sum() / self.instance.speed)
+
+    @property
+    def coverage(self) -> float:
+        """Fraction of the nodes visited, the source included."""
+        return len(set(self.visited) | {self.instance.source}) / self.instance.n
+
+    def state_message(self) -> dict[str, Any]:
+        """The live state sent on the stream and by ``GET /api/missions/{id}``."""
+        planned = set(self.visited) | {v for t in self.tracks for v in t.route}
+        planned.add(self.instance.source)
+        return {
+            "type": "state",
+            "mission": self.id,
+            "name": self.name,
+            "state": self.state,
+            "clock": round(self.clock, 3),
+            "coverage": self.coverage,
+            "visited": len(set(self.visited) | {self.instance.source}),
+            "nodes": self.instance.n,
+            "progress": len(set(self.visited) | {self.instance.source}) / len(planned),
+            "plan_version": self.version,
+            "planner": self.planner,
+            "uavs": [self._uav_message(t) for t in self.tracks],
+        }
+
+    def _uav_message(self, t: Track) -> dict[str, Any]:
+        out: dict[str, Any] = {
+            "uav": t.uav,
+            "status": t.status,
+            "x": round(t.x, 2),
+            "y": round(t.y, 2),
+            "battery": round(t.battery, 4),
+            "flight_left": round(t.available, 1),
+            "rate": round(t.rate, 4),
+            "next": t.route[0] if t.route else None,
+            "route_left": len(t.route),
+        }
+        if self.lonlat is not None:
+            out["lon"], out["lat"] = self.lonlat(t.x, t.y)
+        return out
+
+    # -- bookkeeping ---------------------------------------------------------------------------
+    def _require(self, state: str, action: str) -> None:
+        if self.state != state:
+            raise MissionStateError(f"cannot {action} mission {self.id}: it is {self.state}")
+
+    def _visit(self, node: int, uav: int) -> None:
+        if node == self.instance.source or node in self.visited:
+            return
+        self.visited[node] = (self.clock, uav)
+        self.outbox.visits.append({"node": node, "uav": uav, "clock": self.clock})
+
+    def _event(self, kind: str, uav: int | None, message: str) -> None:
+        entry = {"clock": self.clock, "kind": kind, "uav": uav, "message": message}
+        self.outbox.events.append(entry)
+        logger.info("mission %s: %s", self.id, message)
+
+    def _sample(self) -> None:
+        if self.clock - self.last_sample < self.telemetry_every:
+            return
+        self.last_sample = self.clock
+        for t in self.tracks:
+            if t.status != "lost":
+                self.outbox.telemetry.append(
+                    {"uav": t.uav, "clock": self.clock, "x": t.x, "y": t.y}
+                    | {"battery": t.battery, "status": t.status}
+                )
+
+    def take_outbox(self) -> Outbox:
+        """Hand over (and forget) what happened since the last call."""
+        out, self.outbox = self.outbox, Outbox()
+        return out
+
+    # -- checkpoints ---------------------------------------------------------------------------
+    def checkpoint(self) -> dict[str, Any]:
+        """The engine's state, JSON-ready (visited nodes are saved separately)."""
+        return {
+            "state": self.state,
+            "clock": self.clock,
+            "version": self.version,
+            "last_plan": self.last_plan,
+            "instance": self.instance.to_dict(),
+            "tracks": [dataclasses.asdict(t) for t in self.tracks],
+            "fleet_kind": self.fleet.kind,
+            "fleet": self.fleet.snapshot(),
+        }
+
+    def restore(self, saved: Mapping[str, Any], visited: Mapping[int, tuple[float, int]]) -> None:
+        """Load a :meth:`checkpoint` and the visited nodes back into this engine."""
+        self.state = saved["state"]
+        self.clock = float(saved["clock"])
+        self.version = int(saved["version"])
+        self.last_plan = float(saved["last_plan"])
+        self.tracks = [Track(**t) for t in saved["tracks"]]
+        self.visited = dict(visited)

@@ -1,0 +1,259 @@
+"""The C2 API in-process (FastAPI's TestClient), stepped by hand: no ticker, no wall clock."""
+
+from __future__ import annotations
+
+import importlib.util
+import warnings
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+pytest.importorskip("fastapi")
+pytest.importorskip("sqlalchemy")
+
+with warnings.catch_warnings():
+    warnings.simplefilter("ignore")
+    from fastapi.testclient import TestClient
+
+from starlette.websockets import WebSocketDisconnect
+
+from swarmsearch import generators
+from swarmsearch.c2.app import create_app
+
+GRID = {"generator": "grid", "rows": 6, "cols": 6, "width": 600, "height": 600, "n_uavs": 3}
+AREA = {
+    "type": "Polygon",
+    "coordinates": [[[8.54, 47.37], [8.55, 47.37], [8.55, 47.38], [8.54, 47.38], [8.54, 47.37]]],
+}
+
+
+@pytest.fixture
+def app(tmp_path: Path) -> Any:
+    return create_app(str(tmp_path / "c2.db"), run_engine=False)
+
+
+@pytest.fixture
+def client(app: Any) -> Any:
+    with TestClient(app) as c:
+        yield c
+
+
+def _create(client: Any, **body: Any) -> dict[str, Any]:
+    r = client.post("/api/missions", json={**GRID, **body})
+    assert r.status_code == 201, r.text
+    return r.json()
+
+
+def test_create_start_fly_and_history(client, app):
+    m = _create(client, name="t", budget_min=6, budget_max=6)
+    mid = m["mission"]
+    assert m["state"] == "created" and m["plan_version"] == 1 and len(m["uavs"]) == 3
+    assert client.post(f"/api/missions/{mid}/start").json()["state"] == "running"
+    assert client.post(f"/api/missions/{mid}/start").status_code == 409
+    for _ in range(60):
+        app.state.service.tick(1.0)
+    state = client.get(f"/api/missions/{mid}").json()
+    assert state["clock"] == 60 and state["visited"] > 3
+    assert {u["status"] for u in state["uavs"]} == {"flying"}
+    plans = client.get(f"/api/missions/{mid}/plans").json()
+    assert [p["reason"] for p in plans[:3]] == ["initial", "periodic", "periodic"]
+    assert client.get(f"/api/missions/{mid}/plans/2").json()["version"] == 2
+    assert client.get(f"/api/missions/{mid}/plans/99").status_code == 404
+    visits = client.get(f"/api/missions/{mid}/visits").json()
+    assert len(visits) == state["visited"] - 1 and {"node", "uav", "clock"} <= set(visits[0])
+    tel = client.get(f"/api/missions/{mid}/telemetry", params={"uav": 0}).json()
+    assert 50 <= len(tel) <= 61
+    assert [e["kind"] for e in client.get(f"/api/missions/{mid}/events").json()] == ["started"]
+    assert len(client.get(f"/api/missions/{mid}/vehicles").json()) == 3
+    inst = client.get(f"/api/missions/{mid}/instance").json()
+    assert len(inst["nodes"]) == 36 and len(client.get("/api/missions").json()) == 1
+
+
+def test_create_from_instance_file_format(client):
+    inst = generators.grid(4, 4, 400, 400, n_uavs=2, rng=0).to_dict()
+    r = client.post("/api/missions", json={"instance": inst, "planner": "gb", "start": True})
+    assert r.status_code == 201 and r.json()["state"] == "running"
+    assert r.json()["planner"] == "gb"
+
+
+@pytest.mark.parametrize(
+    ("body", "status", "words"),
+    [
+        ({**GRID, "planner": "nope"}, 422, "choose from: p1"),
+        ({**GRID, "bogus": 1}, 422, "unknown field 'bogus'"),
+        ({"instance": {"nodes": [[0, 0]], "source": 0, "speed": 1}}, 422, "budgets: missing"),
+        ({"instance": {"nodes": [[0, 0]], "source": 0, "speed": 1, "budgets": [-1]}}, 422, "neg"),
+        (
+            {
+                "instance": {
+                    "nodes": [[0, 0], [5000, 0]],
+                    "source": 0,
+                    "speed": 10,
+                    "budgets": [100],
+                    "starts": [1],
+                }
+            },
+            422,
+            "cannot fly home",
+        ),
+        ({**GRID, "rows": 1000, "cols": 1000}, 422, "server takes"),
+        ({**GRID, "reserve": 1.5}, 422, "reserve"),
+        ({"name": "nothing"}, 422, "exactly one of"),
+        ({**GRID, "fleet": "mavlink"}, 422, "not supported by the C2 server yet"),
+        ({**GRID, "sim": {"variability": 2}}, 422, "variability"),
+        ({**GRID, "planner": "p1"}, 422, "limited to 30 nodes"),
+        ([1, 2], 422, "dict"),
+    ],
+)
+def test_bad_requests_are_4xx_and_change_nothing(client, body, status, words):
+    r = client.post("/api/missions", json=body)
+    assert r.status_code == status and words in r.text, r.text
+    assert client.get("/api/missions").json() == []
+
+
+def test_malformed_json_is_422(client):
+    r = client.post(
+        "/api/missions", content=b"{not json", headers={"content-type": "application/json"}
+    )
+    assert r.status_code == 422 and "JSON" in r.text
+
+
+def test_commands_faults_and_clear_errors(client, app):
+    mid = _create(client, start=True, budget_min=6, budget_max=6)["mission"]
+    tick = app.state.service.tick
+    for _ in range(20):
+        tick(1.0)
+    assert client.get("/api/missions/nope").status_code == 404
+    r = client.post(f"/api/missions/{mid}/uavs/9/rtl")
+    assert r.status_code == 404 and "unknown UAV 9" in r.json()["detail"]
+    r = client.post(f"/api/missions/{mid}/faults", json={"kind": "meteor", "uav": 0})
+    assert r.status_code == 422 and "unknown fault" in r.json()["detail"]
+    before = client.get(f"/api/missions/{mid}/plans").json()
+    assert client.post(f"/api/missions/{mid}/faults", json={"kind": "lost", "uav": 0}).is_success
+    assert client.post(f"/api/missions/{mid}/faults", json={"kind": "join"}).json()["uav"] == 3
+    for _ in range(8):
+        tick(1.0)
+    state = client.get(f"/api/missions/{mid}").json()
+    assert state["uavs"][0]["status"] == "lost" and len(state["uavs"]) == 4
+    reasons = [p["reason"] for p in client.get(f"/api/missions/{mid}/plans").json()]
+    assert len(reasons) > len(before) and "UAV 3 joined" in reasons and "UAV 0 lost" in reasons
+    assert client.post(f"/api/missions/{mid}/uavs/1/rtl").json()["uavs"][1]["status"] == "rtl"
+    assert client.post(f"/api/missions/{mid}/uavs/1/rtl").status_code == 409
+    assert client.post(f"/api/missions/{mid}/pause").json()["state"] == "paused"
+    assert client.post(f"/api/missions/{mid}/pause").status_code == 409
+    assert client.post(f"/api/missions/{mid}/resume").json()["state"] == "running"
+    assert client.post(f"/api/missions/{mid}/rtl").is_success
+    assert client.post(f"/api/missions/{mid}/abort").json()["state"] == "aborted"
+    for _ in range(600):
+        tick(1.0)
+    final = client.get(f"/api/missions/{mid}").json()
+    assert {u["status"] for u in final["uavs"]} <= {"home", "lost", "idle"}
+    kinds = {e["kind"] for e in client.get(f"/api/missions/{mid}/events").json()}
+    assert {"fault", "lost", "joined", "rtl", "paused", "resumed", "aborted"} <= kinds
+
+
+def test_stream_sends_state_and_events(client, app):
+    mid = _create(client, start=True)["mission"]
+    with client.websocket_connect(f"/api/missions/{mid}/stream") as ws:
+        first = ws.receive_json()
+        assert first["type"] == "state" and first["clock"] == 0
+        client.post(f"/api/missions/{mid}/pause")
+        msgs = [ws.receive_json(), ws.receive_json()]
+        assert msgs[0]["type"] == "event" and msgs[0]["kind"] == "paused"
+        assert msgs[1]["type"] == "state" and msgs[1]["state"] == "paused"
+        app.state.service.tick(1.0)
+        assert ws.receive_json()["clock"] == 1.0
+    with (
+        pytest.raises(WebSocketDisconnect),
+        client.websocket_connect("/api/missions/x/stream") as ws,
+    ):
+        ws.receive_json()
+
+
+def test_token_guards_control_endpoints_and_stream(tmp_path):
+    app = create_app(str(tmp_path / "t.db"), token="s3cret-token", run_engine=False, demo_uavs=2)
+    with TestClient(app) as c:
+        assert c.get("/api/health").json()["auth"] is True
+        assert c.get("/openapi.json").status_code == 200
+        assert c.get("/api/missions").status_code == 401
+        assert c.post("/api/missions", json=GRID).status_code == 401
+        bad = {"Authorization": "Bearer wrong"}
+        assert c.get("/api/missions", headers=bad).status_code == 401
+        good = {"Authorization": "Bearer s3cret-token"}
+        (demo,) = c.get("/api/missions", headers=good).json()
+        assert demo["state"] == "running" and len(demo["uavs"]) == 2
+        mid = demo["mission"]
+        assert c.post(f"/api/missions/{mid}/pause").status_code == 401
+        assert c.post(f"/api/missions/{mid}/pause", headers=good).status_code == 200
+        with pytest.raises(WebSocketDisconnect), c.websocket_connect(f"/api/missions/{mid}/stream"):
+            pass
+        with c.websocket_connect(f"/api/missions/{mid}/stream?token=s3cret-token") as ws:
+            assert ws.receive_json()["mission"] == mid
+
+
+def test_openapi_and_page(client):
+    paths = client.get("/openapi.json").json()["paths"]
+    for p in ("/api/missions", "/api/missions/{mid}/start", "/api/missions/{mid}/uavs/{uav}/rtl"):
+        assert p in paths
+    assert "swarmsearch C2" in client.get("/").text
+
+
+def test_geojson_area(client):
+    body = {"geojson": AREA, "launch": [47.37, 8.54], "budgets": [600, 600], "spacing": 150}
+    r = client.post("/api/missions", json=body)
+    if (
+        importlib.util.find_spec("swarmsearch.geo") is None
+        or importlib.util.find_spec("pyproj") is None
+    ):
+        assert r.status_code == 400 and "not available" in r.text
+        return
+    assert r.status_code == 201, r.text
+    uav = r.json()["uavs"][0]
+    assert uav["lon"] == pytest.approx(8.54) and uav["lat"] == pytest.approx(47.37)
+    bad = client.post("/api/missions", json={**body, "geojson": {"type": "Polygon"}})
+    assert bad.status_code == 422
+    assert client.post("/api/missions", json={**body, "launch": "here"}).status_code == 422
+    assert len(client.get("/api/missions").json()) == 1
+
+
+def test_restart_in_process_keeps_everything(tmp_path):
+    db = str(tmp_path / "r.db")
+    app = create_app(db, run_engine=False)
+    with TestClient(app) as c:
+        mid = c.post("/api/missions", json={**GRID, "start": True}).json()["mission"]
+        for _ in range(20):
+            app.state.service.tick(1.0)
+        c.post(f"/api/missions/{mid}/faults", json={"kind": "join", "budget": 300})
+        for _ in range(20):
+            app.state.service.tick(1.0)
+        before = c.get(f"/api/missions/{mid}").json()
+        visits = c.get(f"/api/missions/{mid}/visits").json()
+    again = create_app(db, run_engine=False)
+    with TestClient(again) as c:
+        after = c.get(f"/api/missions/{mid}").json()
+        assert after["state"] == "running" and after["clock"] == before["clock"]
+        assert c.get(f"/api/missions/{mid}/visits").json() == visits
+        assert c.get(f"/api/missions/{mid}/plans").json()[-1]["reason"] == "server restarted"
+        assert [u["x"] for u in after["uavs"]] == [u["x"] for u in before["uavs"]]
+        assert len(c.get(f"/api/missions/{mid}/instance").json()["budgets"]) == 4
+        for _ in range(1000):
+            again.state.service.tick(1.0)
+        assert c.get(f"/api/missions/{mid}").json()["state"] == "completed"
+
+
+def test_a_failed_save_loses_nothing(client, app, monkeypatch):
+    mid = _create(client, start=True)["mission"]
+    service = app.state.service
+    real = service.store.save
+
+    def broken(*args: Any, **kw: Any) -> None:
+        raise OSError("disk full")
+
+    monkeypatch.setattr(service.store, "save", broken)
+    for _ in range(30):
+        service.tick(1.0)  # logged, not raised: the mission flies on
+    monkeypatch.setattr(service.store, "save", real)
+    service.tick(1.0)
+    visited = client.get(f"/api/missions/{mid}").json()["visited"]
+    assert visited > 1 and len(client.get(f"/api/missions/{mid}/visits").json()) == visited - 1

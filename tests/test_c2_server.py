@@ -1,0 +1,151 @@
+"""The C2 server as a real process: REST, the WebSocket stream, SIGKILL and restart."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+httpx = pytest.importorskip("httpx")
+pytest.importorskip("uvicorn")
+ws_client = pytest.importorskip("websockets.sync.client")
+
+TOKEN = "test-token-123"
+AUTH = {"Authorization": f"Bearer {TOKEN}"}
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@contextlib.contextmanager
+def serve(db: Path, port: int, *extra: str) -> Iterator[subprocess.Popen[str]]:
+    """Run ``swarmsearch serve`` on 127.0.0.1 until healthy; stop it afterwards."""
+    cmd = [sys.executable, "-m", "swarmsearch", "serve", "--port", str(port), "--db", str(db)]
+    proc = subprocess.Popen(
+        [*cmd, "--host", "127.0.0.1", *extra],
+        cwd=db.parent,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
+    try:
+        deadline = time.monotonic() + 30
+        while True:
+            if proc.poll() is not None:
+                raise AssertionError(f"server exited: {proc.stdout.read() if proc.stdout else ''}")
+            try:
+                if httpx.get(f"http://127.0.0.1:{port}/api/health", timeout=1).is_success:
+                    break
+            except httpx.TransportError:
+                pass
+            if time.monotonic() > deadline:
+                raise AssertionError("server did not come up in 30 s")
+            time.sleep(0.1)
+        yield proc
+    finally:
+        if proc.poll() is None:
+            proc.terminate()
+            try:
+                proc.wait(10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait(5)
+        if proc.stdout:
+            proc.stdout.close()
+
+
+def _get(port: int, path: str) -> Any:
+    r = httpx.get(f"http://127.0.0.1:{port}{path}", headers=AUTH, timeout=10)
+    r.raise_for_status()
+    return r.json()
+
+
+def _wait(cond: Any, timeout: float, what: str) -> Any:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = cond()
+        if value:
+            return value
+        time.sleep(0.1)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+def test_real_server_stream_sigkill_and_restart(tmp_path):
+    db, port = tmp_path / "c2.db", _free_port()
+    args = ("--sim", "3", "--speedup", "15", "--token", TOKEN)
+    with serve(db, port, *args) as proc:
+        base = f"http://127.0.0.1:{port}"
+        assert httpx.get(f"{base}/api/missions").status_code == 401
+        (demo,) = _get(port, "/api/missions")
+        assert demo["state"] == "running" and len(demo["uavs"]) == 3
+        body = {"generator": "grid", "rows": 8, "cols": 8, "width": 800, "height": 800}
+        body |= {"n_uavs": 3, "budget_min": 6, "budget_max": 6, "start": True}
+        r = httpx.post(f"{base}/api/missions", json=body, headers=AUTH)
+        assert r.status_code == 201, r.text
+        mid = r.json()["mission"]
+        bad = httpx.post(f"{base}/api/missions", json={**body, "planner": "x"}, headers=AUTH)
+        assert bad.status_code == 422 and "choose from" in bad.json()["detail"]
+        url = f"ws://127.0.0.1:{port}/api/missions/{mid}/stream?token={TOKEN}"
+        with ws_client.connect(url, open_timeout=10) as ws:
+            states = [json.loads(ws.recv(timeout=10)) for _ in range(15)]
+        clocks = [m["clock"] for m in states if m["type"] == "state"]
+        assert clocks == sorted(clocks) and clocks[-1] > clocks[0]
+        refused = pytest.importorskip("websockets.exceptions").InvalidStatus
+        with pytest.raises(refused), ws_client.connect(url.split("?")[0], open_timeout=10):
+            pass
+        _wait(lambda: len(_get(port, f"/api/missions/{mid}/visits")) >= 8, 30, "visits")
+        visits = _get(port, f"/api/missions/{mid}/visits")
+        clock = _get(port, f"/api/missions/{mid}")["clock"]
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(10)
+    with serve(db, port, *args):
+        state = _get(port, f"/api/missions/{mid}")
+        assert state["state"] in ("running", "completed") and state["clock"] >= clock
+        after = {v["node"]: v for v in _get(port, f"/api/missions/{mid}/visits")}
+        assert all(after[v["node"]] == v for v in visits)  # nothing visited is forgotten
+        reasons = [p["reason"] for p in _get(port, f"/api/missions/{mid}/plans")]
+        assert "server restarted" in reasons
+        _wait(
+            lambda: (
+                len(_get(port, f"/api/missions/{mid}/visits")) > len(after)
+                or _get(port, f"/api/missions/{mid}")["state"] == "completed"
+            ),
+            30,
+            "the mission to go on after the restart",
+        )
+
+
+def test_non_loopback_bind_needs_a_token(monkeypatch, tmp_path, capsys):
+    """Binding another address generates and prints a token (uvicorn is not started)."""
+    pytest.importorskip("fastapi")
+    import uvicorn
+
+    from swarmsearch.c2.cli import is_loopback
+    from swarmsearch.cli import main
+
+    seen: dict[str, Any] = {}
+    monkeypatch.setattr(uvicorn, "run", lambda app, **kw: seen.update(app=app, **kw))
+    db = str(tmp_path / "x.db")
+    assert main(["serve", "--host", "192.0.2.10", "--db", db, "--sim", "0"]) == 0
+    out = capsys.readouterr().out
+    token = seen["app"].state.token
+    assert token and token in out and seen["host"] == "192.0.2.10"
+    assert main(["serve", "--db", db, "--sim", "0"]) == 0
+    assert seen["app"].state.token is None and seen["host"] == "127.0.0.1"
+    assert is_loopback("::1") and is_loopback("localhost") and not is_loopback("0.0.0.0")
+    assert main(["serve", "--db", db, "--token", "short"]) == 2
+    assert main(["serve", "--db", "nosuchscheme://x"]) == 2
