@@ -3,7 +3,7 @@
 Importing this package registers the built-in planners; ``planners()`` lists them.
 """
 
-from swarmsearch.planners import christofides, greedy  # noqa: F401  (registers them)
+from swarmsearch.planners import baselines, christofides, greedy, swarm  # noqa: F401  (registers them)
 from swarmsearch.planners.registry import (
     Output,
     PlannerSpec,

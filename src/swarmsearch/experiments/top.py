@@ -1,0 +1,163 @@
+"""``swarmsearch experiment top``: a planner on the TOP benchmark (Chao, Golden & Wasil).
+
+Each instance is planned in a Dask worker, its plan checked with the independent
+:class:`~swarmsearch.plan.Plan` figures and its score compared with the reference score
+of the benchmark folder's ``reference-scores.txt``. Output: ``results.csv`` (one row per
+instance), ``summary.md`` (per set) and, for every verified score above the reference,
+the plan as JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import logging
+import os
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any
+
+logger = logging.getLogger("swarmsearch")
+
+#: Environment variable naming the benchmark folder.
+ENV_DIR = "SWARMSEARCH_TOP_DIR"
+#: Sets run by default (set 7 is the largest and is left out).
+DEFAULT_GLOB = "p[1-6].*.txt"
+ABOVE = "above reference — verified plan saved"
+COLUMNS = ("instance", "set", "reference", "score", "gap_pct", "time_s", "feasible", "note")
+
+
+def add_parser(group: argparse._SubParsersAction) -> None:
+    """Add the ``top`` subcommand."""
+    p = group.add_parser("top", help="run a planner over the TOP benchmark instances")
+    p.add_argument(
+        "--benchmarks",
+        type=Path,
+        default=None,
+        help=f"benchmark folder (default ${ENV_DIR} or ../shared/benchmarks/top)",
+    )
+    p.add_argument("--instances", default=DEFAULT_GLOB, help=f"file glob (default {DEFAULT_GLOB})")
+    p.add_argument("--algorithm", default="swarm", help="registered planner (default swarm)")
+    p.add_argument("--time-limit", type=float, default=None, help="seconds per instance")
+    p.add_argument("--workers", type=int, default=1, help="Dask workers (default 1)")
+    p.add_argument("--seed", type=int, default=0, help="planner seed (default 0)")
+    p.add_argument("-o", "--outdir", type=Path, required=True, help="output folder")
+    p.set_defaults(func=handler)
+
+
+def benchmark_dir(given: Path | None) -> Path:
+    """The benchmark folder: the option, else the environment variable, else the default."""
+    if given is not None:
+        return given
+    if os.environ.get(ENV_DIR):
+        return Path(os.environ[ENV_DIR])
+    return Path.cwd().parent / "shared" / "benchmarks" / "top"
+
+
+def read_references(folder: Path) -> dict[str, float]:
+    """Reference scores by instance file name."""
+    out = {}
+    for line in (folder / "reference-scores.txt").read_text(encoding="utf-8").splitlines():
+        parts = line.split()
+        if len(parts) == 2:
+            out[parts[0]] = float(parts[1])
+    return out
+
+
+def run_one(
+    path: str, reference: float, *, algorithm: str, time_limit: float | None, seed: int, outdir: str
+) -> dict[str, Any]:
+    """Plan one instance, check it, and save the plan when it beats the reference."""
+    from swarmsearch.errors import InfeasibleError
+    from swarmsearch.instance import Instance
+    from swarmsearch.planners import plan
+
+    instance = Instance.load(path)
+    row = {"instance": Path(path).name, "set": Path(path).name.split(".")[0],
+           "reference": reference}
+    try:
+        result = plan(instance, algorithm, rng=seed, time_limit=time_limit)
+    except InfeasibleError as err:  # e.g. tmax below the start-to-end distance: score 0
+        gap = 100.0 if reference > 0 else 0.0
+        return {**row, "score": 0.0, "gap_pct": gap, "time_s": 0.0, "feasible": True,
+                "note": f"no tours possible: {err}"}
+    feasible = result.is_feasible()
+    score = result.score
+    gap = 100.0 * (reference - score) / reference if reference > 0 else 0.0
+    note = "" if feasible else "; ".join(result.violations())
+    if feasible and score > reference + 1e-9:
+        note = ABOVE
+        result.save(Path(outdir) / f"{Path(path).stem}.{algorithm}.json")
+    return {
+        **row,
+        "score": score,
+        "gap_pct": round(gap, 4),
+        "time_s": round(float(result.runtime or 0.0), 4),
+        "feasible": feasible,
+        "note": note,
+    }
+
+
+def summarise(rows: Iterable[dict[str, Any]]) -> str:
+    """The per-set Markdown table: instances, mean and max gap, mean time, infeasible count."""
+    by_set: dict[str, list[dict[str, Any]]] = {}
+    for row in rows:
+        by_set.setdefault(row["set"], []).append(row)
+    lines = [
+        "| set | instances | mean gap % | max gap % | mean time s | infeasible | above ref. |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for name in sorted(by_set):
+        group = by_set[name]
+        gaps = [r["gap_pct"] for r in group]
+        lines.append(
+            f"| {name} | {len(group)} | {sum(gaps) / len(gaps):.3f} | {max(gaps):.3f} | "
+            f"{sum(r['time_s'] for r in group) / len(group):.2f} | "
+            f"{sum(not r['feasible'] for r in group)} | {sum(r['note'] == ABOVE for r in group)} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def handler(args: argparse.Namespace) -> int:
+    """Run the experiment; returns the exit code (1 if any plan is infeasible)."""
+    from dask.distributed import Client, LocalCluster, as_completed
+    from tqdm import tqdm
+
+    folder = benchmark_dir(args.benchmarks)
+    if not folder.is_dir():
+        logger.error("no TOP benchmark folder at %s (use --benchmarks or $%s)", folder, ENV_DIR)
+        return 2
+    refs = read_references(folder)
+    files = sorted(p for p in folder.glob(args.instances) if p.name in refs)
+    if not files:
+        logger.error("no benchmark files match %s in %s", args.instances, folder)
+        return 2
+    args.outdir.mkdir(parents=True, exist_ok=True)
+    rows = []
+    with LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True) as cluster, \
+            Client(cluster) as client:  # fmt: skip
+        futures = client.map(
+            run_one, [str(p) for p in files], [refs[p.name] for p in files],
+            algorithm=args.algorithm, time_limit=args.time_limit, seed=args.seed,
+            outdir=str(args.outdir), pure=False,
+        )  # fmt: skip
+        for future in tqdm(as_completed(futures), total=len(futures), desc="top"):
+            rows.append(future.result())
+    rows.sort(key=lambda r: _natural(r["instance"]))
+    with open(args.outdir / "results.csv", "w", newline="", encoding="utf-8") as fh:
+        writer = csv.DictWriter(fh, fieldnames=COLUMNS)
+        writer.writeheader()
+        writer.writerows(rows)
+    (args.outdir / "summary.md").write_text(summarise(rows), encoding="utf-8")
+    for row in rows:
+        if row["note"] == ABOVE:
+            logger.warning(
+                "%s: %s (%.1f > %.1f)", row["instance"], ABOVE, row["score"], row["reference"]
+            )
+    print(summarise(rows), end="")
+    return 1 if any(not r["feasible"] for r in rows) else 0
+
+
+def _natural(name: str) -> tuple[str, ...]:
+    """Sort key putting p2.10 after p2.9."""
+    return tuple(part.rjust(8) for part in name.split("."))

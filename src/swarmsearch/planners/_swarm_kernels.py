@@ -1,0 +1,588 @@
+"""Numba kernels of the ``swarm`` planner: moves, local search and the ILS loop.
+
+The search state is a tuple ``st = (tours, lens, times, cum, tour_of, pos)``:
+
+* ``tours[k, :lens[k]]`` is tour ``k`` from its start node to the source;
+* ``times[k]`` its flight time and ``cum[k, p]`` the time from the start to position ``p``;
+* ``tour_of[v]`` the tour holding node ``v`` (``-1`` unvisited, ``-2`` fixed: the source and
+  the start nodes, which are never moved) and ``pos[v]`` its position there.
+
+The problem is a tuple ``pb = (cost, budgets, nb, score, starts, source, dirty, mark)``:
+the dense flight-time matrix, the budgets, the ``k`` nearest neighbours of every node
+(sorted), the score that is maximised (0 for nodes that do not count), the start node of
+each UAV, the source, and two scratch flag arrays for the don't-look bits: a local-search
+round only examines the ``dirty`` nodes, and every applied move ``mark``s the nodes whose
+tour neighbours changed, which become the dirty nodes of the next round.
+
+Every move is evaluated in O(1) from ``cost`` and ``cum``; candidate moves come from the
+neighbour lists, so a pass over all nodes costs O(n k). A move is applied by rewriting the
+tours it touches and recomputing their times from scratch (O(tour length)), so no rounding
+error accumulates: the budget test ``times[k] <= budgets[k]`` is exact in our sums.
+"""
+
+# numba kernels can only use numba's own legacy np.random state (seeded per batch):
+# ruff: noqa: NPY002
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+#: Smallest time change counted as an improvement (seconds).
+EPS = 1e-9
+
+
+# -- state bookkeeping ---------------------------------------------------------------------
+@njit(cache=True)
+def refresh(st, pb, k):
+    """Recompute ``times``, ``cum``, ``tour_of`` and ``pos`` of tour ``k``."""
+    tours, lens, times, cum, tour_of, pos = st
+    cost = pb[0]
+    length = lens[k]
+    t = 0.0
+    cum[k, 0] = 0.0
+    for p in range(1, length):
+        t += cost[tours[k, p - 1], tours[k, p]]
+        cum[k, p] = t
+    times[k] = t
+    for p in range(1, length - 1):
+        v = tours[k, p]
+        tour_of[v] = k
+        pos[v] = p
+
+
+@njit(cache=True)
+def mark_around(st, pb, k, p):
+    """Mark the nodes at positions ``p - 1 .. p + 1`` of tour ``k`` for the next round."""
+    tours, lens = st[0], st[1]
+    mark = pb[7]
+    for q in range(max(0, p - 1), min(lens[k], p + 2)):
+        mark[tours[k, q]] = 1
+
+
+@njit(cache=True)
+def copy_state(src, dst):
+    """Copy every array of state ``src`` into state ``dst``."""
+    dst[0][...] = src[0]
+    dst[1][...] = src[1]
+    dst[2][...] = src[2]
+    dst[3][...] = src[3]
+    dst[4][...] = src[4]
+    dst[5][...] = src[5]
+
+
+@njit(cache=True)
+def score_of(st, pb):
+    """Total score of the nodes on the tours (fixed nodes excluded)."""
+    tour_of = st[4]
+    score = pb[3]
+    out = 0.0
+    for v in range(len(tour_of)):
+        if tour_of[v] >= 0:
+            out += score[v]
+    return out
+
+
+@njit(cache=True)
+def time_of(st):
+    """Total flight time of the tours."""
+    return st[2].sum()
+
+
+@njit(cache=True)
+def _insert_node(st, pb, k, p, v):
+    tours, lens = st[0], st[1]
+    for q in range(lens[k], p, -1):
+        tours[k, q] = tours[k, q - 1]
+    tours[k, p] = v
+    lens[k] += 1
+    refresh(st, pb, k)
+    mark_around(st, pb, k, p)
+
+
+@njit(cache=True)
+def _remove_span(st, pb, k, lo, hi):
+    """Remove positions ``lo..hi`` (inclusive) of tour ``k``; their nodes become unvisited."""
+    tours, lens, tour_of = st[0], st[1], st[4]
+    width = hi - lo + 1
+    for p in range(lo, hi + 1):
+        tour_of[tours[k, p]] = -1
+    for p in range(lo, lens[k] - width):
+        tours[k, p] = tours[k, p + width]
+    lens[k] -= width
+    refresh(st, pb, k)
+    mark_around(st, pb, k, lo)
+
+
+@njit(cache=True)
+def position_in(st, pb, v, k):
+    """Position of node ``v`` in tour ``k`` (the first one for the source-start), or -1."""
+    lens, tour_of, pos = st[1], st[4], st[5]
+    if tour_of[v] == k:
+        return pos[v]
+    if v == pb[4][k]:
+        return 0
+    if v == pb[5]:
+        return lens[k] - 1
+    return -1
+
+
+# -- insertion ------------------------------------------------------------------------------
+@njit(cache=True)
+def _try_insert(st, pb, u, k, p, best_d, best_k, best_p):
+    tours, times = st[0], st[2]
+    cost, budgets = pb[0], pb[1]
+    a = tours[k, p - 1]
+    b = tours[k, p]
+    d = cost[a, u] + cost[u, b] - cost[a, b]
+    if d < best_d and times[k] + d <= budgets[k]:
+        return d, k, p
+    return best_d, best_k, best_p
+
+
+@njit(cache=True)
+def best_insertion(st, pb, u):
+    """Cheapest feasible insertion of ``u`` next to one of its neighbours: (cost, tour, pos)."""
+    lens, tour_of, pos = st[1], st[4], st[5]
+    nb, starts, s = pb[2], pb[4], pb[5]
+    n_tours = len(lens)
+    bd, bk, bp = np.inf, -1, -1
+    for k in range(n_tours):
+        if lens[k] == 2:
+            bd, bk, bp = _try_insert(st, pb, u, k, 1, bd, bk, bp)
+    for w in nb[u]:
+        k = tour_of[w]
+        if k >= 0:
+            bd, bk, bp = _try_insert(st, pb, u, k, pos[w], bd, bk, bp)
+            bd, bk, bp = _try_insert(st, pb, u, k, pos[w] + 1, bd, bk, bp)
+        elif k == -2:
+            for q in range(n_tours):
+                if w == s and lens[q] > 2:
+                    bd, bk, bp = _try_insert(st, pb, u, q, lens[q] - 1, bd, bk, bp)
+                if w == starts[q] and lens[q] > 2:
+                    bd, bk, bp = _try_insert(st, pb, u, q, 1, bd, bk, bp)
+    return bd, bk, bp
+
+
+@njit(cache=True)
+def insert_all(st, pb, noise, ratio_eps):
+    """Insert unvisited nodes greedily by score per added second until none fits.
+
+    ``noise`` in [0, 1) scales each ratio by a random factor in ``[1 - noise, 1]``.
+    Returns the number of nodes inserted.
+    """
+    tour_of = st[4]
+    score = pb[3]
+    n = len(tour_of)
+    count = 0
+    while True:
+        best_r, best_u, best_k, best_p = -1.0, -1, -1, -1
+        for u in range(n):
+            if tour_of[u] != -1 or score[u] <= 0.0:
+                continue
+            d, k, p = best_insertion(st, pb, u)
+            if k < 0:
+                continue
+            r = score[u] / (max(d, 0.0) + ratio_eps)
+            if noise > 0.0:
+                r *= 1.0 - noise * np.random.random()
+            if r > best_r:
+                best_r, best_u, best_k, best_p = r, u, k, p
+        if best_u < 0:
+            return count
+        _insert_node(st, pb, best_k, best_p, best_u)
+        count += 1
+
+
+@njit(cache=True)
+def replace_pass(st, pb):
+    """Swap an unvisited node for a visited one when it scores more, or as much but shorter."""
+    tours, lens, times, tour_of, pos = st[0], st[1], st[2], st[4], st[5]
+    cost, budgets, nb, score = pb[0], pb[1], pb[2], pb[3]
+    count = 0
+    for u in range(len(tour_of)):
+        if tour_of[u] != -1 or score[u] <= 0.0:
+            continue
+        done = False
+        for w0 in nb[u]:
+            k = tour_of[w0]
+            if k < 0:
+                continue
+            p0 = pos[w0]
+            for p in (p0 - 1, p0, p0 + 1):
+                if p < 1 or p > lens[k] - 2:
+                    continue
+                w = tours[k, p]
+                if score[u] < score[w]:
+                    continue
+                a, b = tours[k, p - 1], tours[k, p + 1]
+                d = cost[a, u] + cost[u, b] - cost[a, w] - cost[w, b]
+                if times[k] + d > budgets[k]:
+                    continue
+                if score[u] > score[w] or d < -EPS:
+                    tours[k, p] = u
+                    tour_of[w] = -1
+                    refresh(st, pb, k)
+                    mark_around(st, pb, k, p)
+                    count += 1
+                    done = True
+                    break
+            if done:
+                break
+    return count
+
+
+# -- moves that shorten tours -------------------------------------------------------------
+@njit(cache=True)
+def _reverse(st, pb, k, lo, hi):
+    tours = st[0]
+    mark = pb[7]
+    mark[tours[k, lo - 1]] = 1
+    mark[tours[k, lo]] = 1
+    mark[tours[k, hi]] = 1
+    mark[tours[k, hi + 1]] = 1
+    while lo < hi:
+        tours[k, lo], tours[k, hi] = tours[k, hi], tours[k, lo]
+        lo += 1
+        hi -= 1
+    refresh(st, pb, k)
+
+
+@njit(cache=True)
+def two_opt(st, pb, k):
+    """2-opt on tour ``k``: new arcs (a, c) with ``c`` a neighbour of ``a``."""
+    tours, lens = st[0], st[1]
+    cost, nb = pb[0], pb[2]
+    count = 0
+    i = 0
+    dirty = pb[6]
+    while i < lens[k] - 2:
+        a, b = tours[k, i], tours[k, i + 1]
+        if not (dirty[a] or dirty[b]):
+            i += 1
+            continue
+        for c in nb[a]:
+            j = position_in(st, pb, c, k)
+            if j < 0:
+                continue
+            if i + 1 < j <= lens[k] - 2:
+                d = tours[k, j + 1]
+                delta = cost[a, c] + cost[b, d] - cost[a, b] - cost[c, d]
+                if delta < -EPS:
+                    _reverse(st, pb, k, i + 1, j)
+                    count += 1
+                    break
+            elif j + 1 < i:
+                e = tours[k, j + 1]
+                delta = cost[c, a] + cost[e, b] - cost[c, e] - cost[a, b]
+                if delta < -EPS:
+                    _reverse(st, pb, k, j + 1, i)
+                    count += 1
+                    break
+        i += 1
+    return count
+
+
+@njit(cache=True)
+def _move_segment(st, pb, a, i, m, b, j, rev, buf):
+    """Move positions ``i..i+m-1`` of tour ``a`` before position ``j`` of tour ``b``."""
+    tours, lens = st[0], st[1]
+    mark = pb[7]
+    for node in (tours[a, i - 1], tours[a, i], tours[a, i + m - 1], tours[a, i + m]):
+        mark[node] = 1
+    mark[tours[b, j - 1]] = 1
+    mark[tours[b, j]] = 1
+    seg = tours[a, i : i + m].copy()
+    if rev:
+        seg = seg[::-1]
+    if a == b:
+        out = 0
+        for p in range(lens[a]):
+            if p == j:
+                buf[out : out + m] = seg
+                out += m
+            if i <= p < i + m:
+                continue
+            buf[out] = tours[a, p]
+            out += 1
+        tours[a, :out] = buf[:out]
+        refresh(st, pb, a)
+        return
+    length_b = lens[b]
+    buf[:j] = tours[b, :j]
+    buf[j : j + m] = seg
+    buf[j + m : length_b + m] = tours[b, j:length_b]
+    tours[b, : length_b + m] = buf[: length_b + m]
+    lens[b] = length_b + m
+    for p in range(i, lens[a] - m):
+        tours[a, p] = tours[a, p + m]
+    lens[a] -= m
+    refresh(st, pb, a)
+    refresh(st, pb, b)
+
+
+@njit(cache=True)
+def _eval_target(st, pb, a, i, m, gain, b, j, best):
+    """Time change of moving segment (a, i, m) before position j of tour b (best so far)."""
+    tours, lens, times = st[0], st[1], st[2]
+    cost, budgets = pb[0], pb[1]
+    if j < 1 or j > lens[b] - 1:
+        return best
+    if a == b and i <= j <= i + m:
+        return best
+    v, e = tours[a, i], tours[a, i + m - 1]
+    x, y = tours[b, j - 1], tours[b, j]
+    fwd = cost[x, v] + cost[e, y] - cost[x, y]
+    bwd = cost[x, e] + cost[v, y] - cost[x, y]
+    ins = min(fwd, bwd)
+    delta = ins - gain
+    if delta >= best[0]:
+        return best
+    # between tours, tour b also flies the segment's own arcs
+    new_b = times[b] + delta if a == b else times[b] + ins + st[3][a, i + m - 1] - st[3][a, i]
+    if new_b > budgets[b]:
+        return best
+    return (delta, float(b), float(j), 1.0 if bwd < fwd else 0.0)
+
+
+@njit(cache=True)
+def relocate(st, pb, buf):
+    """Or-opt within and between tours: move a segment of 1-3 nodes next to a neighbour."""
+    tours, lens, tour_of, pos = st[0], st[1], st[4], st[5]
+    cost, nb, starts, s = pb[0], pb[2], pb[4], pb[5]
+    n_tours = len(lens)
+    dirty = pb[6]
+    count = 0
+    for v in range(len(tour_of)):
+        if not dirty[v]:
+            continue
+        for m in range(1, 4):
+            a = tour_of[v]
+            if a < 0:
+                break
+            i = pos[v]
+            if i + m - 1 > lens[a] - 2:
+                break
+            e = tours[a, i + m - 1]
+            p, q = tours[a, i - 1], tours[a, i + m]
+            gain = cost[p, v] + cost[e, q] - cost[p, q]
+            best = (-EPS, -1.0, -1.0, 0.0)
+            for w in nb[v]:
+                b = tour_of[w]
+                if b >= 0:
+                    best = _eval_target(st, pb, a, i, m, gain, b, pos[w], best)
+                    best = _eval_target(st, pb, a, i, m, gain, b, pos[w] + 1, best)
+                elif b == -2:
+                    for c in range(n_tours):
+                        if w == s:
+                            best = _eval_target(st, pb, a, i, m, gain, c, lens[c] - 1, best)
+                        if w == starts[c]:
+                            best = _eval_target(st, pb, a, i, m, gain, c, 1, best)
+            if best[1] >= 0:
+                _move_segment(st, pb, a, i, m, int(best[1]), int(best[2]), best[3] > 0.5, buf)
+                count += 1
+                break
+    return count
+
+
+@njit(cache=True)
+def swap(st, pb):
+    """Exchange two nodes of different tours so that one lands next to its neighbour."""
+    tours, lens, times, tour_of, pos = st[0], st[1], st[2], st[4], st[5]
+    cost, budgets, nb = pb[0], pb[1], pb[2]
+    dirty = pb[6]
+    count = 0
+    for v in range(len(tour_of)):
+        a = tour_of[v]
+        if a < 0 or not dirty[v]:
+            continue
+        done = False
+        for w0 in nb[v]:
+            i = pos[v]
+            b = tour_of[w0]
+            if b < 0 or b == a:
+                continue
+            j0 = pos[w0]
+            for j in (j0 - 1, j0, j0 + 1):
+                if j < 1 or j > lens[b] - 2:
+                    continue
+                w = tours[b, j]
+                pv, nv = tours[a, i - 1], tours[a, i + 1]
+                pw, nw = tours[b, j - 1], tours[b, j + 1]
+                da = cost[pv, w] + cost[w, nv] - cost[pv, v] - cost[v, nv]
+                db = cost[pw, v] + cost[v, nw] - cost[pw, w] - cost[w, nw]
+                if da + db < -EPS and times[a] + da <= budgets[a] and times[b] + db <= budgets[b]:
+                    tours[a, i], tours[b, j] = w, v
+                    refresh(st, pb, a)
+                    refresh(st, pb, b)
+                    mark_around(st, pb, a, i)
+                    mark_around(st, pb, b, j)
+                    count += 1
+                    done = True
+                    break
+            if done:
+                break
+    return count
+
+
+@njit(cache=True)
+def _exchange_tails(st, pb, a, i, b, j, buf):
+    """Tour a becomes a[:i+1] + b[j:], tour b becomes b[:j] + a[i+1:]."""
+    tours, lens = st[0], st[1]
+    la, lb = lens[a], lens[b]
+    tail_a = tours[a, i + 1 : la].copy()
+    nb_tail = lb - j
+    buf[:nb_tail] = tours[b, j:lb]
+    tours[b, j : j + len(tail_a)] = tail_a
+    lens[b] = j + len(tail_a)
+    tours[a, i + 1 : i + 1 + nb_tail] = buf[:nb_tail]
+    lens[a] = i + 1 + nb_tail
+    refresh(st, pb, a)
+    refresh(st, pb, b)
+    mark_around(st, pb, a, i)
+    mark_around(st, pb, b, j)
+
+
+@njit(cache=True)
+def two_opt_star(st, pb, buf):
+    """Exchange the tails of two tours (both end at the source), joining neighbours."""
+    tours, lens, times, cum, tour_of, pos = st
+    cost, budgets, nb, s = pb[0], pb[1], pb[2], pb[5]
+    n_tours = len(lens)
+    count = 0
+    for a in range(n_tours):
+        i = 0
+        while i < lens[a] - 1:
+            v, nxt = tours[a, i], tours[a, i + 1]
+            done = False
+            if not (pb[6][v] or pb[6][nxt]):
+                i += 1
+                continue
+            for w in nb[v]:
+                for b in range(n_tours):
+                    if b == a:
+                        continue
+                    if tour_of[w] == b:
+                        j = pos[w]
+                    elif w == s:
+                        j = lens[b] - 1
+                    else:
+                        continue
+                    pw = tours[b, j - 1]
+                    new_a = cum[a, i] + cost[v, w] + times[b] - cum[b, j]
+                    new_b = cum[b, j - 1] + cost[pw, nxt] + times[a] - cum[a, i + 1]
+                    if (
+                        new_a + new_b < times[a] + times[b] - EPS
+                        and new_a <= budgets[a]
+                        and new_b <= budgets[b]
+                    ):
+                        _exchange_tails(st, pb, a, i, b, j, buf)
+                        count += 1
+                        done = True
+                        break
+                if done:
+                    break
+            i += 1
+    return count
+
+
+@njit(cache=True)
+def local_search(st, pb, buf, ratio_eps, max_rounds):
+    """Insert, replace and shorten until no move improves (or ``max_rounds`` rounds).
+
+    The first round examines the nodes marked so far (see :func:`mark_all` to examine all).
+    """
+    n_tours = len(st[1])
+    dirty, mark = pb[6], pb[7]
+    for _ in range(max_rounds):
+        dirty[:] = mark
+        mark[:] = 0
+        count = insert_all(st, pb, 0.0, ratio_eps)
+        count += replace_pass(st, pb)
+        for k in range(n_tours):
+            count += two_opt(st, pb, k)
+        count += relocate(st, pb, buf)
+        count += swap(st, pb)
+        count += two_opt_star(st, pb, buf)
+        if count == 0:
+            return
+
+
+@njit(cache=True)
+def mark_all(pb):
+    """Have the next local-search round examine every node."""
+    pb[7][:] = 1
+
+
+# -- ruin and recreate ------------------------------------------------------------------------
+@njit(cache=True)
+def ruin(st, pb, max_remove, max_string):
+    """Remove strings of consecutive nodes from the tours near a random visited node."""
+    lens, tour_of, pos = st[1], st[4], st[5]
+    nb = pb[2]
+    visited = np.flatnonzero(tour_of >= 0)
+    if len(visited) == 0:
+        return
+    target = np.random.randint(1, max_remove + 1)
+    centre = visited[np.random.randint(0, len(visited))]
+    removed = 0
+    for idx in range(-1, nb.shape[1]):
+        if removed >= target:
+            return
+        w = centre if idx < 0 else nb[centre, idx]
+        k = tour_of[w]
+        if k < 0:
+            continue
+        size = min(np.random.randint(1, max_string + 1), lens[k] - 2, target - removed)
+        lo = max(1, pos[w] - np.random.randint(0, size))
+        hi = min(lens[k] - 2, lo + size - 1)
+        removed += hi - lo + 1
+        _remove_span(st, pb, k, lo, hi)
+
+
+@njit(cache=True)
+def better(score_a, time_a, score_b, time_b):
+    """Whether (score_a, time_a) beats (score_b, time_b): more score, then less time."""
+    tol = 1e-9 * max(1.0, abs(score_b))
+    if score_a > score_b + tol:
+        return True
+    return abs(score_a - score_b) <= tol and time_a < time_b - EPS
+
+
+@njit(cache=True)
+def ils_batch(cur, best, cand, pb, buf, n_iter, seed, temp, weight, need, params):
+    """Run ``n_iter`` ruin-and-recreate iterations from ``cur``, recording ``best``.
+
+    A candidate is ``cur`` ruined, recreated with noisy greedy insertion and improved by
+    :func:`local_search`. It replaces ``cur`` under a simulated-annealing test on
+    ``weight * score - time`` at temperature ``temp``; candidates scoring less than
+    ``need`` are rejected (``need`` = the full score for the cover-all objectives).
+    ``params`` = (max_remove, max_string, noise, ratio_eps, max_rounds).
+    Returns the number of iterations that improved ``best``.
+    """
+    np.random.seed(seed)
+    mark = pb[7]
+    max_remove, max_string = int(params[0]), int(params[1])
+    noise, ratio_eps, max_rounds = params[2], params[3], int(params[4])
+    cur_score, cur_time = score_of(cur, pb), time_of(cur)
+    best_score, best_time = score_of(best, pb), time_of(best)
+    gains = 0
+    for _ in range(n_iter):
+        copy_state(cur, cand)
+        mark[:] = 0
+        ruin(cand, pb, max_remove, max_string)
+        insert_all(cand, pb, noise, ratio_eps)
+        local_search(cand, pb, buf, ratio_eps, max_rounds)
+        sc, tm = score_of(cand, pb), time_of(cand)
+        if sc < need:
+            continue
+        delta = weight * (sc - cur_score) - (tm - cur_time)
+        if delta >= 0.0 or (temp > 0.0 and np.random.random() < math.exp(delta / temp)):
+            copy_state(cand, cur)
+            cur_score, cur_time = sc, tm
+            if better(sc, tm, best_score, best_time):
+                copy_state(cand, best)
+                best_score, best_time = sc, tm
+                gains += 1
+    return gains

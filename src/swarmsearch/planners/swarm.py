@@ -1,0 +1,441 @@
+"""``swarm``: an anytime ruin-and-recreate local search for the multi-UAV coverage problem.
+
+The problem is the Team Orienteering Problem with one budget per UAV and optional start
+nodes: K paths, path ``k`` from ``starts[k]`` to the source within ``B(k)`` seconds,
+maximising the total score of the distinct nodes visited.
+
+Design
+------
+1. **Construction.** Three seeds are built and each is improved by the local search
+   below: the paper's GB and DP tours, and a greedy insertion from empty tours
+   (repeatedly insert the unvisited node with the best score per added second). The best
+   seed starts the search, so ``swarm`` is never worse than the best of GB and DP.
+2. **Local search** (:func:`~swarmsearch.planners._swarm_kernels.local_search`), repeated
+   until no move applies: greedy insertion of unvisited nodes; *replace* (an unvisited
+   node takes a visited one's place when it scores more, or as much for less time);
+   intra-tour 2-opt; or-opt of segments of 1-3 nodes within and between tours;
+   inter-tour swap; and 2-opt* (two tours exchange their tails, which is always valid
+   since all tours end at the source). The shortening moves minimise total flight time,
+   which frees budget for the next insertions.
+3. **Iterated local search.** Each iteration ruins the current solution (removes strings
+   of consecutive nodes near a random node, SISR-style), recreates it with noisy greedy
+   insertion and runs the local search. The candidate replaces the current solution
+   under a simulated-annealing test on ``weight * score - time`` (a node's score is
+   worth about two nearest-neighbour flights); the best solution, ranked by score then
+   time, is what is returned.
+4. **Neighbour lists.** Every move joins a node to one of its ``k`` nearest neighbours
+   (``k = 30``), and every move is evaluated in O(1) from prefix times, so a pass costs
+   O(n k). The kernels (:mod:`swarmsearch.planners._swarm_kernels`) are numba-compiled
+   with ``cache=True``: the first call in a fresh environment compiles them (several
+   seconds, once; see :func:`warmup`), later processes load the cache.
+
+Objectives: ``coverage`` (default) maximises score. ``total-time`` and ``makespan`` must
+cover every node: a coverage search with unit scores runs until it visits every node,
+then ``total-time`` keeps searching on total time with full coverage required, and
+``makespan`` bisects on a common cap on the tour times (each probe warm-starts from the
+best plan cut down to the cap). If no plan covering everything is found — provably
+impossible when some node is out of every UAV's reach — they raise
+:class:`~swarmsearch.errors.InfeasibleError`, or with ``fallback=True`` return the
+maximum-coverage plan and say so in ``info``.
+
+Determinism: with ``iterations`` the search runs exactly that many iterations (per search
+phase) in fixed batches whose random seeds come from ``rng``, so the plan depends only on
+the seed; with a time limit alone it depends on the machine's speed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import time
+from typing import Any
+
+import numpy as np
+
+from swarmsearch.errors import InfeasibleError, UnsupportedError
+from swarmsearch.instance import DENSE_LIMIT, Instance
+from swarmsearch.planners import _swarm_kernels as kern
+from swarmsearch.planners.greedy import dual_path, greedy_best
+from swarmsearch.planners.registry import Output, register
+
+logger = logging.getLogger("swarmsearch")
+
+OBJECTIVES = ("coverage", "total-time", "makespan")
+
+#: Neighbour-list length.
+NEIGHBOURS = 30
+#: Iterations per numba call when ``iterations`` is given (the determinism unit).
+BATCH = 8
+#: Largest number of nodes removed by one ruin step, and the longest removed string.
+MAX_REMOVE, MAX_STRING = 30, 10
+#: Random spread of the insertion ratios during recreate.
+NOISE = 0.2
+#: Largest number of local-search rounds after a ruin step.
+MAX_ROUNDS = 50
+#: Greedy insertion from empty tours is a seed up to this many nodes (it costs O(n^2 k)).
+INSERTION_SEED_NODES = 200
+#: Makespan bisection: at most this many probes.
+MAKESPAN_PROBES = 8
+
+State = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+
+
+@dataclasses.dataclass
+class _Context:
+    """The numba problem tuple plus the scales the search needs."""
+
+    instance: Instance
+    budgets: np.ndarray
+    weights: np.ndarray
+    pb: tuple[Any, ...]
+    buf: np.ndarray
+    nn: float
+    weight: float
+    params: np.ndarray
+
+    @property
+    def full(self) -> float:
+        """Score of visiting every node that counts."""
+        return float(self.weights.sum())
+
+
+def _neighbours(cost: np.ndarray, k: int) -> np.ndarray:
+    """The ``k`` nearest other nodes of every node, nearest first (ties by index)."""
+    n = len(cost)
+    if k == 0:
+        return np.zeros((n, 0), dtype=np.int64)
+    masked = cost.copy()
+    np.fill_diagonal(masked, np.inf)
+    cand = np.argpartition(masked, k - 1, axis=1)[:, :k]
+    rows = np.arange(n)[:, None]
+    order = np.lexsort((cand, masked[rows, cand]), axis=1)
+    return np.ascontiguousarray(cand[rows, order], dtype=np.int64)
+
+
+def _context(instance: Instance, weights: np.ndarray, budgets: np.ndarray) -> _Context:
+    cost = np.array(instance.cost_matrix(), dtype=np.float64)
+    nb = _neighbours(cost, min(NEIGHBOURS, instance.n - 1))
+    starts = np.array(instance.starts, dtype=np.int64)
+    flags = np.ones(instance.n, dtype=np.uint8)
+    pb = (cost, budgets, nb, weights, starts, np.int64(instance.source), flags, flags.copy())
+    nearest = cost[np.arange(instance.n), nb[:, 0]] if nb.shape[1] else np.zeros(1)
+    positive = cost[cost > 0]
+    nn = float(max(np.median(nearest), 1e-3 * (positive.mean() if positive.size else 1.0), 1e-9))
+    counted = weights[weights > 0]
+    mean_weight = float(counted.mean()) if counted.size else 1.0
+    max_remove = min(MAX_REMOVE, max(2, instance.n // 10))
+    params = np.array([max_remove, MAX_STRING, NOISE, 1e-3 * nn, MAX_ROUNDS], dtype=np.float64)
+    return _Context(
+        instance=instance,
+        budgets=budgets,
+        weights=weights,
+        pb=pb,
+        buf=np.zeros(instance.n + 2, dtype=np.int64),
+        nn=nn,
+        weight=2.0 * nn / mean_weight,
+        params=params,
+    )
+
+
+def _node_weights(instance: Instance, every_node: bool) -> np.ndarray:
+    weights = np.ones(instance.n) if every_node else np.array(instance.scores, dtype=np.float64)
+    weights[instance.source] = 0.0
+    weights[list(instance.starts)] = 0.0
+    return weights
+
+
+# -- state <-> tours ----------------------------------------------------------------------
+def _state(ctx: _Context, tours: list[list[int]]) -> State:
+    inst = ctx.instance
+    k, m = inst.n_uavs, inst.n + 2
+    st: State = (
+        np.zeros((k, m), dtype=np.int64),
+        np.zeros(k, dtype=np.int64),
+        np.zeros(k, dtype=np.float64),
+        np.zeros((k, m), dtype=np.float64),
+        np.full(inst.n, -1, dtype=np.int64),
+        np.zeros(inst.n, dtype=np.int64),
+    )
+    st[4][inst.source] = -2
+    st[4][list(inst.starts)] = -2
+    for q, tour in enumerate(tours):
+        st[0][q, : len(tour)] = tour
+        st[1][q] = len(tour)
+        kern.refresh(st, ctx.pb, q)
+    return st
+
+
+def _empty_tours(instance: Instance) -> list[list[int]]:
+    return [[start, instance.source] for start in instance.starts]
+
+
+def _tours(st: State) -> list[list[int]]:
+    return [st[0][k, : st[1][k]].tolist() for k in range(len(st[1]))]
+
+
+def _copy(st: State) -> State:
+    return tuple(a.copy() for a in st)  # type: ignore[return-value]
+
+
+def _rank(ctx: _Context, st: State) -> tuple[float, float]:
+    return kern.score_of(st, ctx.pb), kern.time_of(st)
+
+
+# -- search ---------------------------------------------------------------------------------
+def _polish(ctx: _Context, tours: list[list[int]]) -> State:
+    st = _state(ctx, tours)
+    kern.mark_all(ctx.pb)
+    kern.local_search(st, ctx.pb, ctx.buf, ctx.params[3], MAX_ROUNDS)
+    return st
+
+
+def _seeded(ctx: _Context, rng: np.random.Generator, stop: _Budget) -> tuple[State, str]:
+    """The best of GB, DP and (on small instances) greedy insertion after local search.
+
+    The seeds are polished best first; with a time limit alone, the others are skipped
+    once a quarter of it is spent.
+    """
+    inst = ctx.instance
+    view = inst if tuple(ctx.budgets) == inst.budgets else inst.replace(budgets=ctx.budgets)
+    seeds = {
+        "gb": _state(ctx, greedy_best(view, rng=rng, time_limit=None).tours),
+        "dp": _state(ctx, dual_path(view, rng=rng, time_limit=None).tours),
+    }
+    if inst.n <= INSERTION_SEED_NODES:
+        seeds["insertion"] = _state(ctx, _empty_tours(inst))
+    order = sorted(seeds, key=lambda s: (-kern.score_of(seeds[s], ctx.pb), kern.time_of(seeds[s])))
+    began = time.perf_counter()
+    quarter = began + 0.25 * (stop.deadline - began)
+    best: State | None = None
+    name = ""
+    for label in order:
+        if best is not None and stop.iterations is None and time.perf_counter() > quarter:
+            break
+        st = seeds[label]
+        kern.mark_all(ctx.pb)
+        kern.local_search(st, ctx.pb, ctx.buf, ctx.params[3], MAX_ROUNDS)
+        if best is None or kern.better(*_rank(ctx, st), *_rank(ctx, best)):
+            best, name = st, label
+    assert best is not None
+    return best, name
+
+
+@dataclasses.dataclass
+class _Budget:
+    """When a search phase stops: after ``iterations`` or at ``deadline``."""
+
+    iterations: int | None
+    deadline: float
+
+
+def _improve(
+    ctx: _Context,
+    best: State,
+    rng: np.random.Generator,
+    stop: _Budget,
+    *,
+    need: float = -np.inf,
+    temp0: float | None = None,
+    target: float | None = None,
+) -> int:
+    """Iterated local search from ``best`` (updated in place); returns the iterations run."""
+    cur, cand = _copy(best), _copy(best)
+    temp0 = 0.5 * ctx.nn if temp0 is None else temp0
+    began = time.perf_counter()
+    span = max(stop.deadline - began, 1e-9)
+    done, per_iter = 0, 0.0
+    while target is None or kern.score_of(best, ctx.pb) < target:
+        if stop.iterations is not None:
+            if done >= stop.iterations:
+                break
+            batch = min(BATCH, stop.iterations - done)
+            frac = done / stop.iterations
+        else:
+            now = time.perf_counter()
+            left = stop.deadline - now
+            if left <= 0:
+                break
+            frac = 1.0 - left / span
+            batch = 1 if per_iter <= 0 else int(np.clip(0.25 * left / per_iter, 1, 64))
+        seed = int(rng.integers(0, 2**32 - 1))
+        tick = time.perf_counter()
+        kern.ils_batch(
+            cur, best, cand, ctx.pb, ctx.buf, batch, seed,
+            temp0 * (1.0 - frac), ctx.weight, need, ctx.params,
+        )  # fmt: skip
+        per_iter = (time.perf_counter() - tick) / batch
+        done += batch
+    return done
+
+
+def _cut_to_caps(ctx: _Context, tours: list[list[int]]) -> list[list[int]]:
+    """Drop the last visits of every tour longer than its (capped) budget."""
+    out = []
+    for k, tour in enumerate(tours):
+        tour = list(tour)
+        while len(tour) > 2 and ctx.instance.path_time(tour) > ctx.budgets[k]:
+            del tour[-2]
+        out.append(tour)
+    return out
+
+
+def _unreachable(instance: Instance, budgets: np.ndarray) -> list[int]:
+    """Nodes no UAV can visit and still get home (they make full coverage impossible)."""
+    cost = instance.cost_matrix()
+    s = instance.source
+    via = np.array([cost[start] + cost[:, s] for start in instance.starts])
+    reachable = np.asarray((via <= budgets[:, None]).any(axis=0), dtype=bool)
+    reachable[s] = True
+    reachable[list(instance.starts)] = True
+    return np.flatnonzero(~reachable).tolist()
+
+
+# -- the planner ------------------------------------------------------------------------------
+def _deadline(time_limit: float | None, share: float, began: float) -> float:
+    return began + share * (time_limit if time_limit is not None else 0.0)
+
+
+@register(
+    "swarm",
+    "ruin-and-recreate local search (anytime; seeded by GB/DP; maximises score)",
+    starts=True,
+    scores=True,
+    time_limit=True,
+    default_time_limit=0.5,
+    max_nodes=DENSE_LIMIT,
+    options=("objective", "iterations", "fallback"),
+)
+def swarm(
+    instance: Instance,
+    *,
+    rng: np.random.Generator,
+    time_limit: float | None,
+    objective: str = "coverage",
+    iterations: int | None = None,
+    fallback: bool = False,
+    **_: Any,
+) -> Output:
+    """Plan with the iterated local search described in the module docstring.
+
+    Parameters
+    ----------
+    instance
+        The problem (budgets already reduced by any reserve).
+    rng
+        Source of the per-batch seeds.
+    time_limit
+        Seconds of search (ignored when ``iterations`` is given).
+    objective
+        ``coverage`` (maximise score), ``total-time`` or ``makespan`` (cover every node
+        and minimise the total, or the longest, tour time).
+    iterations
+        Run exactly this many iterations per search phase, whatever the time.
+    fallback
+        For the cover-all objectives: return the maximum coverage instead of raising
+        when no plan covering every node is found.
+
+    Raises
+    ------
+    InfeasibleError
+        Cover-all objective, no full-coverage plan found and ``fallback`` not set.
+    """
+    if objective not in OBJECTIVES:
+        choices = ", ".join(OBJECTIVES)
+        raise UnsupportedError(f"objective: must be one of {choices}, got {objective!r}")
+    if iterations is not None and (isinstance(iterations, bool) or int(iterations) < 0):
+        raise UnsupportedError(f"iterations: must be a non-negative integer, got {iterations!r}")
+    iterations = None if iterations is None else int(iterations)
+    began = time.perf_counter()
+    budgets = np.array(instance.budgets, dtype=np.float64)
+    if objective == "coverage":
+        ctx = _context(instance, _node_weights(instance, every_node=False), budgets)
+        stop = _Budget(iterations, _deadline(time_limit, 1.0, began))
+        best, seed = _seeded(ctx, rng, stop)
+        done = _improve(ctx, best, rng, stop, target=ctx.full)
+        return Output(_tours(best), {"objective": objective, "seed": seed, "iterations": done})
+    return _cover_all(instance, rng, time_limit, objective, iterations, fallback, began)
+
+
+def _cover_all(
+    instance: Instance,
+    rng: np.random.Generator,
+    time_limit: float | None,
+    objective: str,
+    iterations: int | None,
+    fallback: bool,
+    began: float,
+) -> Output:
+    budgets = np.array(instance.budgets, dtype=np.float64)
+    ctx = _context(instance, _node_weights(instance, every_node=True), budgets)
+    info: dict[str, Any] = {"objective": objective}
+    lost = _unreachable(instance, budgets)
+    stop = _Budget(iterations, _deadline(time_limit, 0.4, began))
+    best, info["seed"] = _seeded(ctx, rng, stop)
+    if not lost:
+        info["iterations"] = _improve(ctx, best, rng, stop, target=ctx.full)
+    covered = kern.score_of(best, ctx.pb)
+    if covered < ctx.full:
+        missing = round(ctx.full - covered)
+        why = (
+            f"node {lost[0]} is out of every UAV's reach ({len(lost)} such nodes)"
+            if lost
+            else "none was found within the search limit; it may be impossible"
+        )
+        if not fallback:
+            raise InfeasibleError(
+                f"{objective}: no plan covers every node: {why}; the best plan misses "
+                f"{missing} of {int(ctx.full)} nodes (pass fallback=True for maximum coverage)"
+            )
+        info.update(fallback=True, status=f"full coverage impossible: {why}; maximum coverage")
+        _improve(ctx, best, rng, _Budget(iterations, _deadline(time_limit, 1.0, began)))
+        return Output(_tours(best), info)
+    if objective == "total-time":
+        stop = _Budget(iterations, _deadline(time_limit, 1.0, began))
+        info["iterations"] += _improve(ctx, best, rng, stop, need=ctx.full, temp0=0.2 * ctx.nn)
+        return Output(_tours(best), info)
+    tours = _bisect_makespan(ctx, _tours(best), rng, time_limit, iterations, began)
+    info["makespan"] = max(instance.path_time(t) for t in tours)
+    return Output(tours, info)
+
+
+def _bisect_makespan(
+    ctx: _Context,
+    tours: list[list[int]],
+    rng: np.random.Generator,
+    time_limit: float | None,
+    iterations: int | None,
+    began: float,
+) -> list[list[int]]:
+    """Lower a common cap on the tour times while a full-coverage plan still fits."""
+    inst = ctx.instance
+    cost = inst.cost_matrix()
+    s = inst.source
+    counted = np.flatnonzero(ctx.weights > 0)
+    low = max(cost[start, s] for start in inst.starts)
+    if len(counted):
+        reach = np.min([cost[start, counted] + cost[counted, s] for start in inst.starts], axis=0)
+        low = max(low, float(reach.max()))
+    high = max(inst.path_time(t) for t in tours)
+    for probe in range(MAKESPAN_PROBES):
+        if high - low <= 1e-3 * high:
+            break
+        share = 0.4 + 0.6 * (probe + 1) / MAKESPAN_PROBES
+        if iterations is None and time.perf_counter() >= _deadline(time_limit, share, began):
+            break
+        cap = 0.5 * (low + high)
+        probe_ctx = _context(inst, ctx.weights, np.minimum(ctx.budgets, cap))
+        st = _polish(probe_ctx, _cut_to_caps(probe_ctx, tours))
+        stop = _Budget(iterations, _deadline(time_limit, share, began))
+        _improve(probe_ctx, st, rng, stop, target=probe_ctx.full)
+        if kern.score_of(st, probe_ctx.pb) >= probe_ctx.full:
+            tours = _tours(st)
+            high = max(inst.path_time(t) for t in tours)
+        else:
+            low = cap
+    return tours
+
+
+def warmup() -> None:
+    """Compile (or load from numba's cache) the kernels on a tiny instance."""
+    inst = Instance([[0, 0], [1, 0], [0, 1], [1, 1]], source=0, speed=1.0, budgets=[3.0, 3.0])
+    swarm(inst, rng=np.random.default_rng(0), time_limit=None, iterations=BATCH)

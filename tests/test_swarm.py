@@ -1,0 +1,138 @@
+"""The swarm planner and the PyVRP / OR-Tools baselines."""
+
+from __future__ import annotations
+
+import itertools
+from functools import cache
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+
+from reference import best_path_time
+from strategies import instances
+from swarmsearch import Instance, generators
+from swarmsearch.errors import InfeasibleError, UnsupportedError
+from swarmsearch.planners import plan
+
+ITER = 24
+
+
+def _free(inst: Instance) -> list[int]:
+    return [v for v in range(inst.n) if v != inst.source and v not in inst.starts]
+
+
+def brute_force(inst: Instance) -> dict[str, float]:
+    """Best score, least total time and least makespan by enumerating every assignment."""
+    free = _free(inst)
+
+    @cache
+    def best(k: int, nodes: tuple[int, ...]) -> float:
+        return best_path_time(inst, inst.starts[k], nodes)
+
+    top, total, span = 0.0, np.inf, np.inf
+    fixed = float(inst.scores[sorted({inst.source, *inst.starts})].sum())
+    for owner in itertools.product(range(-1, inst.n_uavs), repeat=len(free)):
+        groups = [tuple(v for v, o in zip(free, owner) if o == k) for k in range(inst.n_uavs)]
+        times = [best(k, nodes) for k, nodes in enumerate(groups)]
+        if not all(inst.within_budget(t, k) for k, t in enumerate(times)):
+            continue
+        score = sum(inst.scores[v] for v, o in zip(free, owner) if o >= 0)
+        top = max(top, score)
+        if min(owner, default=0) >= 0:
+            total, span = min(total, sum(times)), min(span, max(times))
+    return {"score": fixed + top, "total": total, "makespan": span}
+
+
+def tiny(seed: int, n: int = 7, k: int = 2, slack: float = 1.0) -> Instance:
+    gen = np.random.default_rng(seed)
+    coords = gen.uniform(0, 100, size=(n, 2))
+    starts = [0, int(gen.integers(0, n))][:k]
+    inst = Instance(coords, source=0, speed=1.0, budgets=[0.0] * k, starts=starts,
+                    scores=gen.integers(1, 10, size=n).astype(float))
+    budgets = [inst.travel_time(st, 0) + gen.uniform(40, 160) * slack for st in inst.starts]
+    return inst.replace(budgets=budgets)
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(instances(max_nodes=14, max_uavs=3))
+def test_feasible_and_no_worse_than_gb_dp(inst: Instance) -> None:
+    p = plan(inst, "swarm", iterations=ITER)
+    assert p.is_feasible(), p.violations()
+    assert p.score >= max(plan(inst, "gb").score, plan(inst, "dp").score) - 1e-9
+
+
+@pytest.mark.parametrize("gen", ["grid", "random"])
+def test_feasible_and_no_worse_on_larger(gen: str) -> None:
+    inst = (generators.grid(8, 10, 800, 1000, rng=3) if gen == "grid"
+            else generators.random(120, 2000, 3000, rng=3, budget_min=5, budget_max=8))
+    p = plan(inst, "swarm", iterations=40)
+    assert p.is_feasible(), p.violations()
+    assert p.coverage >= max(plan(inst, m).coverage for m in ("gb", "dp"))
+
+
+def test_deterministic_for_seed_and_iterations() -> None:
+    inst = generators.random(80, 2000, 3000, n_uavs=3, rng=5, budget_min=4, budget_max=6)
+    a = plan(inst, "swarm", rng=11, iterations=30)
+    b = plan(inst, "swarm", rng=11, iterations=30)
+    assert a.tours == b.tours
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_optimal_score_on_tiny_instances(seed: int) -> None:
+    inst = tiny(seed)
+    p = plan(inst, "swarm", iterations=60)
+    assert p.is_feasible()
+    assert p.score == pytest.approx(brute_force(inst)["score"])
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_cover_all_objectives_match_brute_force(seed: int) -> None:
+    inst = tiny(seed, n=6, slack=4.0)
+    ref = brute_force(inst)
+    assert np.isfinite(ref["total"])
+    total = plan(inst, "swarm", objective="total-time", iterations=60)
+    span = plan(inst, "swarm", objective="makespan", iterations=60)
+    for p in (total, span):
+        assert p.is_feasible() and p.coverage == 1.0
+    assert total.total_time == pytest.approx(ref["total"], rel=1e-9)
+    assert span.makespan == pytest.approx(ref["makespan"], rel=2e-3)
+    assert span.makespan <= total.makespan + 1e-9
+
+
+def test_makespan_splits_the_work() -> None:
+    inst = Instance([[0, 0], [-1, 0], [1, 0]], source=0, speed=1.0, budgets=[10.0, 10.0])
+    assert plan(inst, "swarm", objective="total-time", iterations=8).total_time == pytest.approx(4)
+    span = plan(inst, "swarm", objective="makespan", iterations=8)
+    assert span.makespan == pytest.approx(2, rel=2e-3)
+
+
+@pytest.mark.parametrize("objective", ["total-time", "makespan"])
+def test_cover_all_infeasible(objective: str) -> None:
+    inst = Instance([[0, 0], [1, 0], [50, 0]], source=0, speed=1.0, budgets=[10.0, 10.0])
+    with pytest.raises(InfeasibleError, match="node 2"):
+        plan(inst, "swarm", objective=objective, iterations=4)
+    p = plan(inst, "swarm", objective=objective, iterations=4, fallback=True)
+    assert p.is_feasible() and p.info["fallback"] and p.coverage == pytest.approx(2 / 3)
+
+
+def test_bad_objective() -> None:
+    with pytest.raises(UnsupportedError, match="objective"):
+        plan(tiny(0), "swarm", objective="fastest")
+
+
+def test_time_limit_alone_gives_a_feasible_plan() -> None:
+    inst = generators.grid(10, 10, 1000, 1000, rng=2, budget_min=3, budget_max=5)
+    p = plan(inst, "swarm", time_limit=0.2)
+    assert p.is_feasible() and p.info["objective"] == "coverage"
+
+
+@pytest.mark.parametrize("method, module", [("pyvrp", "pyvrp"), ("ortools", "ortools")])
+def test_baselines_feasible(method: str, module: str) -> None:
+    pytest.importorskip(module)
+    inst = generators.random(40, 2000, 3000, n_uavs=3, rng=1, budget_min=4, budget_max=6)
+    inst = inst.replace(starts=[0, 5, 9])
+    p = plan(inst, method, time_limit=0.5)
+    assert p.is_feasible(), p.violations()
+    assert p.coverage > max(1, len(set(inst.starts))) / inst.n
+    assert p.score >= plan(inst, "gb").score * 0.8
