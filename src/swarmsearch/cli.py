@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from swarmsearch import generators
+from swarmsearch.argtypes import nonneg_float, positive_float, positive_int
 from swarmsearch.errors import SwarmSearchError
 from swarmsearch.instance import Instance
 from swarmsearch.plan import Plan
@@ -27,36 +28,6 @@ logger = logging.getLogger("swarmsearch")
 
 #: Modules that add subcommands: each has ``add_parsers(subparsers)``.
 _EXTENSIONS = ("swarmsearch.experiments.cli", "swarmsearch.geocli", "swarmsearch.c2.cli")
-
-
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"must be positive: {text!r}")
-    return value
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1: {text!r}")
-    return value
-
-
-def _nonneg_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not value >= 0:
-        raise argparse.ArgumentTypeError(f"must not be negative: {text!r}")
-    return value
 
 
 def _check_output(path: str, suffixes: Sequence[str]) -> Path:
@@ -182,15 +153,15 @@ def build_parser() -> argparse.ArgumentParser:
 
     gen = sub.add_parser("generate", help="generate a paper-style instance")
     gen.add_argument("kind", choices=("grid", "random"))
-    gen.add_argument("--rows", type=_positive_int, default=20, help="grid rows (default 20)")
-    gen.add_argument("--cols", type=_positive_int, default=30, help="grid columns (default 30)")
-    gen.add_argument("--width", type=_positive_float, default=2000.0, help="metres (default 2000)")
-    gen.add_argument("--height", type=_positive_float, default=3000.0, help="metres (default 3000)")
-    gen.add_argument("--nodes", type=_positive_int, default=600, help="random nodes (default 600)")
-    gen.add_argument("--uavs", type=_positive_int, default=4, help="number of UAVs (default 4)")
-    gen.add_argument("--budget-min", type=_nonneg_float, default=20.0, help="minutes (default 20)")
-    gen.add_argument("--budget-max", type=_nonneg_float, default=30.0, help="minutes (default 30)")
-    gen.add_argument("--speed", type=_positive_float, default=10.0, help="m/s (default 10)")
+    gen.add_argument("--rows", type=positive_int, default=20, help="grid rows (default 20)")
+    gen.add_argument("--cols", type=positive_int, default=30, help="grid columns (default 30)")
+    gen.add_argument("--width", type=positive_float, default=2000.0, help="metres (default 2000)")
+    gen.add_argument("--height", type=positive_float, default=3000.0, help="metres (default 3000)")
+    gen.add_argument("--nodes", type=positive_int, default=600, help="random nodes (default 600)")
+    gen.add_argument("--uavs", type=positive_int, default=4, help="number of UAVs (default 4)")
+    gen.add_argument("--budget-min", type=nonneg_float, default=20.0, help="minutes (default 20)")
+    gen.add_argument("--budget-max", type=nonneg_float, default=30.0, help="minutes (default 30)")
+    gen.add_argument("--speed", type=positive_float, default=10.0, help="m/s (default 10)")
     gen.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     gen.add_argument("-o", "--output", required=True, help="INSTANCE.json to write")
     gen.set_defaults(func=_cmd_generate)
@@ -206,12 +177,10 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="NAME",
         help=f"one of: {', '.join(names)} (default gb)",
     )
-    pl.add_argument(
-        "--time-limit", type=_positive_float, help="seconds, for planners that take one"
-    )
+    pl.add_argument("--time-limit", type=positive_float, help="seconds, for planners that take one")
     pl.add_argument(
         "--reserve",
-        type=_nonneg_float,
+        type=nonneg_float,
         default=0.0,
         help="fraction of each budget kept back (default 0)",
     )

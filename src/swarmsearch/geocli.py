@@ -6,30 +6,11 @@ import argparse
 import logging
 from pathlib import Path
 
+from swarmsearch.argtypes import nonneg_float, positive_float, positive_int
 from swarmsearch.errors import SwarmSearchError
 from swarmsearch.generators import draw_budgets
 
 logger = logging.getLogger("swarmsearch")
-
-
-def _number(kind: type, check: str) -> object:
-    """An argparse type: ``kind`` (int or float) that is positive or non-negative."""
-
-    def parse(text: str) -> float:
-        try:
-            value = kind(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"not a {kind.__name__}: {text!r}") from None
-        if not (value > 0 if check == "positive" else value >= 0):
-            raise argparse.ArgumentTypeError(f"must be {check}: {text!r}")
-        return value
-
-    return parse
-
-
-_positive = _number(float, "positive")
-_nonneg = _number(float, "non-negative")
-_count = _number(int, "positive")
 
 
 def _budgets(args: argparse.Namespace) -> list[float]:
@@ -142,19 +123,21 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     ar = sub.add_parser("area", help="make an instance from a GeoJSON search area")
     ar.add_argument("area", help="AREA.geojson: Polygon/MultiPolygon in longitude/latitude")
     ar.add_argument("--launch", required=True, metavar="LAT,LON", help="launch point (source)")
-    ar.add_argument("--uavs", type=_count, help="number of UAVs")
+    ar.add_argument("--uavs", type=positive_int, help="number of UAVs")
     ar.add_argument("--budgets", metavar="M1,M2,...", help="budget of each UAV in minutes")
-    ar.add_argument("--budget-min", type=_nonneg, default=20.0, help="minutes (default 20)")
-    ar.add_argument("--budget-max", type=_nonneg, default=30.0, help="minutes (default 30)")
-    ar.add_argument("--altitude", type=_positive, default=40.0, help="m above launch (default 40)")
-    ar.add_argument("--spacing", type=_positive, help="waypoint spacing in metres")
-    ar.add_argument("--hfov", type=_positive, help="camera horizontal field of view, degrees")
-    ar.add_argument("--overlap", type=_nonneg, default=20.0, help="footprint overlap %% (20)")
-    ar.add_argument("--exclude", metavar="ZONES.geojson", help="no-fly/already-searched zones")
-    ar.add_argument("--speed", type=_positive, default=10.0, help="m/s (default 10)")
-    ar.add_argument("--max-waypoints", type=_count, default=5000, help="default 5000")
+    ar.add_argument("--budget-min", type=nonneg_float, default=20.0, help="minutes (default 20)")
+    ar.add_argument("--budget-max", type=nonneg_float, default=30.0, help="minutes (default 30)")
     ar.add_argument(
-        "--max-launch-distance", type=_positive, default=5000.0, help="metres (default 5000)"
+        "--altitude", type=positive_float, default=40.0, help="m above launch (default 40)"
+    )
+    ar.add_argument("--spacing", type=positive_float, help="waypoint spacing in metres")
+    ar.add_argument("--hfov", type=positive_float, help="camera horizontal field of view, degrees")
+    ar.add_argument("--overlap", type=nonneg_float, default=20.0, help="footprint overlap %% (20)")
+    ar.add_argument("--exclude", metavar="ZONES.geojson", help="no-fly/already-searched zones")
+    ar.add_argument("--speed", type=positive_float, default=10.0, help="m/s (default 10)")
+    ar.add_argument("--max-waypoints", type=positive_int, default=5000, help="default 5000")
+    ar.add_argument(
+        "--max-launch-distance", type=positive_float, default=5000.0, help="metres (default 5000)"
     )
     ar.add_argument("--seed", type=int, default=0, help="seed for drawn budgets (default 0)")
     ar.add_argument("-o", "--output", required=True, help="INSTANCE.json to write")
@@ -171,11 +154,13 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
 
     up = sub.add_parser("upload", help="upload one UAV's mission to a vehicle over MAVLink")
     up.add_argument("plan", help="PLAN.json (of an instance made by `area`)")
-    up.add_argument("--uav", type=_count, required=True, metavar="K", help="UAV number, from 1")
+    up.add_argument(
+        "--uav", type=positive_int, required=True, metavar="K", help="UAV number, from 1"
+    )
     up.add_argument(
         "--connection",
         default="udpin://0.0.0.0:14540",
         help="MAVSDK connection URL (default udpin://0.0.0.0:14540)",
     )
-    up.add_argument("--timeout", type=_positive, default=10.0, help="seconds (default 10)")
+    up.add_argument("--timeout", type=positive_float, default=10.0, help="seconds (default 10)")
     up.set_defaults(func=_cmd_upload)

@@ -6,6 +6,7 @@ import argparse
 import ipaddress
 import secrets
 
+from swarmsearch.argtypes import nonneg_int, port, positive_float
 from swarmsearch.errors import SwarmSearchError
 
 LOOPBACK_NAMES = ("localhost",)
@@ -21,33 +22,6 @@ def is_loopback(host: str) -> bool:
         return False
 
 
-def _nonneg_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must not be negative: {text!r}")
-    return value
-
-
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"must be positive: {text!r}")
-    return value
-
-
-def _port(text: str) -> int:
-    value = _nonneg_int(text)
-    if not 0 < value < 65536:
-        raise argparse.ArgumentTypeError(f"not a port number: {text!r}")
-    return value
-
-
 def add_parsers(sub: argparse._SubParsersAction) -> None:
     """Add the ``serve`` command."""
     p = sub.add_parser("serve", help="run the C2 server: fly plans on a (simulated) fleet")
@@ -57,17 +31,17 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
         help="SQLite file or SQLAlchemy URL (default swarmsearch-c2.db in the current folder)",
     )
     p.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
-    p.add_argument("--port", type=_port, default=8000, help="port (default 8000)")
+    p.add_argument("--port", type=port, default=8000, help="port (default 8000)")
     p.add_argument(
         "--sim",
-        type=_nonneg_int,
+        type=nonneg_int,
         default=4,
         metavar="K",
         help="UAVs of the demo mission made on an empty database (default 4; 0: no demo)",
     )
     p.add_argument(
         "--speedup",
-        type=_positive_float,
+        type=positive_float,
         default=1.0,
         metavar="X",
         help="simulated seconds per real second (default 1)",

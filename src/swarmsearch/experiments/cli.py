@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import importlib.util
 
 _MODULES = (
     "swarmsearch.experiments.optimality",
@@ -22,6 +21,4 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     exp = sub.add_parser("experiment", help="run an experiment (see: experiment -h)")
     group = exp.add_subparsers(dest="experiment", required=True, metavar="EXPERIMENT")
     for name in _MODULES:
-        if importlib.util.find_spec(name) is None:  # TODO: remove once all modules exist
-            continue
         importlib.import_module(name).add_parser(group)

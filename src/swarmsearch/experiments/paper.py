@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from swarmsearch.argtypes import nonneg_int, positive_float, positive_int
 from swarmsearch.experiments.report import (
     PAPER_COVERAGE,
     PAPER_FLEET,
@@ -29,36 +30,6 @@ from swarmsearch.experiments.scenario import (
 
 if TYPE_CHECKING:
     import pandas as pd
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1: {text!r}")
-    return value
-
-
-def _nonneg_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0: {text!r}")
-    return value
-
-
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"must be positive: {text!r}")
-    return value
 
 
 def _names(text: str) -> list[str]:
@@ -78,7 +49,7 @@ def _add_execution(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--workers",
-        type=_positive_int,
+        type=positive_int,
         metavar="N",
         help="local worker processes (default: the number of cores)",
     )
@@ -100,11 +71,11 @@ def add_parser(group: argparse._SubParsersAction) -> None:
     )
     paper.add_argument(
         "--runs",
-        type=_positive_int,
+        type=positive_int,
         default=100,
         help="Monte Carlo draws per network and fleet size (default 100)",
     )
-    paper.add_argument("--seed", type=_nonneg_int, default=0, help="root seed (default 0)")
+    paper.add_argument("--seed", type=nonneg_int, default=0, help="root seed (default 0)")
     paper.add_argument(
         "--algorithms",
         type=_names,
@@ -113,7 +84,7 @@ def add_parser(group: argparse._SubParsersAction) -> None:
     )
     paper.add_argument(
         "--time-limit",
-        type=_positive_float,
+        type=positive_float,
         metavar="SECONDS",
         help="for the planners that take a time limit",
     )
