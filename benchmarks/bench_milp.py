@@ -33,14 +33,20 @@ def rows(nodes: int, uavs: int, seeds: int) -> list[dict]:
     for seed in range(seeds):
         full = generators.random(nodes, 2000, 3000, n_uavs=uavs, rng=seed)
         tight = scaled_instance(nodes, uavs, np.random.default_rng(seed), 0.5)
-        for kind, inst in (("p1", full), ("p2", full), ("p3", tight)):
+        runs = (
+            ("p1", "p1", full, {}),
+            ("p1 (MTZ only)", "p1", full, {"strengthen": False}),
+            ("p2", "p2", full, {}),
+            ("p3", "p3", tight, {}),
+        )
+        for label, kind, inst, options in runs:
             began = time.perf_counter()
-            result = solve(inst, kind, time_limit=TIME_LIMIT)
+            result = solve(inst, kind, time_limit=TIME_LIMIT, **options)
             wall = time.perf_counter() - began
             out.append(
                 {
                     "seed": seed,
-                    "model": kind,
+                    "model": label,
                     "status": result.status,
                     "objective": result.objective,
                     "bound": result.bound,
@@ -50,7 +56,7 @@ def rows(nodes: int, uavs: int, seeds: int) -> list[dict]:
                     "budgets": inst.budgets,
                 }
             )
-            print(f"seed {seed} {kind}: {result.status} in {wall:.2f} s", file=sys.stderr)
+            print(f"seed {seed} {label}: {result.status} in {wall:.2f} s", file=sys.stderr)
     return out
 
 
@@ -73,7 +79,7 @@ def markdown(table: list[dict], nodes: int, uavs: int, command: str) -> str:
         )
     lines += ["", "| model | mean time (s) | worst time (s) | proven optimal |"]
     lines.append("|---|---|---|---|")
-    for kind in ("p1", "p2", "p3"):
+    for kind in ("p1", "p1 (MTZ only)", "p2", "p3"):
         mine = [r for r in table if r["model"] == kind]
         times = [r["time"] for r in mine]
         proven = sum(r["status"] == "optimal" for r in mine)

@@ -60,7 +60,7 @@ def _cmd_serve(args: argparse.Namespace) -> int:
     except ImportError as err:
         raise SwarmSearchError(
             f"the C2 server needs its extra dependencies ({err.name} is missing): "
-            "pip install 'swarmsearch[c2]'"
+            "reinstall swarmsearch (pip install swarmsearch)"
         ) from None
     token = args.token
     if token is not None and len(token) < 8:

@@ -309,8 +309,14 @@ def _reach(instance: Instance) -> np.ndarray:
     return out
 
 
-def build(instance: Instance, kind: str, *, every_uav_flies: bool = False) -> _Model:
-    """Build P1, P2 or P3 (without any lazy row (9)) for ``instance``."""
+def build(
+    instance: Instance, kind: str, *, every_uav_flies: bool = False, strengthen: bool = True
+) -> _Model:
+    """Build P1, P2 or P3 (without any lazy row (9)) for ``instance``.
+
+    With ``strengthen``, P1 also gets the visit indicators (7)-(8) so that rows (9)
+    can be added to it as cutting planes (see :func:`solve`).
+    """
     if kind not in MODELS:
         raise UnsupportedError(f"unknown model {kind!r} (choose from: {', '.join(MODELS)})")
     n, n_uavs = instance.n, instance.n_uavs
@@ -328,6 +334,8 @@ def build(instance: Instance, kind: str, *, every_uav_flies: bool = False) -> _M
     _budget_rows(model)  # (2)
     _flow_rows(model)  # (4)
     if kind == "p1":
+        if strengthen:
+            _visit_rows(model, every_uav_flies=False)  # (7)-(8), valid for P1 too
         _cover_rows(model)  # (3)
         _mtz_rows(model)  # (5)
     else:
@@ -396,9 +404,15 @@ def _mtz_rows(model: _Model) -> None:
         for i, j in model.arcs(k):
             if s in (i, j):
                 continue
-            b.row(-_INF, float(n - 2), [u[i], u[j], model.x[k, i, j]], [1.0, -1.0, float(n - 1)])
-            if i < j and model.x[k, j, i] >= 0:  # (5b), implied by (5) for integer x
-                b.row(-_INF, 1.0, [model.x[k, i, j], model.x[k, j, i]], [1.0, 1.0])
+            back = int(model.x[k, j, i])
+            if back >= 0:  # (5) lifted by Desrochers & Laporte (1991) with the reverse arc
+                cols = [u[i], u[j], model.x[k, i, j], back]
+                b.row(-_INF, float(n - 2), cols, [1.0, -1.0, float(n - 1), float(n - 3)])
+            else:
+                cols = [u[i], u[j], model.x[k, i, j]]
+                b.row(-_INF, float(n - 2), cols, [1.0, -1.0, float(n - 1)])
+            if i < j and back >= 0:  # (5b), implied by (5) for integer x
+                b.row(-_INF, 1.0, [model.x[k, i, j], back], [1.0, 1.0])
 
 
 def _visit_rows(model: _Model, every_uav_flies: bool) -> None:
@@ -681,6 +695,7 @@ def solve(
     time_limit: float | None = None,
     mip_rel_gap: float = DEFAULT_REL_GAP,
     every_uav_flies: bool = False,
+    strengthen: bool = True,
     seed: int = 0,
 ) -> MilpResult:
     """Solve P1, P2 or P3 exactly (within ``time_limit`` seconds).
@@ -704,6 +719,11 @@ def solve(
         Relative gap at which HiGHS stops as optimal.
     every_uav_flies
         P2/P3: impose the paper's literal (6), every UAV leaves the source.
+    strengthen
+        P1: add rows (7)-(9) as cutting planes at the root. They are valid for every
+        walk from the start to the source, so P1's feasible set (MTZ still in force)
+        and optimum do not change, but its LP bound does: MTZ alone left a 12-node,
+        2-UAV instance at a 19 % gap after 60 s. ``False`` solves the paper's form.
     seed
         HiGHS' random seed.
 
@@ -713,7 +733,7 @@ def solve(
         Status, objective, bound, gap, the decoded tours and cut statistics.
     """
     clock = _Clock(time_limit)
-    model = build(instance, kind, every_uav_flies=every_uav_flies)
+    model = build(instance, kind, every_uav_flies=every_uav_flies, strengthen=strengthen)
     offset = float(instance.scores[instance.source]) if kind == "p3" else 0.0
     if not model.builder.lb:  # no UAV can afford any arc: everyone stays home
         tours = [[instance.source, instance.source] for _ in instance.starts]
@@ -723,7 +743,8 @@ def solve(
     h.setOptionValue("mip_rel_gap", float(mip_rel_gap))
     h.setOptionValue("random_seed", int(seed))
     seen: set[_Key] = set()
-    cuts, lp_bound = _lp_rounds(h, model, clock, seen) if kind != "p1" else (0, None)
+    with_cuts = kind != "p1" or strengthen
+    cuts, lp_bound = _lp_rounds(h, model, clock, seen) if with_cuts else (0, None)
     iterations, best, best_score = 0, None, -math.inf
     if kind == "p3":  # a first incumbent: every UAV flies straight home
         best = [{(p, instance.source): 1} if p != instance.source else {} for p in instance.starts]

@@ -33,6 +33,7 @@ def _run(
         time_limit=time_limit,
         mip_rel_gap=options.get("mip_rel_gap", DEFAULT_REL_GAP),
         every_uav_flies=bool(options.get("every_uav_flies", False)),
+        strengthen=bool(options.get("strengthen", True)),
         seed=int(rng.integers(0, 2**31 - 1)),
     )
     if result.status == "infeasible":
@@ -49,7 +50,7 @@ def _run(
     "p1",
     "exact P1 (MIP, MTZ): cover every node in minimum total flight time",
     max_nodes=30,
-    options=("mip_rel_gap",),
+    options=("mip_rel_gap", "strengthen"),
     **_EXACT,
 )
 def p1(
