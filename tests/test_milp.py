@@ -167,12 +167,12 @@ def test_p2_rows_9_cut_a_cycle_away_from_the_source() -> None:
 def test_p1_and_p2_match_brute_force(seed: int, n: int, n_uavs: int, budget) -> None:
     inst = _tiny(seed, n, n_uavs, budget)
     expected = brute_min_cover(inst)
-    for kind in ("p1", "p2"):
+    for kind, options in (("p1", {}), ("p1", {"strengthen": False}), ("p2", {})):
         if expected is None:
             with pytest.raises(InfeasibleError):
-                plan(inst, kind)
+                plan(inst, kind, **options)
             continue
-        result = plan(inst, kind)
+        result = plan(inst, kind, **options)
         _check(result)
         assert len(result.visited) == inst.n
         assert result.info["status"] == "optimal"
