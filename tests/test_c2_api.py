@@ -80,7 +80,7 @@ def test_create_from_instance_file_format(client):
 @pytest.mark.parametrize(
     ("body", "status", "words"),
     [
-        ({**GRID, "planner": "nope"}, 422, "choose from: p1"),
+        ({**GRID, "planner": "nope"}, 422, "choose from: cv-opt, cv-ax, gb, dp"),
         ({**GRID, "bogus": 1}, 422, "unknown field 'bogus'"),
         ({"instance": {"nodes": [[0, 0]], "source": 0, "speed": 1}}, 422, "budgets: missing"),
         ({"instance": {"nodes": [[0, 0]], "source": 0, "speed": 1, "budgets": [-1]}}, 422, "neg"),
