@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import importlib.util
+import io
 import warnings
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -257,3 +259,81 @@ def test_a_failed_save_loses_nothing(client, app, monkeypatch):
     service.tick(1.0)
     visited = client.get(f"/api/missions/{mid}").json()["visited"]
     assert visited > 1 and len(client.get(f"/api/missions/{mid}/visits").json()) == visited - 1
+
+
+WEB_AREA = {
+    "type": "Feature",
+    "properties": {"name": "test area"},
+    "geometry": {
+        "type": "Polygon",
+        "coordinates": [
+            [
+                [8.5390, 47.3690],
+                [8.5495, 47.3690],
+                [8.5495, 47.3762],
+                [8.5440, 47.3770],
+                [8.5390, 47.3762],
+                [8.5390, 47.3690],
+            ]
+        ],
+    },
+}
+
+
+def test_replan_and_export_endpoints(tmp_path: Path) -> None:
+    """The two endpoints the page added, without a browser (TestClient, no ticker)."""
+    from fastapi.testclient import TestClient
+
+    from swarmsearch.c2.app import create_app
+
+    app = create_app(str(tmp_path / "api.db"), run_engine=False)
+    with TestClient(app) as c:
+        body = {"geojson": WEB_AREA, "launch": [47.3688, 8.5388], "budgets": [500.0, 600.0]}
+        r = c.post("/api/missions", json={**body, "spacing": 120, "planner": "gb"})
+        assert r.status_code == 201, r.text
+        mid = r.json()["mission"]
+        r = c.post(f"/api/missions/{mid}/replan")
+        assert r.status_code == 409 and "created" in r.json()["detail"]
+        for fmt, ext in [
+            ("qgc", ".plan"),
+            ("wpl", ".waypoints"),
+            ("kml", ".kml"),
+            ("geojson", ".geojson"),
+            ("dji", ".kmz"),
+        ]:
+            r = c.get(f"/api/missions/{mid}/export", params={"format": fmt})
+            assert r.status_code == 200, r.text
+            assert r.headers["content-type"] == "application/zip"
+            assert f'-v1-{fmt}.zip"' in r.headers["content-disposition"]
+            names = zipfile.ZipFile(io.BytesIO(r.content)).namelist()
+            assert names and all(n.endswith(ext) for n in names), names
+        assert c.post(f"/api/missions/{mid}/start").status_code == 200
+        app.state.service.tick(15.0)
+        r = c.post(f"/api/missions/{mid}/replan")
+        assert r.status_code == 200 and r.json()["plan_version"] == 2
+        plans = c.get(f"/api/missions/{mid}/plans").json()
+        assert plans[-1]["reason"] == "operator"
+        r = c.get(f"/api/missions/{mid}/export", params={"format": "wpl"})
+        assert r.status_code == 200 and '-v2-wpl.zip"' in r.headers["content-disposition"]
+        r = c.get(f"/api/missions/{mid}/export", params={"format": "wpl", "version": 1})
+        assert r.status_code == 200 and '-v1-wpl.zip"' in r.headers["content-disposition"]
+        r = c.get(f"/api/missions/{mid}/export", params={"format": "wpl", "version": 9})
+        assert r.status_code == 404 and "no plan version 9" in r.json()["detail"]
+        r = c.get(f"/api/missions/{mid}/export", params={"format": "shp"})
+        assert r.status_code == 422 and "unknown export format" in r.json()["detail"]
+        plain = {
+            "generator": "grid",
+            "rows": 3,
+            "cols": 3,
+            "width": 300,
+            "height": 300,
+            "n_uavs": 2,
+            "budget_min": 5,
+            "budget_max": 6,
+        }
+        other = c.post("/api/missions", json=plain).json()["mission"]
+        r = c.get(f"/api/missions/{other}/export")
+        assert r.status_code == 422 and "no geographic frame" in r.json()["detail"]
+        assert c.post("/api/missions/nope/replan").status_code == 404
+        assert c.get("/api/missions/nope/export").status_code == 404
+        assert c.get("/static/app.js").status_code == 200

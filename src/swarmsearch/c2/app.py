@@ -29,7 +29,8 @@ from fastapi import (
     WebSocket,
     WebSocketDisconnect,
 )
-from fastapi.responses import FileResponse, JSONResponse
+from fastapi.responses import FileResponse, JSONResponse, Response
+from fastapi.staticfiles import StaticFiles
 
 import swarmsearch
 from swarmsearch.c2.mission import MissionStateError, UnknownUavError
@@ -140,6 +141,8 @@ def create_app(
     def index() -> FileResponse:
         return FileResponse(STATIC / "index.html")
 
+    app.mount("/static", StaticFiles(directory=STATIC), name="static")
+
     @app.get("/api/health", tags=["server"])
     def health() -> dict[str, Any]:
         """Liveness: no token needed."""
@@ -192,6 +195,26 @@ def _add_routes(api: APIRouter, service: C2Service) -> None:
     def rtl_one(mid: str, uav: int) -> dict[str, Any]:
         """Return one UAV to launch; the others replan."""
         return service.command(mid, "rtl", uav)
+
+    @api.post("/missions/{mid}/replan", tags=["commands"])
+    def replan(mid: str) -> dict[str, Any]:
+        """Replan a running mission now (reason "operator"); 409 if it is not running."""
+        return service.replan(mid, "operator")
+
+    @api.get("/missions/{mid}/export", tags=["missions"])
+    def export(
+        mid: str, format: str = "qgc", version: Annotated[int | None, Query(ge=1)] = None
+    ) -> Response:
+        """Mission files (qgc, wpl, kml, geojson, dji) of a plan version as a zip.
+
+        The latest plan by default; 422 when the mission has no geographic frame.
+        """
+        name, data = service.export(mid, format, version)
+        return Response(
+            data,
+            media_type="application/zip",
+            headers={"Content-Disposition": f'attachment; filename="{name}"'},
+        )
 
     @api.post("/missions/{mid}/faults", tags=["simulator"])
     def inject(mid: str, fault: Annotated[dict[str, Any], Body()]) -> dict[str, Any]:

@@ -14,11 +14,13 @@ from __future__ import annotations
 import asyncio
 import importlib
 import importlib.util
+import io
 import json
 import logging
 import threading
 import time
 import uuid
+import zipfile
 from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
 from typing import Any
@@ -28,7 +30,7 @@ import numpy as np
 import swarmsearch
 from swarmsearch import generators
 from swarmsearch.c2.fleet import make_fleet, restore_fleet
-from swarmsearch.c2.mission import MissionEngine
+from swarmsearch.c2.mission import MissionEngine, MissionStateError
 from swarmsearch.c2.store import Store
 from swarmsearch.errors import SwarmSearchError
 from swarmsearch.instance import Instance
@@ -321,6 +323,48 @@ class C2Service:
     def inject(self, mid: str, fault: Mapping[str, Any]) -> dict[str, Any]:
         with self.changing(mid) as engine:
             return engine.inject(fault)
+
+    def replan(self, mid: str, reason: str = "operator") -> dict[str, Any]:
+        """Replan a running mission now (the same path as every other replan)."""
+        with self.changing(mid) as engine:
+            if engine.state != "running":
+                raise MissionStateError(f"cannot replan mission {mid}: it is {engine.state}")
+            engine.replan(reason)
+            return engine.state_message()
+
+    def export(self, mid: str, fmt: str, version: int | None = None) -> tuple[str, bytes]:
+        """Mission files of plan ``version`` (default the latest) as ``(zip name, zip bytes)``.
+
+        UAV k's tour is its start, the plan's remaining route for it and the source (a
+        UAV without a route stays home), so after a replan the files fly what is left.
+        """
+        from swarmsearch.export import FORMATS, render  # needs shapely/pyproj
+        from swarmsearch.plan import Plan
+
+        if fmt not in FORMATS:
+            raise SwarmSearchError(f"unknown export format {fmt!r} (known: {', '.join(FORMATS)})")
+        with self.lock:
+            engine = self.get(mid)
+            inst, latest = engine.instance, engine.version
+        version = latest if version is None else version
+        found = self.store.plans(mid, version)
+        if not found:
+            raise UnknownMissionError(f"mission {mid} has no plan version {version}")
+        routes = found[0]["routes"]
+        tours = []
+        for k in range(inst.n_uavs):
+            route = [int(v) for v in routes.get(str(k), [])]
+            if route and route[-1] != inst.source:
+                route.append(inst.source)
+            tours.append([inst.starts[k], *(route or [inst.source])])
+        plan = Plan(inst, tours, algorithm=engine.planner)
+        stem = f"mission-{mid}-v{version}"
+        files = render(plan, fmt, stem)
+        buf = io.BytesIO()
+        with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as zf:
+            for fname, data in sorted(files.items()):
+                zf.writestr(fname, data)
+        return f"{stem}-{fmt}.zip", buf.getvalue()
 
     def _save(self, engine: MissionEngine) -> None:
         """Save what the engine did; on failure keep it to save with the next step."""
