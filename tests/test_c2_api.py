@@ -102,7 +102,7 @@ def test_create_from_instance_file_format(client):
         ({**GRID, "rows": 1000, "cols": 1000}, 422, "server takes"),
         ({**GRID, "reserve": 1.5}, 422, "reserve"),
         ({"name": "nothing"}, 422, "exactly one of"),
-        ({**GRID, "fleet": "mavlink"}, 422, "not supported by the C2 server yet"),
+        ({**GRID, "fleet": "mavlink"}, 422, "needs a geographic instance"),
         ({**GRID, "sim": {"variability": 2}}, 422, "variability"),
         ({**GRID, "planner": "p1"}, 422, "limited to 30 nodes"),
         ([1, 2], 422, "dict"),

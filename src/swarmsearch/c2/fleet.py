@@ -2,18 +2,22 @@
 
 The engine never moves a vehicle itself: it uploads routes (node indices of the
 mission's instance), commands hold / return-to-launch, and reads back telemetry.
-A simulator (:class:`swarmsearch.c2.sim.SimFleet`) is the default backend; MAVLink
-vehicles are a stub until ``swarmsearch.vehicles`` lands.
+A simulator (:class:`swarmsearch.c2.sim.SimFleet`) is the default backend; real
+vehicles fly behind the same interface over MAVLink
+(:class:`swarmsearch.c2.mavlink_fleet.MavlinkFleet`, fleet kind ``mavlink``).
 """
 
 from __future__ import annotations
 
 import dataclasses
 from collections.abc import Mapping, Sequence
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 from swarmsearch.errors import UnsupportedError
 from swarmsearch.instance import Instance
+
+if TYPE_CHECKING:
+    from swarmsearch.c2.mavlink_fleet import MavlinkFleet
 
 #: Vehicle modes a backend reports.
 MODES = ("idle", "mission", "hold", "rtl", "landed", "depleted")
@@ -72,18 +76,6 @@ class Fleet(Protocol):
         """A JSON-ready state from which :func:`restore_fleet` rebuilds the fleet."""
 
 
-class MavlinkFleet:
-    """MAVLink vehicles: not implemented yet (waits for ``swarmsearch.vehicles``)."""
-
-    kind = "mavlink"
-
-    def __init__(self, instance: Instance, options: Mapping[str, Any] | None = None) -> None:
-        raise UnsupportedError(
-            "MAVLink vehicles are not supported by the C2 server yet "
-            "(only the simulated fleet, fleet kind 'sim', is available)"
-        )
-
-
 def make_fleet(kind: str, instance: Instance, options: Mapping[str, Any] | None = None) -> Fleet:
     """Build a fleet backend by kind (``sim`` or ``mavlink``)."""
     if kind == "sim":
@@ -91,7 +83,9 @@ def make_fleet(kind: str, instance: Instance, options: Mapping[str, Any] | None 
 
         return SimFleet.from_options(instance, options or {})
     if kind == "mavlink":
-        MavlinkFleet(instance, options)
+        from swarmsearch.c2.mavlink_fleet import MavlinkFleet
+
+        return MavlinkFleet(instance, options or {})
     raise UnsupportedError(f"unknown fleet kind {kind!r} (choose from: sim, mavlink)")
 
 
@@ -101,4 +95,20 @@ def restore_fleet(kind: str, instance: Instance, state: Mapping[str, Any]) -> Fl
         from swarmsearch.c2.sim import SimFleet
 
         return SimFleet.restore(instance, state)
+    if kind == "mavlink":
+        from swarmsearch.c2.mavlink_fleet import MavlinkFleet
+
+        return MavlinkFleet.restore(instance, state)
     raise UnsupportedError(f"cannot restore a fleet of kind {kind!r}")
+
+
+def __getattr__(name: str) -> Any:
+    """``fleet.MavlinkFleet`` without importing the MAVLink backend up front (no cycle)."""
+    if name == "MavlinkFleet":
+        from swarmsearch.c2.mavlink_fleet import MavlinkFleet
+
+        return MavlinkFleet
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+__all__ = ["MODES", "Fleet", "MavlinkFleet", "Telemetry", "make_fleet", "restore_fleet"]

@@ -49,7 +49,7 @@ SETTINGS = (
     "replan_time_limit",
 )
 _SOURCES = ("instance", "generator", "geojson")
-_KNOWN = (*_SOURCES, *SETTINGS, "name", "fleet", "sim", "start")
+_KNOWN = (*_SOURCES, *SETTINGS, "name", "fleet", "sim", "mavlink", "start")
 _GENERATORS: dict[str, tuple[Callable[..., Instance], tuple[str, ...]]] = {
     "grid": (generators.grid, ("rows", "cols", "width", "height")),
     "random": (generators.random, ("nodes", "width", "height")),
@@ -278,23 +278,30 @@ class C2Service:
         settings = settings_from_request(body)
         inst = instance_from_request(body)
         fleet_kind = body.get("fleet", "sim")
-        sim = body.get("sim", {})
-        if not isinstance(sim, Mapping):
-            raise SwarmSearchError("sim: must be an object")
-        fleet = make_fleet(fleet_kind, inst, sim)
+        field = "mavlink" if fleet_kind == "mavlink" else "sim"
+        options = body.get(field, {})
+        if not isinstance(options, Mapping):
+            raise SwarmSearchError(f"{field}: must be an object")
         name = body.get("name", "")
         if not isinstance(name, str):
             raise SwarmSearchError("name: must be a string")
-        mid = uuid.uuid4().hex[:12]
-        engine = MissionEngine(mid, inst, fleet, name=name, **settings)
-        engine.lonlat = lonlat_of(inst)
-        engine.initial_plan()
-        if body.get("start", False):
-            engine.start()
-        with self.lock:
-            self.store.create(engine, settings, engine.take_outbox())
-            self.missions[mid] = engine
-            self._saved_uavs[mid] = inst.n_uavs
+        fleet = make_fleet(fleet_kind, inst, options)
+        try:
+            mid = uuid.uuid4().hex[:12]
+            engine = MissionEngine(mid, inst, fleet, name=name, **settings)
+            engine.lonlat = lonlat_of(inst)
+            engine.initial_plan()
+            if body.get("start", False):
+                engine.start()
+            with self.lock:
+                self.store.create(engine, settings, engine.take_outbox())
+                self.missions[mid] = engine
+                self._saved_uavs[mid] = inst.n_uavs
+        except BaseException:
+            close = getattr(fleet, "close", None)  # real vehicles hold ports and threads
+            if close is not None:
+                close()
+            raise
         return engine
 
     def get(self, mid: str) -> MissionEngine:

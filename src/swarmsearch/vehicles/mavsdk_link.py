@@ -6,6 +6,11 @@ library, no ``mavsdk_server`` process) runs the MAVLink mission protocol -
 its own per-message timeouts and retransmissions. On top of that this module bounds
 every transfer by ``timeout`` seconds and retries a transfer that timed out or found
 the vehicle busy.
+
+For the C2 server it also reports telemetry (:meth:`MavsdkVehicle.watch`: position,
+battery, flight mode, landed state, armed state and mission progress, delivered by
+MAVSDK's own threads through its synchronous callbacks) and sends commands: arm,
+mission start, hold and return to launch.
 """
 
 from __future__ import annotations
@@ -13,7 +18,7 @@ from __future__ import annotations
 import logging
 import math
 import threading
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 from swarmsearch.errors import SwarmSearchError
@@ -167,6 +172,114 @@ class MavsdkVehicle:
             done.wait(1.0)
             return MissionRawResult.TIMEOUT
         return outcome[0]
+
+    # -- telemetry and commands (used by the C2 server's MAVLink fleet) -----------------------
+    def watch(self, callback: Callable[[str, Any], None]) -> None:
+        """Report telemetry to ``callback(kind, value)`` as it arrives.
+
+        ``callback`` runs on MAVSDK's threads and must return quickly. Kinds and values:
+        ``position`` ``(lat, lon, relative_alt_m)``; ``battery`` remaining fraction 0..1;
+        ``flight_mode`` MAVSDK's flight mode name (``MISSION``, ``HOLD``,
+        ``RETURN_TO_LAUNCH``, ...); ``landed_state`` (``ON_GROUND``, ``IN_AIR``,
+        ``TAKING_OFF``, ``LANDING``, ``UNKNOWN``); ``armed`` bool; ``progress``
+        ``(current, total)`` of the mission (``current`` is the item being flown to).
+        """
+        telemetry = self._telemetry_plugin()
+        mission = self._mission
+
+        def guarded(kind: str, convert: Callable[[Any], Any]) -> Callable[[Any, Any], None]:
+            def deliver(data: Any, _user_data: Any) -> None:
+                try:
+                    value = convert(data)
+                    if value is not None:
+                        callback(kind, value)
+                except Exception:  # never let an error escape into MAVSDK's thread
+                    logger.exception("telemetry %s from system %d", kind, self.system_id)
+
+            return deliver
+
+        def battery(b: Any) -> float | None:
+            percent = float(b.remaining_percent)  # MAVSDK >= 2 reports 0..100
+            return None if math.isnan(percent) else min(max(percent / 100.0, 0.0), 1.0)
+
+        telemetry.subscribe_position(
+            guarded(
+                "position",
+                lambda p: (
+                    float(p.latitude_deg),
+                    float(p.longitude_deg),
+                    float(p.relative_altitude_m),
+                ),
+            )
+        )
+        telemetry.subscribe_battery(guarded("battery", battery))
+        telemetry.subscribe_flight_mode(guarded("flight_mode", lambda m: str(m.name)))
+        telemetry.subscribe_landed_state(guarded("landed_state", lambda s: str(s.name)))
+        telemetry.subscribe_armed(guarded("armed", bool))
+        mission.subscribe_mission_progress(
+            guarded("progress", lambda p: (int(p.current), int(p.total)))
+        )
+
+    def arm(self) -> None:
+        """Arm the vehicle (raises ``SwarmSearchError`` if it refuses or does not answer)."""
+        action = self._action_plugin()
+        self._command("arm", action.arm_async)
+
+    def start_mission(self) -> None:
+        """Start (or resume) the uploaded mission: MAVSDK switches to mission / AUTO mode."""
+        self._command("start mission", self._mission.start_mission_async)
+
+    def hold(self) -> None:
+        """Stop and hover where it is (hold / loiter mode)."""
+        self._command("hold", self._action_plugin().hold_async)
+
+    def return_to_launch(self) -> None:
+        """Return to the launch point and land (``MAV_CMD_NAV_RETURN_TO_LAUNCH``)."""
+        self._command("return to launch", self._action_plugin().return_to_launch_async)
+
+    def cancel_upload(self) -> None:
+        """Cancel a mission upload in progress (nothing happens if there is none)."""
+        try:
+            self._mission.cancel_mission_upload()
+        except Exception as err:  # no transfer, or it ended meanwhile
+            logger.debug("cancel_mission_upload: %s", err)
+
+    def _telemetry_plugin(self) -> Any:
+        if getattr(self, "_telemetry", None) is None:
+            from mavsdk.plugins.telemetry.telemetry import Telemetry
+
+            self._telemetry = Telemetry(self._system)
+        return self._telemetry
+
+    def _action_plugin(self) -> Any:
+        if getattr(self, "_action", None) is None:
+            from mavsdk.plugins.action.action import Action
+
+            self._action = Action(self._system)
+        return self._action
+
+    def _command(self, what: str, start: Callable[[Callable[[Any, Any], None]], None]) -> None:
+        """Run one MAVSDK ``*_async`` command, bounded by ``timeout``; raise unless SUCCESS."""
+        done = threading.Event()
+        outcome: list[Any] = []
+
+        def on_result(result: Any, _user_data: Any) -> None:
+            outcome.append(result)
+            done.set()
+
+        start(on_result)
+        if not done.wait(self.timeout):
+            raise SwarmSearchError(
+                f"{what}: system {self.system_id} on {self.url} did not answer "
+                f"within {self.timeout:g} s"
+            )
+        result = outcome[0]
+        if str(getattr(result, "name", result)) != "SUCCESS":
+            raise SwarmSearchError(
+                f"{what}: system {self.system_id} on {self.url} refused: "
+                f"{getattr(result, 'name', result)}"
+            )
+        logger.info("%s: system %d accepted", what, self.system_id)
 
     def close(self) -> None:
         """Release the connection (idempotent)."""

@@ -1,0 +1,312 @@
+"""The C2 server's MAVLink fleet for real, on loopback, against MAVSDK's autopilot side.
+
+The autopilot is MAVSDK in autopilot mode (no mocks): ``MissionRawServer`` receives the
+mission and reports the current item, ``TelemetryServer`` publishes position, battery
+and landed state, and ``ActionServer`` takes the flight mode commands (mission start,
+hold, return to launch) and arming, and puts the mode it accepted in its heartbeat.
+"""
+
+from __future__ import annotations
+
+import socket
+import threading
+import time
+from collections.abc import Callable, Iterator
+from typing import Any
+
+import numpy as np
+import pytest
+
+from swarmsearch import geo
+from swarmsearch.c2.fleet import Telemetry, make_fleet, restore_fleet
+from swarmsearch.c2.mission import MissionEngine
+from swarmsearch.errors import SwarmSearchError, UnsupportedError
+from swarmsearch.instance import Instance
+
+mavsdk = pytest.importorskip("mavsdk")
+try:
+    from mavsdk.plugins.action_server import action_server as acs
+    from mavsdk.plugins.mission_raw_server.mission_raw_server import MissionRawServer
+    from mavsdk.plugins.telemetry_server import telemetry_server as tls
+except Exception as err:  # the native library cannot load on this machine
+    pytest.skip(f"MAVSDK cannot run here: {err}", allow_module_level=True)
+
+from swarmsearch.c2.mavlink_fleet import MavlinkFleet  # noqa: E402
+
+mavsdk.log_subscribe(lambda *_: True)
+
+AREA = {
+    "type": "Polygon",
+    "coordinates": [
+        [[8.5400, 47.3700], [8.5420, 47.3700], [8.5420, 47.3712], [8.5400, 47.3712], [8.54, 47.37]]
+    ],
+}
+LAUNCH = (47.3695, 8.5395)
+
+
+def geo_instance(n_uavs: int = 1) -> Instance:
+    return geo.area_instance(
+        geo.parse_area(AREA), LAUNCH, [900.0] * n_uavs, spacing=60.0, altitude=35.0
+    )
+
+
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def wait_for(condition: Callable[[], Any], timeout: float = 8.0) -> Any:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        value = condition()
+        if value:
+            return value
+        time.sleep(0.05)
+    raise AssertionError("timed out")
+
+
+class Autopilot:
+    """MAVSDK in autopilot mode on a loopback port: mission, telemetry and action servers."""
+
+    def __init__(self) -> None:
+        self.port = free_udp_port()
+        self.url = f"udpin://127.0.0.1:{self.port}"
+        self.sdk = mavsdk.Mavsdk(
+            mavsdk.Configuration.create_with_component_type(mavsdk.ComponentType.AUTOPILOT)
+        )
+        self.sdk.add_any_connection(f"udpout://127.0.0.1:{self.port}")
+        component = self.sdk.server_component()
+        self.mission = MissionRawServer(component)
+        self.telemetry = tls.TelemetryServer(component)
+        self.action = acs.ActionServer(component)
+        self.action.set_allowable_flight_modes(acs.AllowableFlightModes(*[True] * 7))
+        self.action.set_armable(True, True)
+        self.items: list[Any] = []
+        self.uploaded = threading.Event()
+        self.modes: list[str] = []  # flight modes it accepted (and so flies in)
+        self.requests: list[tuple[str, str]] = []  # every mode request: (mode, result)
+        self.arms: list[bool] = []
+
+        def incoming(result: Any, mission: Any, _ud: Any) -> None:
+            self.items = list(mission.mission_items)
+            self.uploaded.set()
+
+        def mode_change(result: Any, mode: Any, _ud: Any) -> None:
+            self.requests.append((mode.name, result.name))
+            if result == acs.ActionServerResult.SUCCESS:
+                self.modes.append(mode.name)
+
+        def arm(result: Any, arm_disarm: Any, _ud: Any) -> None:
+            if result == acs.ActionServerResult.SUCCESS:
+                self.arms.append(bool(arm_disarm.arm))
+
+        self.mission.subscribe_incoming_mission(incoming)
+        self.action.subscribe_flight_mode_change(mode_change)
+        self.action.subscribe_arm_disarm(arm)
+
+    def publish(self, lat: float, lon: float, battery: float) -> None:
+        self.telemetry.publish_position(
+            tls.Position(lat, lon, 500.0, 35.0), tls.VelocityNed(0.0, 0.0, 0.0), tls.Heading(0.0)
+        )
+        # MAVSDK's server side takes the remaining charge as a fraction (sent as an int8
+        # percent, truncated: a hair above 0.7 arrives as 70 %); the client reports percent.
+        self.telemetry.publish_battery(tls.Battery(12.0, battery + 1e-4))
+
+    def landed(self, state: Any) -> None:
+        self.telemetry.publish_extended_sys_state(tls.VtolState.UNDEFINED, state)
+
+    def close(self) -> None:
+        self.sdk.destroy()
+
+
+@pytest.fixture
+def autopilots() -> Iterator[Callable[[], Autopilot]]:
+    made: list[Autopilot] = []
+
+    def make() -> Autopilot:
+        made.append(Autopilot())
+        return made[-1]
+
+    yield make
+    for ap in made:
+        ap.close()
+
+
+def lonlat_of(inst: Instance, node: int) -> tuple[float, float]:
+    lon, lat = geo.to_lonlat(inst, [node])[0]
+    return float(lon), float(lat)
+
+
+def collect(fleet: MavlinkFleet, until: Callable[[Telemetry, list[int]], bool]) -> Telemetry:
+    """Advance until a report satisfies ``until`` (reached nodes are accumulated)."""
+    reached: list[int] = []
+    found: list[Telemetry] = []
+
+    def poll() -> bool:
+        for tel in fleet.advance(0.1):
+            reached.extend(tel.reached)
+            if until(tel, reached):
+                found.append(tel)
+                return True
+        return False
+
+    wait_for(poll)
+    found[0].reached = reached
+    return found[0]
+
+
+def test_upload_telemetry_hold_rtl_and_restore(autopilots):
+    inst = geo_instance()
+    frame = geo.frame_of(inst)
+    ap = autopilots()
+    fleet = make_fleet("mavlink", inst, {"connections": [ap.url], "timeout": 5})
+    assert isinstance(fleet, MavlinkFleet)
+    try:
+        route = [3, 1, 4, 2, inst.source]
+        fleet.upload(0, route)
+        assert ap.uploaded.wait(8.0)
+        # (2) exactly the expected items: takeoff over the launch point, waypoints, RTL
+        takeoff, *waypoints, rtl = ap.items
+        assert [it.seq for it in ap.items] == list(range(len(route) + 1))
+        assert (takeoff.command, takeoff.frame, takeoff.current) == (22, 3, 1)
+        assert (takeoff.x, takeoff.y, takeoff.z) == (
+            round(frame.lat * 1e7),
+            round(frame.lon * 1e7),
+            35.0,
+        )
+        assert (rtl.command, rtl.frame) == (20, 2)
+        assert len(waypoints) == len(route) - 1
+        for w in waypoints:
+            assert (w.command, w.frame, w.z, w.mission_type, w.autocontinue) == (16, 3, 35.0, 0, 1)
+        got = geo.from_lonlat(inst, [[w.y / 1e7, w.x / 1e7] for w in waypoints])
+        error = np.hypot(*(got - inst.coords[route[:-1]]).T)
+        assert error.max() < 0.1
+        # the mission is started: the vehicle is armed and switched to mission mode
+        wait_for(lambda: "MISSION" in ap.modes and ap.arms == [True])
+
+        # (3) the vehicle reached the second waypoint: items 0..2 done, flying to item 3
+        lon, lat = lonlat_of(inst, route[1])
+        ap.publish(lat, lon, 0.70)
+        for _ in range(3):
+            ap.mission.set_current_item_complete()
+        tel = collect(
+            fleet, lambda t, reached: len(reached) >= 2 and t.battery < 0.99 and t.mode == "mission"
+        )
+        assert tel.uav == 0 and tel.capacity == 900.0
+        assert tel.reached == route[:2]
+        assert np.hypot(tel.x - inst.coords[route[1]][0], tel.y - inst.coords[route[1]][1]) < 0.5
+        assert tel.battery == pytest.approx(0.70)
+        assert all(t.reached == [] for t in fleet.advance(0.1))  # reported once only
+
+        # hold, then (4) return to launch: the autopilot side sees the mode commands
+        fleet.hold(0)
+        # MAVSDK's ActionServer refuses Hold whatever its allowed modes (v4.1): the request
+        # arrives, is denied, and the autopilot side switches to hold by itself instead
+        wait_for(lambda: ("HOLD", "COMMAND_DENIED") in ap.requests or "HOLD" in ap.modes)
+        if "HOLD" not in ap.modes:
+            ap.action.set_flight_mode(acs.FlightMode.HOLD)
+        collect(fleet, lambda t, _: t.mode == "hold")
+        fleet.rtl(0)
+        wait_for(lambda: ap.modes[-1:] == ["RETURN_TO_LAUNCH"])
+        collect(fleet, lambda t, _: t.mode == "rtl")
+        # it flew, and lands at the launch point: home
+        ap.landed(tls.LandedState.IN_AIR)
+        home_lon, home_lat = lonlat_of(inst, inst.source)
+        ap.publish(home_lat, home_lon, 0.4)
+        ap.landed(tls.LandedState.ON_GROUND)
+        collect(fleet, lambda t, _: t.mode == "landed")
+
+        with pytest.raises(UnsupportedError, match="simulated fleet"):
+            fleet.inject({"kind": "lost", "uav": 0})
+        snap = fleet.snapshot()
+        assert snap["connections"] == [ap.url]
+    finally:
+        fleet.close()
+    # a restart: the fleet reconnects from its snapshot and reports where the vehicle is
+    again = restore_fleet("mavlink", inst, snap)
+    assert isinstance(again, MavlinkFleet)
+    try:
+        lon, lat = lonlat_of(inst, 2)
+        wait_for(lambda: again.status()[0]["connected"])
+        ap.publish(lat, lon, 0.5)
+        tel = collect(again, lambda t, _: abs(t.battery - 0.5) < 1e-6)
+        assert np.hypot(tel.x - inst.coords[2][0], tel.y - inst.coords[2][1]) < 0.5
+    finally:
+        again.close()
+
+
+def test_engine_flies_a_plan_on_two_vehicles(autopilots):
+    inst = geo_instance(2)
+    aps = [autopilots(), autopilots()]
+    fleet = make_fleet("mavlink", inst, {"connections": [a.url for a in aps], "timeout": 5})
+    try:
+        engine = MissionEngine("m", inst, fleet, planner="gb")
+        engine.initial_plan()
+        routes = [list(t.route) for t in engine.tracks]
+        engine.start()
+        for k, ap in enumerate(aps):
+            if routes[k] and routes[k] != [inst.source]:
+                assert ap.uploaded.wait(8.0)
+                assert len(ap.items) == len(routes[k]) + 1  # takeoff + waypoints + RTL
+        k = next(k for k in range(2) if len(routes[k]) > 1)
+        first = routes[k][0]
+        lon, lat = lonlat_of(inst, first)
+        aps[k].publish(lat, lon, 1.0)  # a full battery: no "battery below model" replan
+        wait_for(lambda: "MISSION" in aps[k].modes)
+        aps[k].mission.set_current_item_complete()  # takeoff done
+        aps[k].mission.set_current_item_complete()  # first waypoint done
+
+        def visited() -> bool:
+            engine.step(0.1)
+            return first in engine.visited
+
+        wait_for(visited)
+        assert engine.tracks[k].status == "flying"
+        assert engine.visited[first][1] == k
+        assert engine.tracks[k].battery == pytest.approx(1.0)
+        assert engine.version == 1  # flown as first planned: nothing made it replan
+    finally:
+        fleet.close()
+
+
+# -- errors ---------------------------------------------------------------------------------
+def test_needs_a_geographic_instance():
+    inst = Instance(coords=[[0, 0], [100, 0]], source=0, speed=10.0, budgets=[100.0])
+    with pytest.raises(UnsupportedError, match="geographic instance"):
+        make_fleet("mavlink", inst, {"connections": ["udpin://127.0.0.1:9"]})
+
+
+@pytest.mark.parametrize(
+    ("options", "words"),
+    [
+        ({}, "'connections' must be a list"),
+        ({"connections": ["udpin://127.0.0.1:9", "udpin://127.0.0.1:10"]}, "2 connections"),
+        ({"connections": ["udpin://127.0.0.1:9"], "timeout": 0}, "timeout must be positive"),
+        ({"connections": ["udpin://127.0.0.1:9"], "speed": 3}, "unknown option 'speed'"),
+        ({"connections": ["udpin://127.0.0.1:9"], "arm": "yes"}, "arm must be"),
+    ],
+)
+def test_bad_options(options, words):
+    with pytest.raises(SwarmSearchError, match=words):
+        make_fleet("mavlink", geo_instance(), options)
+
+
+def test_silent_vehicle_is_refused_at_creation():
+    url = f"udpin://127.0.0.1:{free_udp_port()}"
+    start = time.monotonic()
+    with pytest.raises(SwarmSearchError, match=r"UAV 0 .*no vehicle answered"):
+        make_fleet("mavlink", geo_instance(), {"connections": [url], "timeout": 1})
+    assert time.monotonic() - start < 5.0
+
+
+def test_restore_does_not_wait_for_vehicles():
+    url = f"udpin://127.0.0.1:{free_udp_port()}"
+    start = time.monotonic()
+    fleet = restore_fleet("mavlink", geo_instance(), {"connections": [url], "timeout": 1})
+    try:
+        assert time.monotonic() - start < 1.0
+        fleet.upload(0, [1, 0])  # queued until the vehicle answers
+        assert fleet.advance(0.1) == []
+    finally:
+        fleet.close()
