@@ -11,6 +11,8 @@ from typing import Any
 
 import pytest
 
+from c2support import AREA as WEB_AREA
+
 pytest.importorskip("fastapi")
 pytest.importorskip("sqlalchemy")
 
@@ -259,25 +261,6 @@ def test_a_failed_save_loses_nothing(client, app, monkeypatch):
     service.tick(1.0)
     visited = client.get(f"/api/missions/{mid}").json()["visited"]
     assert visited > 1 and len(client.get(f"/api/missions/{mid}/visits").json()) == visited - 1
-
-
-WEB_AREA = {
-    "type": "Feature",
-    "properties": {"name": "test area"},
-    "geometry": {
-        "type": "Polygon",
-        "coordinates": [
-            [
-                [8.5390, 47.3690],
-                [8.5495, 47.3690],
-                [8.5495, 47.3762],
-                [8.5440, 47.3770],
-                [8.5390, 47.3762],
-                [8.5390, 47.3690],
-            ]
-        ],
-    },
-}
 
 
 def test_replan_and_export_endpoints(tmp_path: Path) -> None:

@@ -2,19 +2,15 @@
 
 from __future__ import annotations
 
-import contextlib
 import json
 import os
 import signal
-import socket
-import subprocess
-import sys
 import time
-from collections.abc import Iterator
-from pathlib import Path
 from typing import Any
 
 import pytest
+
+from c2support import free_port, serve
 
 httpx = pytest.importorskip("httpx")
 pytest.importorskip("uvicorn")
@@ -22,50 +18,6 @@ ws_client = pytest.importorskip("websockets.sync.client")
 
 TOKEN = "test-token-123"
 AUTH = {"Authorization": f"Bearer {TOKEN}"}
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-@contextlib.contextmanager
-def serve(db: Path, port: int, *extra: str) -> Iterator[subprocess.Popen[str]]:
-    """Run ``swarmsearch serve`` on 127.0.0.1 until healthy; stop it afterwards."""
-    cmd = [sys.executable, "-m", "swarmsearch", "serve", "--port", str(port), "--db", str(db)]
-    proc = subprocess.Popen(
-        [*cmd, "--host", "127.0.0.1", *extra],
-        cwd=db.parent,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-        env={**os.environ, "PYTHONUNBUFFERED": "1"},
-    )
-    try:
-        deadline = time.monotonic() + 30
-        while True:
-            if proc.poll() is not None:
-                raise AssertionError(f"server exited: {proc.stdout.read() if proc.stdout else ''}")
-            try:
-                if httpx.get(f"http://127.0.0.1:{port}/api/health", timeout=1).is_success:
-                    break
-            except httpx.TransportError:
-                pass
-            if time.monotonic() > deadline:
-                raise AssertionError("server did not come up in 30 s")
-            time.sleep(0.1)
-        yield proc
-    finally:
-        if proc.poll() is None:
-            proc.terminate()
-            try:
-                proc.wait(10)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait(5)
-        if proc.stdout:
-            proc.stdout.close()
 
 
 def _get(port: int, path: str) -> Any:
@@ -85,7 +37,7 @@ def _wait(cond: Any, timeout: float, what: str) -> Any:
 
 
 def test_real_server_stream_sigkill_and_restart(tmp_path):
-    db, port = tmp_path / "c2.db", _free_port()
+    db, port = tmp_path / "c2.db", free_port()
     args = ("--sim", "3", "--speedup", "15", "--token", TOKEN)
     with serve(db, port, *args) as proc:
         base = f"http://127.0.0.1:{port}"

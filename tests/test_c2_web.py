@@ -14,9 +14,6 @@ import contextlib
 import io
 import json
 import os
-import socket
-import subprocess
-import sys
 import time
 import zipfile
 from collections.abc import Callable, Iterator
@@ -24,6 +21,9 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+
+import c2support
+from c2support import AREA, free_port
 
 CHROMIUM = "/usr/bin/chromium"
 if not os.path.exists(CHROMIUM):
@@ -45,24 +45,6 @@ DOCS = Path(__file__).resolve().parents[1] / "docs"
 SAVE_DOCS = os.environ.get("C2_WEB_SCREENSHOTS") == "1"
 SPEEDUP = "20"
 TOKEN = "web-token-456"
-# about 800 m x 800 m near Zurich; the launch point at its south-west corner
-AREA = {
-    "type": "Feature",
-    "properties": {"name": "test area"},
-    "geometry": {
-        "type": "Polygon",
-        "coordinates": [
-            [
-                [8.5390, 47.3690],
-                [8.5495, 47.3690],
-                [8.5495, 47.3762],
-                [8.5440, 47.3770],
-                [8.5390, 47.3762],
-                [8.5390, 47.3690],
-            ]
-        ],
-    },
-}
 LAUNCH = "47.3688, 8.5388"
 # what the page knows, for failure messages (app.js exposes its state as window.__c2)
 DEBUG_JS = (
@@ -72,51 +54,12 @@ DEBUG_JS = (
 )
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 @contextlib.contextmanager
 def serve(db: Path, *extra: str) -> Iterator[str]:
     """Run ``swarmsearch serve`` on a free loopback port until healthy; yield its URL."""
-    port = _free_port()
-    cmd = [sys.executable, "-m", "swarmsearch", "serve", "--host", "127.0.0.1"]
-    proc = subprocess.Popen(
-        [*cmd, "--port", str(port), "--db", str(db), "--speedup", SPEEDUP, *extra],
-        cwd=db.parent,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-        env={**os.environ, "PYTHONUNBUFFERED": "1"},
-    )
-    url = f"http://127.0.0.1:{port}"
-    try:
-        deadline = time.monotonic() + 30
-        while True:
-            if proc.poll() is not None:
-                out = proc.stdout.read() if proc.stdout else ""
-                raise AssertionError(f"server exited: {out}")
-            try:
-                if httpx.get(f"{url}/api/health", timeout=1).is_success:
-                    break
-            except httpx.TransportError:
-                pass
-            if time.monotonic() > deadline:
-                raise AssertionError("server did not come up in 30 s")
-            time.sleep(0.1)
-        yield url
-    finally:
-        if proc.poll() is None:
-            proc.terminate()
-            try:
-                proc.wait(10)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait(5)
-        if proc.stdout:
-            proc.stdout.close()
+    port = free_port()
+    with c2support.serve(db, port, "--speedup", SPEEDUP, *extra):
+        yield f"http://127.0.0.1:{port}"
 
 
 @pytest.fixture(scope="module")

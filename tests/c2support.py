@@ -1,0 +1,78 @@
+"""What the C2 tests share: a real ``swarmsearch serve`` process and a small search area."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import httpx
+
+# about 800 m x 800 m near Zurich; the launch point just south-west of it
+AREA = {
+    "type": "Feature",
+    "properties": {"name": "test area"},
+    "geometry": {
+        "type": "Polygon",
+        "coordinates": [
+            [
+                [8.5390, 47.3690],
+                [8.5495, 47.3690],
+                [8.5495, 47.3762],
+                [8.5440, 47.3770],
+                [8.5390, 47.3762],
+                [8.5390, 47.3690],
+            ]
+        ],
+    },
+}
+
+
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 that nothing listens on right now."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@contextlib.contextmanager
+def serve(db: Path, port: int, *extra: str) -> Iterator[subprocess.Popen[str]]:
+    """Run ``swarmsearch serve`` on 127.0.0.1 until healthy; stop it afterwards."""
+    cmd = [sys.executable, "-m", "swarmsearch", "serve", "--port", str(port), "--db", str(db)]
+    proc = subprocess.Popen(
+        [*cmd, "--host", "127.0.0.1", *extra],
+        cwd=db.parent,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
+    try:
+        deadline = time.monotonic() + 30
+        while True:
+            if proc.poll() is not None:
+                raise AssertionError(f"server exited: {proc.stdout.read() if proc.stdout else ''}")
+            try:
+                if httpx.get(f"http://127.0.0.1:{port}/api/health", timeout=1).is_success:
+                    break
+            except httpx.TransportError:
+                pass
+            if time.monotonic() > deadline:
+                raise AssertionError("server did not come up in 30 s")
+            time.sleep(0.1)
+        yield proc
+    finally:
+        if proc.poll() is None:
+            proc.terminate()
+            try:
+                proc.wait(10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait(5)
+        if proc.stdout:
+            proc.stdout.close()
