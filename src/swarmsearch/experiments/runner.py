@@ -279,7 +279,7 @@ def dask_client(workers: int | None = None, scheduler: str | None = None) -> Ite
                     n_workers=workers or default_workers(),
                     threads_per_worker=1,
                     processes=True,
-                    dashboard_address=None,
+                    dashboard_address=":0",  # any free port: never collide with a running cluster
                     silence_logs=logging.ERROR,
                 )
             with cluster, Client(cluster) as client:
