@@ -298,9 +298,7 @@ class C2Service:
                 self.missions[mid] = engine
                 self._saved_uavs[mid] = inst.n_uavs
         except BaseException:
-            close = getattr(fleet, "close", None)  # real vehicles hold ports and threads
-            if close is not None:
-                close()
+            _release(fleet)
             raise
         return engine
 
@@ -402,6 +400,9 @@ class C2Service:
                     self._save(engine)
                 except Exception:  # one broken mission must not stop the others
                     logger.exception("mission %s: step failed", engine.id)
+                    continue
+                if not engine.active:
+                    _release(engine.fleet)  # a finished mission frees its links
             self.ticks += 1
 
     async def run(self) -> None:
@@ -434,3 +435,13 @@ class C2Service:
             "stream_dropped": self.hub.dropped,
             "speedup": self.speedup,
         }
+
+
+def _release(fleet: Any) -> None:
+    """Close a fleet backend that holds resources (real vehicles: ports and threads)."""
+    close = getattr(fleet, "close", None)
+    if close is not None:
+        try:
+            close()
+        except Exception:
+            logger.exception("closing the fleet failed")
