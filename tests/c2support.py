@@ -41,12 +41,17 @@ def free_port() -> int:
 
 
 @contextlib.contextmanager
-def serve(db: Path, port: int, *extra: str) -> Iterator[subprocess.Popen[str]]:
-    """Run ``swarmsearch serve`` on 127.0.0.1 until healthy; stop it afterwards."""
+def serve(
+    db: Path | str, port: int, *extra: str, cwd: Path | None = None
+) -> Iterator[subprocess.Popen[str]]:
+    """Run ``swarmsearch serve`` on 127.0.0.1 until healthy; stop it afterwards.
+
+    ``db`` is a SQLite file or any SQLAlchemy URL.
+    """
     cmd = [sys.executable, "-m", "swarmsearch", "serve", "--port", str(port), "--db", str(db)]
     proc = subprocess.Popen(
         [*cmd, "--host", "127.0.0.1", *extra],
-        cwd=db.parent,
+        cwd=cwd if cwd is not None else Path(db).parent,
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,
