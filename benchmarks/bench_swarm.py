@@ -10,6 +10,11 @@ Writes ``benchmarks/results/swarm.md`` and ``swarm.csv`` (and ``swarm-top.csv``)
 
     python benchmarks/bench_swarm.py --quick
     python benchmarks/bench_swarm.py --seeds 10 --top --top-glob 'p[1-6].*.txt'
+
+``--top`` runs the files one after the other in this process; the full TOP table in
+``benchmarks/results/top.md`` comes from the parallel experiment instead::
+
+    swarmsearch experiment top --time-limit 3 --workers 2 -o OUTDIR
 """
 
 from __future__ import annotations

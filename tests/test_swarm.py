@@ -48,8 +48,14 @@ def tiny(seed: int, n: int = 7, k: int = 2, slack: float = 1.0) -> Instance:
     gen = np.random.default_rng(seed)
     coords = gen.uniform(0, 100, size=(n, 2))
     starts = [0, int(gen.integers(0, n))][:k]
-    inst = Instance(coords, source=0, speed=1.0, budgets=[0.0] * k, starts=starts,
-                    scores=gen.integers(1, 10, size=n).astype(float))
+    inst = Instance(
+        coords,
+        source=0,
+        speed=1.0,
+        budgets=[0.0] * k,
+        starts=starts,
+        scores=gen.integers(1, 10, size=n).astype(float),
+    )
     budgets = [inst.travel_time(st, 0) + gen.uniform(40, 160) * slack for st in inst.starts]
     return inst.replace(budgets=budgets)
 
@@ -64,8 +70,11 @@ def test_feasible_and_no_worse_than_gb_dp(inst: Instance) -> None:
 
 @pytest.mark.parametrize("gen", ["grid", "random"])
 def test_feasible_and_no_worse_on_larger(gen: str) -> None:
-    inst = (generators.grid(8, 10, 800, 1000, rng=3) if gen == "grid"
-            else generators.random(120, 2000, 3000, rng=3, budget_min=5, budget_max=8))
+    inst = (
+        generators.grid(8, 10, 800, 1000, rng=3)
+        if gen == "grid"
+        else generators.random(120, 2000, 3000, rng=3, budget_min=5, budget_max=8)
+    )
     p = plan(inst, "swarm", iterations=40)
     assert p.is_feasible(), p.violations()
     assert p.coverage >= max(plan(inst, m).coverage for m in ("gb", "dp"))
@@ -136,3 +145,30 @@ def test_baselines_feasible(method: str, module: str) -> None:
     assert p.is_feasible(), p.violations()
     assert p.coverage > max(1, len(set(inst.starts))) / inst.n
     assert p.score >= plan(inst, "gb").score * 0.8
+
+
+def test_time_limit_is_roughly_kept() -> None:
+    """A loose invariant (speed belongs in the benchmarks): seeding and search stop near it."""
+    plan(tiny(0), "swarm", iterations=1)  # numba's cache load is not part of the limit
+    inst = generators.random(300, 2000, 3000, n_uavs=3, rng=4, budget_min=6, budget_max=9)
+    p = plan(inst, "swarm", time_limit=0.3)
+    assert p.is_feasible()
+    assert p.runtime is not None and p.runtime < 0.3 * 1.5 + 0.2
+
+
+def test_weighted_top_like_instance_is_feasible_and_deterministic() -> None:
+    gen = np.random.default_rng(7)
+    coords = gen.uniform(0, 50, size=(60, 2))
+    inst = Instance(
+        coords,
+        source=59,
+        speed=1.0,
+        budgets=[60.0, 45.0, 30.0],
+        starts=[0, 0, 0],
+        scores=gen.integers(1, 50, size=60).astype(float),
+    )
+    a = plan(inst, "swarm", rng=3, iterations=50)
+    b = plan(inst, "swarm", rng=3, iterations=50)
+    assert a.is_feasible(), a.violations()
+    assert a.tours == b.tours
+    assert a.score >= max(plan(inst, "gb").score, plan(inst, "dp").score) - 1e-9

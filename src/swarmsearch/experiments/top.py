@@ -98,6 +98,14 @@ def run_one(
     }
 
 
+def warm_up(algorithm: str) -> None:
+    """Load (or compile) a planner's numba kernels before the timed runs."""
+    if algorithm == "swarm":
+        from swarmsearch.planners.swarm import warmup
+
+        warmup()
+
+
 def summarise(rows: Iterable[dict[str, Any]]) -> str:
     """The per-set Markdown table: instances, mean and max gap, mean time, infeasible count."""
     by_set: dict[str, list[dict[str, Any]]] = {}
@@ -133,9 +141,12 @@ def handler(args: argparse.Namespace) -> int:
         logger.error("no benchmark files match %s in %s", args.instances, folder)
         return 2
     args.outdir.mkdir(parents=True, exist_ok=True)
+    _quiet_dask()
     rows = []
-    with LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True) as cluster, \
+    with LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True,
+                      silence_logs=logging.WARNING) as cluster, \
             Client(cluster) as client:  # fmt: skip
+        client.run(warm_up, args.algorithm)  # keep numba's cache load out of the timings
         futures = client.map(
             run_one, [str(p) for p in files], [refs[p.name] for p in files],
             algorithm=args.algorithm, time_limit=args.time_limit, seed=args.seed,
@@ -156,6 +167,13 @@ def handler(args: argparse.Namespace) -> int:
             )
     print(summarise(rows), end="")
     return 1 if any(not r["feasible"] for r in rows) else 0
+
+
+def _quiet_dask() -> None:
+    """Keep Dask's INFO chatter (cluster start-up, worker registration) out of the log."""
+    for name in ("distributed", "distributed.scheduler", "distributed.nanny",
+                 "distributed.worker", "distributed.core", "distributed.http.proxy"):
+        logging.getLogger(name).setLevel(logging.WARNING)
 
 
 def _natural(name: str) -> tuple[str, ...]:

@@ -166,8 +166,8 @@ def best_insertion(st, pb, u):
 
 
 @njit(cache=True)
-def insert_all(st, pb, noise, ratio_eps):
-    """Insert unvisited nodes greedily by score per added second until none fits.
+def insert_all(st, pb, noise, ratio_eps, alpha=1.0):
+    """Insert unvisited nodes greedily by ``score ** alpha`` per added second until none fits.
 
     ``noise`` in [0, 1) scales each ratio by a random factor in ``[1 - noise, 1]``.
     Returns the number of nodes inserted.
@@ -184,7 +184,7 @@ def insert_all(st, pb, noise, ratio_eps):
             d, k, p = best_insertion(st, pb, u)
             if k < 0:
                 continue
-            r = score[u] / (max(d, 0.0) + ratio_eps)
+            r = (score[u] if alpha == 1.0 else score[u] ** alpha) / (max(d, 0.0) + ratio_eps)
             if noise > 0.0:
                 r *= 1.0 - noise * np.random.random()
             if r > best_r:
@@ -492,9 +492,11 @@ def local_search(st, pb, buf, ratio_eps, max_rounds):
     """Insert, replace and shorten until no move improves (or ``max_rounds`` rounds).
 
     The first round examines the nodes marked so far (see :func:`mark_all` to examine all).
+    Returns the number of moves of the last round (0: no move applies any more).
     """
     n_tours = len(st[1])
     dirty, mark = pb[6], pb[7]
+    count = 0
     for _ in range(max_rounds):
         dirty[:] = mark
         mark[:] = 0
@@ -506,7 +508,8 @@ def local_search(st, pb, buf, ratio_eps, max_rounds):
         count += swap(st, pb)
         count += two_opt_star(st, pb, buf)
         if count == 0:
-            return
+            return 0
+    return count
 
 
 @njit(cache=True)
@@ -517,14 +520,26 @@ def mark_all(pb):
 
 # -- ruin and recreate ------------------------------------------------------------------------
 @njit(cache=True)
-def ruin(st, pb, max_remove, max_string):
+def _ruin_size(st, max_remove, frac):
+    """Random number of nodes to remove: 1 .. min(max_remove, max(8, frac * visited), visited)."""
+    visited = 0
+    for v in range(len(st[4])):
+        if st[4][v] >= 0:
+            visited += 1
+    if visited == 0:
+        return 0
+    cap = min(max_remove, max(8, int(frac * visited)), visited)
+    return np.random.randint(1, cap + 1)
+
+
+@njit(cache=True)
+def ruin_strings(st, pb, target, max_string):
     """Remove strings of consecutive nodes from the tours near a random visited node."""
     lens, tour_of, pos = st[1], st[4], st[5]
     nb = pb[2]
     visited = np.flatnonzero(tour_of >= 0)
     if len(visited) == 0:
         return
-    target = np.random.randint(1, max_remove + 1)
     centre = visited[np.random.randint(0, len(visited))]
     removed = 0
     for idx in range(-1, nb.shape[1]):
@@ -542,6 +557,87 @@ def ruin(st, pb, max_remove, max_string):
 
 
 @njit(cache=True)
+def ruin_random(st, pb, target):
+    """Remove ``target`` visited nodes chosen uniformly at random."""
+    tour_of, pos = st[4], st[5]
+    visited = np.flatnonzero(tour_of >= 0)
+    np.random.shuffle(visited)
+    for v in visited[: min(target, len(visited))]:
+        k = tour_of[v]
+        _remove_span(st, pb, k, pos[v], pos[v])
+
+
+@njit(cache=True)
+def ruin_worst(st, pb, target, noise):
+    """Remove the ``target`` visited nodes of least score per second saved (noisy)."""
+    tours, tour_of, pos = st[0], st[4], st[5]
+    cost, score = pb[0], pb[3]
+    visited = np.flatnonzero(tour_of >= 0)
+    if len(visited) == 0:
+        return
+    ratio = np.empty(len(visited))
+    for idx in range(len(visited)):
+        v = visited[idx]
+        k, p = tour_of[v], pos[v]
+        a, b = tours[k, p - 1], tours[k, p + 1]
+        saved = cost[a, v] + cost[v, b] - cost[a, b]
+        ratio[idx] = score[v] / (max(saved, 0.0) + 1e-9) * (1.0 - noise * np.random.random())
+    order = np.argsort(ratio)
+    for idx in order[: min(target, len(visited))]:
+        v = visited[idx]
+        _remove_span(st, pb, tour_of[v], pos[v], pos[v])
+
+
+@njit(cache=True)
+def ruin_tour(st, pb, max_remove):
+    """Empty a random non-empty tour of at most ``max_remove`` nodes; False if none."""
+    lens = st[1]
+    busy = np.flatnonzero((lens > 2) & (lens - 2 <= max_remove))
+    if len(busy) == 0:
+        return False
+    k = busy[np.random.randint(0, len(busy))]
+    _remove_span(st, pb, k, 1, lens[k] - 2)
+    return True
+
+
+@njit(cache=True)
+def seed_insert(st, pb, tries):
+    """Insert one random unvisited node wherever it fits cheapest (up to ``tries`` picks).
+
+    Recreate then grows the tours around it: a way into regions the greedy ratio avoids.
+    """
+    tour_of = st[4]
+    score = pb[3]
+    free = np.flatnonzero((tour_of == -1) & (score > 0.0))
+    if len(free) == 0:
+        return
+    for _ in range(tries):
+        u = free[np.random.randint(0, len(free))]
+        _, k, p = best_insertion(st, pb, u)
+        if k >= 0:
+            _insert_node(st, pb, k, p, u)
+            return
+
+
+@njit(cache=True)
+def ruin(st, pb, max_remove, max_string, frac, p_random, p_worst, p_tour, max_tour):
+    """Remove some visited nodes: strings near a node, random or worst nodes, or a tour."""
+    target = _ruin_size(st, max_remove, frac)
+    if target == 0:
+        return
+    r = np.random.random()
+    if r < p_tour and ruin_tour(st, pb, max_tour):
+        return
+    r = np.random.random()
+    if r < p_random:
+        ruin_random(st, pb, target)
+    elif r < p_random + p_worst:
+        ruin_worst(st, pb, target, 0.5)
+    else:
+        ruin_strings(st, pb, target, max_string)
+
+
+@njit(cache=True)
 def better(score_a, time_a, score_b, time_b):
     """Whether (score_a, time_a) beats (score_b, time_b): more score, then less time."""
     tol = 1e-9 * max(1.0, abs(score_b))
@@ -551,28 +647,44 @@ def better(score_a, time_a, score_b, time_b):
 
 
 @njit(cache=True)
-def ils_batch(cur, best, cand, pb, buf, n_iter, seed, temp, weight, need, params):
+def ils_batch(cur, best, cand, pb, buf, n_iter, seed, temp, weight, need, params, stats):
     """Run ``n_iter`` ruin-and-recreate iterations from ``cur``, recording ``best``.
 
-    A candidate is ``cur`` ruined, recreated with noisy greedy insertion and improved by
-    :func:`local_search`. It replaces ``cur`` under a simulated-annealing test on
-    ``weight * score - time`` at temperature ``temp``; candidates scoring less than
-    ``need`` are rejected (``need`` = the full score for the cover-all objectives).
-    ``params`` = (max_remove, max_string, noise, ratio_eps, max_rounds).
+    A candidate is ``cur`` ruined (:func:`ruin`), recreated with noisy greedy insertion
+    (optionally after a random :func:`seed_insert`) and improved by :func:`local_search`.
+    It replaces ``cur`` under a simulated-annealing test on ``weight * score - time`` at
+    temperature ``temp``; candidates scoring less than ``need`` are rejected (``need`` =
+    the full score for the cover-all objectives). After ``params[8]`` iterations without
+    a new best, ``cur`` restarts from ``best``.
+
+    ``params`` = (max_remove, max_string, noise, ratio_eps, max_rounds, ruin fraction,
+    p_random, p_worst, restart, alpha_lo, alpha_hi, p_tour, max_tour, p_seed): recreate
+    ranks insertions by ``score ** alpha / added time``, ``alpha`` uniform in
+    [alpha_lo, alpha_hi]. ``stats[0]`` counts the iterations since the last new best or
+    restart (it carries over between batches).
     Returns the number of iterations that improved ``best``.
     """
     np.random.seed(seed)
     mark = pb[7]
     max_remove, max_string = int(params[0]), int(params[1])
     noise, ratio_eps, max_rounds = params[2], params[3], int(params[4])
+    frac, p_random, p_worst, restart = params[5], params[6], params[7], params[8]
     cur_score, cur_time = score_of(cur, pb), time_of(cur)
     best_score, best_time = score_of(best, pb), time_of(best)
     gains = 0
     for _ in range(n_iter):
+        if stats[0] >= restart:
+            copy_state(best, cur)
+            cur_score, cur_time = best_score, best_time
+            stats[0] = 0
+        stats[0] += 1
         copy_state(cur, cand)
         mark[:] = 0
-        ruin(cand, pb, max_remove, max_string)
-        insert_all(cand, pb, noise, ratio_eps)
+        ruin(cand, pb, max_remove, max_string, frac, p_random, p_worst, params[11], params[12])
+        if np.random.random() < params[13]:
+            seed_insert(cand, pb, 10)
+        alpha = params[9] + (params[10] - params[9]) * np.random.random()
+        insert_all(cand, pb, noise, ratio_eps, alpha)
         local_search(cand, pb, buf, ratio_eps, max_rounds)
         sc, tm = score_of(cand, pb), time_of(cand)
         if sc < need:
@@ -585,4 +697,5 @@ def ils_batch(cur, best, cand, pb, buf, n_iter, seed, temp, weight, need, params
                 copy_state(cand, best)
                 best_score, best_time = sc, tm
                 gains += 1
+                stats[0] = 0
     return gains

@@ -17,17 +17,23 @@ Design
    inter-tour swap; and 2-opt* (two tours exchange their tails, which is always valid
    since all tours end at the source). The shortening moves minimise total flight time,
    which frees budget for the next insertions.
-3. **Iterated local search.** Each iteration ruins the current solution (removes strings
-   of consecutive nodes near a random node, SISR-style), recreates it with noisy greedy
-   insertion and runs the local search. The candidate replaces the current solution
-   under a simulated-annealing test on ``weight * score - time`` (a node's score is
-   worth about two nearest-neighbour flights); the best solution, ranked by score then
-   time, is what is returned.
+3. **Iterated local search.** Each iteration ruins the current solution and recreates
+   it, then runs the local search. Ruin (1 to ``min(30, max(8, n/4))`` nodes, at most
+   40 % of the visited ones, at least 8): strings of consecutive nodes near a random node
+   (SISR-style), random nodes, the worst nodes (least score per second saved, noisy), or
+   a whole tour. Recreate: on weighted instances often first one random unvisited node
+   (which leads tours into regions the greedy ratio avoids), then greedy insertion by
+   ``score ** a`` per added second with ``a`` uniform in [1, 2] and multiplicative noise.
+   The candidate replaces the current solution under a simulated-annealing test on
+   ``weight * score - time`` (a node of mean score is worth two nearest-neighbour
+   flights), cooling linearly from ``TEMPERATURE`` (higher for unequal scores); after
+   ``RESTART`` iterations without a new best the search restarts from the best. The
+   best solution, ranked by score then time, is what is returned.
 4. **Neighbour lists.** Every move joins a node to one of its ``k`` nearest neighbours
-   (``k = 30``), and every move is evaluated in O(1) from prefix times, so a pass costs
-   O(n k). The kernels (:mod:`swarmsearch.planners._swarm_kernels`) are numba-compiled
-   with ``cache=True``: the first call in a fresh environment compiles them (several
-   seconds, once; see :func:`warmup`), later processes load the cache.
+   (``k = 30``; 60 up to 200 nodes), and every move is evaluated in O(1) from prefix
+   times, so a pass costs O(n k). The kernels (:mod:`swarmsearch.planners._swarm_kernels`)
+   are numba-compiled with ``cache=True``: the first call in a fresh environment compiles
+   them (several seconds, once; see :func:`warmup`), later processes load the cache.
 
 Objectives: ``coverage`` (default) maximises score. ``total-time`` and ``makespan`` must
 cover every node: a coverage search with unit scores runs until it visits every node,
@@ -37,6 +43,11 @@ best plan cut down to the cap). If no plan covering everything is found — prov
 impossible when some node is out of every UAV's reach — they raise
 :class:`~swarmsearch.errors.InfeasibleError`, or with ``fallback=True`` return the
 maximum-coverage plan and say so in ``info``.
+
+Time limit: the clock is checked after every local-search round of the seeds and
+between batches of iterations (sized to about a fifth of the time left from a cautious
+per-iteration estimate), so the run ends within a few per cent of ``time_limit`` plus
+the fixed set-up (cost matrix, neighbour lists, GB/DP: ~0.05 s on 600 nodes).
 
 Determinism: with ``iterations`` the search runs exactly that many iterations (per search
 phase) in fixed batches whose random seeds come from ``rng``, so the plan depends only on
@@ -62,14 +73,31 @@ logger = logging.getLogger("swarmsearch")
 
 OBJECTIVES = ("coverage", "total-time", "makespan")
 
-#: Neighbour-list length.
-NEIGHBOURS = 30
+#: Neighbour-list length, and on instances of at most ``INSERTION_SEED_NODES`` nodes.
+NEIGHBOURS, SMALL_NEIGHBOURS = 30, 60
 #: Iterations per numba call when ``iterations`` is given (the determinism unit).
 BATCH = 8
 #: Largest number of nodes removed by one ruin step, and the longest removed string.
 MAX_REMOVE, MAX_STRING = 30, 10
+#: Largest share of the visited nodes removed by one ruin step.
+RUIN_FRACTION = 0.4
+#: Probabilities of random and of worst removal (else string removal) in a ruin step.
+P_RANDOM, P_WORST = 0.25, 0.15
+#: Probability that a ruin step empties a whole tour instead (equal scores, unequal
+#: scores), and the longest tour so emptied (in multiples of the largest ruin size).
+P_TOUR, TOUR_RUIN = (0.0, 0.3), 3.0
+#: Iterations without a new best after which the search restarts from the best.
+RESTART = 300
+#: Probability that recreate starts by inserting a random unvisited node (equal scores,
+#: unequal scores): on weighted instances it leads the tours into new regions.
+P_SEED = (0.0, 0.6)
+#: Range of the score exponent of the recreate step's insertion ratio (score**a / time).
+ALPHA = (1.0, 2.0)
 #: Random spread of the insertion ratios during recreate.
 NOISE = 0.2
+#: Starting temperature of the acceptance test, in nearest-neighbour flights, for equal
+#: scores and for unequal scores (weighted instances need more diversification).
+TEMPERATURE = (0.5, 4.0)
 #: Largest number of local-search rounds after a ruin step.
 MAX_ROUNDS = 50
 #: Greedy insertion from empty tours is a seed up to this many nodes (it costs O(n^2 k)).
@@ -92,6 +120,13 @@ class _Context:
     nn: float
     weight: float
     params: np.ndarray
+    stats: np.ndarray
+
+    @property
+    def weighted(self) -> bool:
+        """Whether the nodes that count have unequal scores."""
+        counted = self.weights[self.weights > 0]
+        return bool(counted.size and counted.min() < counted.max())
 
     @property
     def full(self) -> float:
@@ -114,7 +149,8 @@ def _neighbours(cost: np.ndarray, k: int) -> np.ndarray:
 
 def _context(instance: Instance, weights: np.ndarray, budgets: np.ndarray) -> _Context:
     cost = np.array(instance.cost_matrix(), dtype=np.float64)
-    nb = _neighbours(cost, min(NEIGHBOURS, instance.n - 1))
+    k = SMALL_NEIGHBOURS if instance.n <= INSERTION_SEED_NODES else NEIGHBOURS
+    nb = _neighbours(cost, min(k, instance.n - 1))
     starts = np.array(instance.starts, dtype=np.int64)
     flags = np.ones(instance.n, dtype=np.uint8)
     pb = (cost, budgets, nb, weights, starts, np.int64(instance.source), flags, flags.copy())
@@ -123,8 +159,14 @@ def _context(instance: Instance, weights: np.ndarray, budgets: np.ndarray) -> _C
     nn = float(max(np.median(nearest), 1e-3 * (positive.mean() if positive.size else 1.0), 1e-9))
     counted = weights[weights > 0]
     mean_weight = float(counted.mean()) if counted.size else 1.0
-    max_remove = min(MAX_REMOVE, max(2, instance.n // 10))
-    params = np.array([max_remove, MAX_STRING, NOISE, 1e-3 * nn, MAX_ROUNDS], dtype=np.float64)
+    weighted = int(bool(counted.size and counted.min() < counted.max()))
+    max_remove = min(MAX_REMOVE, max(8, instance.n // 4))
+    params = np.array(
+        [max_remove, MAX_STRING, NOISE, 1e-3 * nn, MAX_ROUNDS, RUIN_FRACTION, P_RANDOM, P_WORST,
+         RESTART, ALPHA[0], ALPHA[1], P_TOUR[weighted], TOUR_RUIN * max_remove,
+         P_SEED[weighted]],
+        dtype=np.float64,
+    )  # fmt: skip
     return _Context(
         instance=instance,
         budgets=budgets,
@@ -134,6 +176,7 @@ def _context(instance: Instance, weights: np.ndarray, budgets: np.ndarray) -> _C
         nn=nn,
         weight=2.0 * nn / mean_weight,
         params=params,
+        stats=np.zeros(1, dtype=np.int64),
     )
 
 
@@ -182,18 +225,30 @@ def _rank(ctx: _Context, st: State) -> tuple[float, float]:
 
 
 # -- search ---------------------------------------------------------------------------------
-def _polish(ctx: _Context, tours: list[list[int]]) -> State:
-    st = _state(ctx, tours)
+def _settle(ctx: _Context, st: State, deadline: float | None) -> None:
+    """Local search on every node of ``st``; with a ``deadline``, checked after every round."""
     kern.mark_all(ctx.pb)
-    kern.local_search(st, ctx.pb, ctx.buf, ctx.params[3], MAX_ROUNDS)
+    if deadline is None:
+        kern.local_search(st, ctx.pb, ctx.buf, ctx.params[3], MAX_ROUNDS)
+        return
+    for _ in range(MAX_ROUNDS):
+        if kern.local_search(st, ctx.pb, ctx.buf, ctx.params[3], 1) == 0:
+            return
+        if time.perf_counter() >= deadline:
+            return
+
+
+def _polish(ctx: _Context, tours: list[list[int]], deadline: float | None) -> State:
+    st = _state(ctx, tours)
+    _settle(ctx, st, deadline)
     return st
 
 
 def _seeded(ctx: _Context, rng: np.random.Generator, stop: _Budget) -> tuple[State, str]:
     """The best of GB, DP and (on small instances) greedy insertion after local search.
 
-    The seeds are polished best first; with a time limit alone, the others are skipped
-    once a quarter of it is spent.
+    The seeds are polished best first; with a time limit alone, the clock is checked after
+    every local-search round, and the other seeds are skipped once a quarter of it is spent.
     """
     inst = ctx.instance
     view = inst if tuple(ctx.budgets) == inst.budgets else inst.replace(budgets=ctx.budgets)
@@ -212,8 +267,7 @@ def _seeded(ctx: _Context, rng: np.random.Generator, stop: _Budget) -> tuple[Sta
         if best is not None and stop.iterations is None and time.perf_counter() > quarter:
             break
         st = seeds[label]
-        kern.mark_all(ctx.pb)
-        kern.local_search(st, ctx.pb, ctx.buf, ctx.params[3], MAX_ROUNDS)
+        _settle(ctx, st, None if stop.iterations is not None else stop.deadline)
         if best is None or kern.better(*_rank(ctx, st), *_rank(ctx, best)):
             best, name = st, label
     assert best is not None
@@ -240,7 +294,9 @@ def _improve(
 ) -> int:
     """Iterated local search from ``best`` (updated in place); returns the iterations run."""
     cur, cand = _copy(best), _copy(best)
-    temp0 = 0.5 * ctx.nn if temp0 is None else temp0
+    ctx.stats[:] = 0
+    if temp0 is None:
+        temp0 = TEMPERATURE[ctx.weighted] * ctx.nn
     began = time.perf_counter()
     span = max(stop.deadline - began, 1e-9)
     done, per_iter = 0, 0.0
@@ -251,19 +307,20 @@ def _improve(
             batch = min(BATCH, stop.iterations - done)
             frac = done / stop.iterations
         else:
-            now = time.perf_counter()
-            left = stop.deadline - now
-            if left <= 0:
+            left = stop.deadline - time.perf_counter()
+            # stop when the next iteration would probably end after the deadline
+            if left <= 0.5 * per_iter:
                 break
             frac = 1.0 - left / span
-            batch = 1 if per_iter <= 0 else int(np.clip(0.25 * left / per_iter, 1, 64))
+            batch = 1 if per_iter <= 0 else int(np.clip(0.2 * left / per_iter, 1, 64))
         seed = int(rng.integers(0, 2**32 - 1))
         tick = time.perf_counter()
         kern.ils_batch(
             cur, best, cand, ctx.pb, ctx.buf, batch, seed,
-            temp0 * (1.0 - frac), ctx.weight, need, ctx.params,
+            temp0 * (1.0 - frac), ctx.weight, need, ctx.params, ctx.stats,
         )  # fmt: skip
-        per_iter = (time.perf_counter() - tick) / batch
+        # a cautious estimate: the slowest recent iterations count most
+        per_iter = max((time.perf_counter() - tick) / batch, 0.7 * per_iter)
         done += batch
     return done
 
@@ -424,8 +481,9 @@ def _bisect_makespan(
             break
         cap = 0.5 * (low + high)
         probe_ctx = _context(inst, ctx.weights, np.minimum(ctx.budgets, cap))
-        st = _polish(probe_ctx, _cut_to_caps(probe_ctx, tours))
         stop = _Budget(iterations, _deadline(time_limit, share, began))
+        cap_deadline = None if iterations is not None else stop.deadline
+        st = _polish(probe_ctx, _cut_to_caps(probe_ctx, tours), cap_deadline)
         _improve(probe_ctx, st, rng, stop, target=probe_ctx.full)
         if kern.score_of(st, probe_ctx.pb) >= probe_ctx.full:
             tours = _tours(st)
