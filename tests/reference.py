@@ -86,3 +86,18 @@ def best_path_time(inst, start: int, nodes: tuple[int, ...]) -> float:
     for order in itertools.permutations(nodes):
         best = min(best, tour_time(inst, (start, *order, s)))
     return best
+
+
+def independent_violations(inst, tours) -> list[str]:
+    """Feasibility re-checked here, without the Plan class."""
+    problems = []
+    for k, tour in enumerate(tours):
+        if tour[0] != inst.starts[k] or tour[-1] != inst.source:
+            problems.append(f"UAV {k}: bad ends {tour[0]}..{tour[-1]}")
+        time = sum(
+            float(np.hypot(*(inst.coords[b] - inst.coords[a]))) / inst.speed
+            for a, b in itertools.pairwise(tour)
+        )
+        if time > inst.budgets[k] * (1 + 1e-9) + 1e-9:
+            problems.append(f"UAV {k}: {time} > {inst.budgets[k]}")
+    return problems

@@ -8,7 +8,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import swarmsearch
-from reference import reference_dp, reference_gb
+from reference import independent_violations, reference_dp, reference_gb
 from strategies import instances
 from swarmsearch import (
     InfeasibleError,
@@ -20,21 +20,6 @@ from swarmsearch import (
 from swarmsearch.planners import _nearest, christofides
 
 HEURISTICS = ("gb", "dp", "cv-opt", "cv-ax")
-
-
-def independent_violations(inst: Instance, tours) -> list[str]:
-    """Feasibility re-checked here, without the Plan class."""
-    problems = []
-    for k, tour in enumerate(tours):
-        if tour[0] != inst.starts[k] or tour[-1] != inst.source:
-            problems.append(f"UAV {k}: bad ends {tour[0]}..{tour[-1]}")
-        time = sum(
-            float(np.hypot(*(inst.coords[b] - inst.coords[a]))) / inst.speed
-            for a, b in itertools.pairwise(tour)
-        )
-        if time > inst.budgets[k] * (1 + 1e-9) + 1e-9:
-            problems.append(f"UAV {k}: {time} > {inst.budgets[k]}")
-    return problems
 
 
 # -- GB and DP follow the paper's rules step by step ------------------------------------------

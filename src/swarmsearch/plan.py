@@ -185,6 +185,12 @@ class Plan:
             instance = own
         if instance is None:
             raise InvalidPlanError("the plan embeds no instance: give the instance file too")
+        digest = data.get("instance_digest")
+        if embedded is None and digest is not None and digest != instance.digest:
+            raise InvalidPlanError(
+                f"the plan was made for another instance than the one given "
+                f"(digest {digest} vs {instance.digest})"
+            )
         runtime = data.get("runtime")
         info = data.get("info") or {}
         if not isinstance(info, Mapping):
