@@ -31,8 +31,14 @@ from swarmsearch.planners import plan
 from swarmsearch.planners.swarm import warmup
 
 RESULTS = Path(__file__).parent / "results"
-SOLVERS = [("gb", None), ("dp", None), ("swarm", 0.2), ("swarm", 1.0), ("pyvrp", 10.0),
-           ("ortools", 10.0)]
+SOLVERS = [
+    ("gb", None),
+    ("dp", None),
+    ("swarm", 0.2),
+    ("swarm", 1.0),
+    ("pyvrp", 10.0),
+    ("ortools", 10.0),
+]
 
 
 def paper_rows(seeds: int, solvers: list[tuple[str, float | None]]) -> list[dict]:
@@ -46,9 +52,18 @@ def paper_rows(seeds: int, solvers: list[tuple[str, float | None]]) -> list[dict
                     inst = generators.random(600, 2000, 3000, n_uavs=k, rng=seed)
                 for method, limit in solvers:
                     p = plan(inst, method, rng=seed, time_limit=limit)
-                    rows.append({"generator": gen, "uavs": k, "seed": seed, "solver": method,
-                                 "limit_s": limit or "", "coverage": p.coverage,
-                                 "time_s": p.runtime, "feasible": p.is_feasible()})
+                    rows.append(
+                        {
+                            "generator": gen,
+                            "uavs": k,
+                            "seed": seed,
+                            "solver": method,
+                            "limit_s": limit or "",
+                            "coverage": p.coverage,
+                            "time_s": p.runtime,
+                            "feasible": p.is_feasible(),
+                        }
+                    )
                     print(rows[-1], flush=True)
     return rows
 
@@ -61,12 +76,20 @@ def paper_table(rows: list[dict]) -> str:
         for k in (4, 5):
             cells = []
             for m, lim in keys:
-                sel = [r for r in rows if r["generator"] == gen and r["uavs"] == k
-                       and r["solver"] == m and r["limit_s"] == (lim or "")]
+                sel = [
+                    r
+                    for r in rows
+                    if r["generator"] == gen
+                    and r["uavs"] == k
+                    and r["solver"] == m
+                    and r["limit_s"] == (lim or "")
+                ]
                 ok = all(r["feasible"] for r in sel)
                 flag = "" if ok else " INFEASIBLE"
-                cells.append(f"{100 * mean(r['coverage'] for r in sel):.2f} % "
-                             f"({mean(r['time_s'] for r in sel):.2f} s){flag}")
+                cells.append(
+                    f"{100 * mean(r['coverage'] for r in sel):.2f} % "
+                    f"({mean(r['time_s'] for r in sel):.2f} s){flag}"
+                )
             lines.append(f"| {gen}, K={k} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
@@ -77,8 +100,16 @@ def top_rows(pattern: str, limit: float) -> list[dict]:
     rows = []
     for path in sorted(folder.glob(pattern)):
         if path.name in refs:
-            rows.append(run_one(str(path), refs[path.name], algorithm="swarm", time_limit=limit,
-                                seed=0, outdir=str(RESULTS / "top-above")))
+            rows.append(
+                run_one(
+                    str(path),
+                    refs[path.name],
+                    algorithm="swarm",
+                    time_limit=limit,
+                    seed=0,
+                    outdir=str(RESULTS / "top-above"),
+                )
+            )
             print(rows[-1], flush=True)
     return rows
 
@@ -102,19 +133,25 @@ def main() -> None:
     RESULTS.mkdir(parents=True, exist_ok=True)
     began = time.perf_counter()
     warmup()
-    parts = [f"# swarm benchmark\n\nnumba warm-up (compile or cache load): "
-             f"{time.perf_counter() - began:.1f} s\n"]
+    parts = [
+        f"# swarm benchmark\n\nnumba warm-up (compile or cache load): "
+        f"{time.perf_counter() - began:.1f} s\n"
+    ]
     if not args.no_paper:
         seeds = 2 if args.quick else args.seeds
         rows = paper_rows(seeds, SOLVERS)
         write_csv(RESULTS / "swarm.csv", rows)
-        parts.append(f"\n## 600-node instances, {seeds} seeds each: mean coverage (mean time)\n\n"
-                     + paper_table(rows))
+        parts.append(
+            f"\n## 600-node instances, {seeds} seeds each: mean coverage (mean time)\n\n"
+            + paper_table(rows)
+        )
     if args.top:
         rows = top_rows(args.top_glob, args.top_time)
         write_csv(RESULTS / "swarm-top.csv", rows)
-        parts.append(f"\n## TOP benchmark ({args.top_glob}), swarm at {args.top_time:g} s\n\n"
-                     + summarise(rows))
+        parts.append(
+            f"\n## TOP benchmark ({args.top_glob}), swarm at {args.top_time:g} s\n\n"
+            + summarise(rows)
+        )
     (RESULTS / "swarm.md").write_text("".join(parts), encoding="utf-8")
     print("".join(parts))
 

@@ -73,14 +73,23 @@ def run_one(
     from swarmsearch.planners import plan
 
     instance = Instance.load(path)
-    row = {"instance": Path(path).name, "set": Path(path).name.split(".")[0],
-           "reference": reference}
+    row = {
+        "instance": Path(path).name,
+        "set": Path(path).name.split(".")[0],
+        "reference": reference,
+    }
     try:
         result = plan(instance, algorithm, rng=seed, time_limit=time_limit)
     except InfeasibleError as err:  # e.g. tmax below the start-to-end distance: score 0
         gap = 100.0 if reference > 0 else 0.0
-        return {**row, "score": 0.0, "gap_pct": gap, "time_s": 0.0, "feasible": True,
-                "note": f"no tours possible: {err}"}
+        return {
+            **row,
+            "score": 0.0,
+            "gap_pct": gap,
+            "time_s": 0.0,
+            "feasible": True,
+            "note": f"no tours possible: {err}",
+        }
     feasible = result.is_feasible()
     score = result.score
     gap = 100.0 * (reference - score) / reference if reference > 0 else 0.0
@@ -171,8 +180,14 @@ def handler(args: argparse.Namespace) -> int:
 
 def _quiet_dask() -> None:
     """Keep Dask's INFO chatter (cluster start-up, worker registration) out of the log."""
-    for name in ("distributed", "distributed.scheduler", "distributed.nanny",
-                 "distributed.worker", "distributed.core", "distributed.http.proxy"):
+    for name in (
+        "distributed",
+        "distributed.scheduler",
+        "distributed.nanny",
+        "distributed.worker",
+        "distributed.core",
+        "distributed.http.proxy",
+    ):
         logging.getLogger(name).setLevel(logging.WARNING)
 
 

@@ -102,9 +102,7 @@ def pyvrp_planner(
         )
         for start, budget in zip(instance.starts, instance.budgets, strict=True)
     ]
-    data = pyvrp.ProblemData(
-        locations, clients, depots, vehicles, [costs], [np.zeros_like(costs)]
-    )
+    data = pyvrp.ProblemData(locations, clients, depots, vehicles, [costs], [np.zeros_like(costs)])
     seed = int(rng.integers(0, 2**31 - 1))
     result = pyvrp.solve(data, stop=stop.MaxRuntime(time_limit or 1.0), seed=seed, display=False)
     if not result.is_feasible():
