@@ -197,6 +197,38 @@ def _timed_note(exp: Experiment) -> str:
     )
 
 
+#: The report's tables: (title, summary column, number format, scale, explanation).
+_SECTIONS = (
+    ("Mean coverage (%)", "coverage_mean", ".1f", 100.0, ""),
+    ("Minimum coverage over the draws (%)", "coverage_min", ".1f", 100.0, ""),
+    ("Mean planner run time (ms) — Fig. 7a", "runtime_mean_s", ".1f", 1000.0, ""),
+    ("Share of the total budget flown (%)", "budget_used_mean", ".1f", 100.0, ""),
+    (
+        "Mean distance from s of the nodes on the tours (m) — Fig. 7b",
+        "mean_node_distance_mean_m",
+        ".0f",
+        1.0,
+        "",
+    ),
+    (
+        "Distance from s where the battery first drops below 30 % (m) — Fig. 7c",
+        "battery30_distance_mean_m",
+        ".0f",
+        1.0,
+        "Per UAV, the first node of its tour reached with battery level "
+        "1 − flight time / B(k) < 30 % (its final return to s included, at distance 0); "
+        "mean over the UAVs that reach it, then over the draws.",
+    ),
+    (
+        "Distance from s where the battery first drops below 25 % (m) — Fig. 7d",
+        "battery25_distance_mean_m",
+        ".0f",
+        1.0,
+        "",
+    ),
+)
+
+
 def write_report(
     outdir: Path,
     exp: Experiment,
@@ -236,39 +268,10 @@ def write_report(
     ]
     if is_paper_setup(exp):
         lines += _comparison_section(summary)
+    for title, column, fmt, scale, note in _SECTIONS:
+        lines += [f"## {title}", ""] + ([note, ""] if note else [])
+        lines += [_pivot(summary, exp, column, fmt, scale), ""]
     lines += [
-        "## Mean coverage (%)",
-        "",
-        _pivot(summary, exp, "coverage_mean", ".1f", 100.0),
-        "",
-        "## Minimum coverage over the draws (%)",
-        "",
-        _pivot(summary, exp, "coverage_min", ".1f", 100.0),
-        "",
-        "## Mean planner run time (ms) — Fig. 7a",
-        "",
-        _pivot(summary, exp, "runtime_mean_s", ".1f", 1000.0),
-        "",
-        "## Share of the total budget flown (%)",
-        "",
-        _pivot(summary, exp, "budget_used_mean", ".1f", 100.0),
-        "",
-        "## Mean distance from s of the nodes on the tours (m) — Fig. 7b",
-        "",
-        _pivot(summary, exp, "mean_node_distance_mean_m", ".0f", 1.0),
-        "",
-        "## Distance from s where the battery first drops below 30 % (m) — Fig. 7c",
-        "",
-        "Per UAV, the first node of its tour reached with battery level "
-        "1 − flight time / B(k) < 30 % (its final return to s included, at distance 0); "
-        "mean over the UAVs that reach it, then over the draws.",
-        "",
-        _pivot(summary, exp, "battery30_distance_mean_m", ".0f", 1.0),
-        "",
-        "## Distance from s where the battery first drops below 25 % (m) — Fig. 7d",
-        "",
-        _pivot(summary, exp, "battery25_distance_mean_m", ".0f", 1.0),
-        "",
         "## Figures",
         "",
         *[f"![{p.stem}]({p.name})" for p in figures if p.suffix == ".png"],

@@ -53,6 +53,38 @@ def _axes(ax: Axes | None) -> Axes:
     return ax
 
 
+Group = tuple[str, tuple[float, float, float, float], np.ndarray, list[np.ndarray]]
+
+
+def _groups(
+    raw: pd.DataFrame, network: str, column: str, algorithms: Sequence[str] | None
+) -> tuple[list[int], float, list[Group]]:
+    """Per algorithm on one network: its colour, x positions and ``column`` per fleet size.
+
+    Returns the fleet sizes, the width of one algorithm's slot and the groups.
+    """
+    data = raw[raw["network"] == network]
+    algs, fleets = _order(data, algorithms)
+    colours = _colours(len(algs))
+    width = 0.8 / max(len(algs), 1)
+    groups: list[Group] = []
+    for a, alg in enumerate(algs):
+        mine = data[data["algorithm"] == alg]
+        values = [mine.loc[mine["uavs"] == k, column].to_numpy(float) for k in fleets]
+        pos = np.arange(len(fleets)) + (a - (len(algs) - 1) / 2) * width
+        groups.append((alg, colours[a], pos, values))
+    return fleets, width, groups
+
+
+def _finish(ax: Axes, fleets: list[int], ylabel: str, title: str) -> Axes:
+    ax.set_xticks(np.arange(len(fleets)), [f"{k} UAVs" for k in fleets])
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(axis="y", alpha=0.3)
+    ax.legend(fontsize=8)
+    return ax
+
+
 def plot_coverage_boxes(
     raw: pd.DataFrame,
     network: str,
@@ -62,19 +94,10 @@ def plot_coverage_boxes(
 ) -> Axes:
     """Box plots of coverage (%) per fleet size and algorithm on one network (Fig. 6)."""
     ax = _axes(ax)
-    data = raw[raw["network"] == network]
-    algs, fleets = _order(data, algorithms)
-    colours = _colours(len(algs))
-    width = 0.8 / max(len(algs), 1)
-    for a, alg in enumerate(algs):
-        values = [
-            100.0
-            * data.loc[(data["uavs"] == k) & (data["algorithm"] == alg), "coverage"].to_numpy()
-            for k in fleets
-        ]
-        pos = np.arange(len(fleets)) + (a - (len(algs) - 1) / 2) * width
+    fleets, width, groups = _groups(raw, network, "coverage", algorithms)
+    for alg, colour, pos, values in groups:
         box = ax.boxplot(
-            values,
+            [100.0 * v for v in values],
             positions=pos,
             widths=width * 0.85,
             patch_artist=True,
@@ -83,14 +106,9 @@ def plot_coverage_boxes(
             medianprops={"color": "black"},
         )
         for patch in box["boxes"]:
-            patch.set_facecolor(colours[a])
-        ax.plot([], [], "s", color=colours[a], label=alg)
-    ax.set_xticks(np.arange(len(fleets)), [f"{k} UAVs" for k in fleets])
-    ax.set_ylabel("coverage (%)")
-    ax.set_title(f"coverage, {network} network")
-    ax.grid(axis="y", alpha=0.3)
-    ax.legend(fontsize=8)
-    return ax
+            patch.set_facecolor(colour)
+        ax.plot([], [], "s", color=colour, label=alg)
+    return _finish(ax, fleets, "coverage (%)", f"coverage, {network} network")
 
 
 def plot_metric_bars(
@@ -109,36 +127,24 @@ def plot_metric_bars(
     the error bars are one standard deviation (not drawn on a log scale).
     """
     ax = _axes(ax)
-    data = raw[raw["network"] == network]
-    algs, fleets = _order(data, algorithms)
-    colours = _colours(len(algs))
-    width = 0.8 / max(len(algs), 1)
-    for a, alg in enumerate(algs):
-        means, stds = [], []
-        for k in fleets:
-            v = data.loc[(data["uavs"] == k) & (data["algorithm"] == alg), column].to_numpy(float)
-            v = v[np.isfinite(v)]
-            means.append(float(v.mean()) if len(v) else np.nan)
-            stds.append(float(v.std()) if len(v) else np.nan)
-        pos = np.arange(len(fleets)) + (a - (len(algs) - 1) / 2) * width
+    fleets, width, groups = _groups(raw, network, column, algorithms)
+    for alg, colour, pos, values in groups:
+        finite = [v[np.isfinite(v)] for v in values]
+        means = [float(v.mean()) if len(v) else np.nan for v in finite]
+        stds = [float(v.std()) if len(v) else np.nan for v in finite]
         ax.bar(
             pos,
             means,
             width * 0.9,
             yerr=None if log else stds,
-            color=colours[a],
+            color=colour,
             label=alg,
             capsize=2,
             error_kw={"elinewidth": 0.8},
         )
     if log:
         ax.set_yscale("log")
-    ax.set_xticks(np.arange(len(fleets)), [f"{k} UAVs" for k in fleets])
-    ax.set_ylabel(ylabel or column)
-    ax.set_title(f"{network} network")
-    ax.grid(axis="y", alpha=0.3)
-    ax.legend(fontsize=8)
-    return ax
+    return _finish(ax, fleets, ylabel or column, f"{network} network")
 
 
 def _save(fig: Figure, stem: Path, formats: Sequence[str]) -> list[Path]:
