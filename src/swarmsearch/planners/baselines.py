@@ -65,13 +65,19 @@ def _idle(instance: Instance) -> list[list[int]]:
     return [[start, instance.source] for start in instance.starts]
 
 
+#: What both baselines support: start nodes, scores, and a time limit (1 s by default).
+_BASELINE: dict[str, Any] = {
+    "starts": True,
+    "scores": True,
+    "time_limit": True,
+    "default_time_limit": 1.0,
+}
+
+
 @register(
     "pyvrp",
     "PyVRP (hybrid genetic search) on the prize-collecting model (baseline; optional)",
-    starts=True,
-    scores=True,
-    time_limit=True,
-    default_time_limit=1.0,
+    **_BASELINE,
 )
 def pyvrp_planner(
     instance: Instance, *, rng: np.random.Generator, time_limit: float | None, **_: Any
@@ -118,10 +124,7 @@ def pyvrp_planner(
 @register(
     "ortools",
     "OR-Tools routing (guided local search) with per-node drop penalties (baseline; optional)",
-    starts=True,
-    scores=True,
-    time_limit=True,
-    default_time_limit=1.0,
+    **_BASELINE,
 )
 def ortools_planner(
     instance: Instance, *, rng: np.random.Generator, time_limit: float | None, **_: Any
