@@ -142,6 +142,17 @@ def _messages(pg: Any) -> str:
     return str(pg.inner_text("#messages"))
 
 
+#: The "New mission" form for the test area: GeoJSON source, DP, four UAVs, not started.
+AREA_FORM: dict[str, Any] = {
+    "source": "geojson",
+    "planner": "dp",
+    "start": False,
+    "launch": LAUNCH,
+    "uavs": "4",
+    "name": "web test area",
+}
+
+
 def _create(pg: Any, tmp: Path, *, source: str, planner: str, start: bool, **fields: str) -> None:
     pg.click("#new-mission-btn")
     pg.check(f'input[name="source"][value="{source}"]')
@@ -166,19 +177,7 @@ def test_page_loads_without_console_errors(page: Page, tmp_path: Path, shots: Pa
     assert "no missions" in pg.inner_text("#mission-select")
     assert pg.is_visible("#map") and pg.is_visible("#btn-start")
     assert pg.is_disabled("#btn-start")  # no mission yet
-    _create(
-        pg,
-        tmp_path,
-        source="geojson",
-        planner="dp",
-        start=False,
-        launch=LAUNCH,
-        spacing="100",
-        uavs="4",
-        bmin="5",
-        bmax="7",
-        name="web test area",
-    )
+    _create(pg, tmp_path, **AREA_FORM, spacing="100", bmin="5", bmax="7")
     pg.screenshot(path=str(shots / "c2-page-create.png"))
     pg.click("#create-cancel")
     assert not pg.is_visible("#create-dialog")
@@ -187,19 +186,7 @@ def test_page_loads_without_console_errors(page: Page, tmp_path: Path, shots: Pa
 
 def test_mission_from_page_flies(page: Page, tmp_path: Path) -> None:
     pg = page.page
-    _create(
-        pg,
-        tmp_path,
-        source="geojson",
-        planner="dp",
-        start=False,
-        launch=LAUNCH,
-        spacing="80",
-        uavs="4",
-        bmin="8",
-        bmax="10",
-        name="web test area",
-    )
+    _create(pg, tmp_path, **AREA_FORM, spacing="80", bmin="8", bmax="10")
     pg.click("#create-submit")
     pg.wait_for_selector("#create-dialog", state="hidden", timeout=20000)
     _wait(lambda: len(_fleet(pg)) == 4, 10, "four UAVs in the fleet panel")

@@ -1,5 +1,7 @@
 // Small line charts on a canvas: y in percent (0..100) over mission time.
 
+import { CanvasView } from "./canvas.js";
+
 function niceStep(range, target) {
   const raw = range / target;
   const p = 10 ** Math.floor(Math.log10(raw));
@@ -11,14 +13,12 @@ function fmtTime(s) {
   return `${Math.floor(s / 60)}:${String(Math.floor(s % 60)).padStart(2, "0")}`;
 }
 
-export class LineChart {
+export class LineChart extends CanvasView {
   /** @param {HTMLCanvasElement} canvas  @param {{yLabel?: string, refLines?: number[]}} opts */
   constructor(canvas, opts = {}) {
-    this.canvas = canvas;
+    super(canvas, { w: 300, h: 150 });
     this.opts = opts;
     this.series = [];
-    this._pending = false;
-    new ResizeObserver(() => this.draw()).observe(canvas);
   }
 
   /** series: [{label, colour, points: [[t, percent], ...], dash?}] */
@@ -27,27 +27,8 @@ export class LineChart {
     this.draw();
   }
 
-  draw() {
-    if (this._pending) return;
-    this._pending = true;
-    requestAnimationFrame(() => {
-      this._pending = false;
-      this._draw();
-    });
-  }
-
   _draw() {
-    const c = this.canvas;
-    const dpr = window.devicePixelRatio || 1;
-    const w = c.clientWidth || 300;
-    const h = c.clientHeight || 150;
-    if (c.width !== Math.round(w * dpr) || c.height !== Math.round(h * dpr)) {
-      c.width = Math.round(w * dpr);
-      c.height = Math.round(h * dpr);
-    }
-    const ctx = c.getContext("2d");
-    ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
-    ctx.clearRect(0, 0, w, h);
+    const { ctx, w, h } = this._begin();
     const L = 40, R = 10, T = 22, B = 24;
     const pw = w - L - R, ph = h - T - B;
     let tmax = 60;

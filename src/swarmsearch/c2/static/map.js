@@ -1,5 +1,6 @@
 // The map: a canvas in local metres (x east, y north), optionally over web map tiles.
 
+import { CanvasView } from "./canvas.js";
 import { lonlatToTile, tileToLonLat } from "./geo.js";
 
 const STATUS_LABEL = {
@@ -13,10 +14,9 @@ const STATUS_LABEL = {
 };
 export { STATUS_LABEL };
 
-export class MapView {
+export class MapView extends CanvasView {
   constructor(canvas) {
-    this.canvas = canvas;
-    this.ctx = canvas.getContext("2d");
+    super(canvas, { w: 600, h: 400 });
     this.scene = null;
     this.view = null; // {cx, cy, scale (px per m)}
     this.userMoved = false;
@@ -24,9 +24,7 @@ export class MapView {
     this.tiles = new Map(); // key -> {img, ok}
     this.tileErrors = 0;
     this.onTileError = null;
-    this._pending = false;
     this._bind();
-    new ResizeObserver(() => this.draw()).observe(canvas);
   }
 
   setScene(scene) {
@@ -103,10 +101,6 @@ export class MapView {
     return [v.cx + (px - w / 2) / v.scale, v.cy - (py - h / 2) / v.scale];
   }
 
-  _size() {
-    return { w: this.canvas.clientWidth || 600, h: this.canvas.clientHeight || 400 };
-  }
-
   _bind() {
     const c = this.canvas;
     let drag = null;
@@ -139,26 +133,8 @@ export class MapView {
     });
   }
 
-  draw() {
-    if (this._pending) return;
-    this._pending = true;
-    requestAnimationFrame(() => {
-      this._pending = false;
-      this._draw();
-    });
-  }
-
   _draw() {
-    const c = this.canvas;
-    const dpr = window.devicePixelRatio || 1;
-    const { w, h } = this._size();
-    if (c.width !== Math.round(w * dpr) || c.height !== Math.round(h * dpr)) {
-      c.width = Math.round(w * dpr);
-      c.height = Math.round(h * dpr);
-    }
-    const ctx = this.ctx;
-    ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
-    ctx.clearRect(0, 0, w, h);
+    const { ctx, w, h } = this._begin();
     const s = this.scene;
     if (!s) {
       ctx.fillStyle = "#6b7280";
