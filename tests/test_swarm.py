@@ -172,3 +172,26 @@ def test_weighted_top_like_instance_is_feasible_and_deterministic() -> None:
     assert a.is_feasible(), a.violations()
     assert a.tours == b.tours
     assert a.score >= max(plan(inst, "gb").score, plan(inst, "dp").score) - 1e-9
+
+
+def test_a_new_best_is_kept_even_when_it_costs_more_than_its_weight() -> None:
+    """The iterated search ranks by score first: a recreate that adds a node is kept.
+
+    Node 4 lies far off the line of nodes 1-3 but within the budget; the starting plan
+    leaves it out. Every recreate inserts it, for far more flight time than the score
+    weight of one node, so a test on ``weight * score - time`` alone (at temperature 0)
+    would throw every such candidate away.
+    """
+    from swarmsearch.planners import _swarm_kernels as kern
+    from swarmsearch.planners import swarm as sw
+
+    inst = Instance([[0, 0], [1, 0], [2, 0], [3, 0], [0, 50]], source=0, speed=1.0, budgets=[200])
+    ctx = sw._context(inst, sw._node_weights(inst, every_node=False), np.array([200.0]))
+    best = sw._state(ctx, [[0, 1, 2, 3, 0]])
+    assert ctx.weight < 2 * inst.travel_time(0, 4)  # the node is "not worth" its detour
+    cur, cand = sw._copy(best), sw._copy(best)
+    gains = kern.ils_batch(
+        cur, best, cand, ctx.pb, ctx.buf, 4, 0, 0.0, ctx.weight, -np.inf, ctx.params, ctx.stats
+    )
+    assert gains >= 1
+    assert sorted(sw._tours(best)[0]) == [0, 0, 1, 2, 3, 4]

@@ -652,7 +652,8 @@ def ils_batch(cur, best, cand, pb, buf, n_iter, seed, temp, weight, need, params
 
     A candidate is ``cur`` ruined (:func:`ruin`), recreated with noisy greedy insertion
     (optionally after a random :func:`seed_insert`) and improved by :func:`local_search`.
-    It replaces ``cur`` under a simulated-annealing test on ``weight * score - time`` at
+    A candidate that beats ``best`` (:func:`better`) becomes ``best`` and ``cur``; any
+    other replaces ``cur`` under a simulated-annealing test on ``weight * score - time`` at
     temperature ``temp``; candidates scoring less than ``need`` are rejected (``need`` =
     the full score for the cover-all objectives). After ``params[8]`` iterations without
     a new best, ``cur`` restarts from ``best``.
@@ -689,13 +690,19 @@ def ils_batch(cur, best, cand, pb, buf, n_iter, seed, temp, weight, need, params
         sc, tm = score_of(cand, pb), time_of(cand)
         if sc < need:
             continue
+        if better(sc, tm, best_score, best_time):
+            # a new best is always taken, even when the annealing test on
+            # ``weight * score - time`` would reject it (a node worth more time than
+            # ``weight``): the search ranks by score first
+            copy_state(cand, best)
+            best_score, best_time = sc, tm
+            gains += 1
+            stats[0] = 0
+            copy_state(cand, cur)
+            cur_score, cur_time = sc, tm
+            continue
         delta = weight * (sc - cur_score) - (tm - cur_time)
         if delta >= 0.0 or (temp > 0.0 and np.random.random() < math.exp(delta / temp)):
             copy_state(cand, cur)
             cur_score, cur_time = sc, tm
-            if better(sc, tm, best_score, best_time):
-                copy_state(cand, best)
-                best_score, best_time = sc, tm
-                gains += 1
-                stats[0] = 0
     return gains

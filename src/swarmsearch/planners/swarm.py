@@ -24,7 +24,9 @@ Design
    a whole tour. Recreate: on weighted instances often first one random unvisited node
    (which leads tours into regions the greedy ratio avoids), then greedy insertion by
    ``score ** a`` per added second with ``a`` uniform in [1, 2] and multiplicative noise.
-   The candidate replaces the current solution under a simulated-annealing test on
+   A candidate that beats the best solution (more score, or as much in less time)
+   becomes the best and the current solution, whatever its extra flight time. Any other
+   replaces the current solution under a simulated-annealing test on
    ``weight * score - time`` (a node of mean score is worth two nearest-neighbour
    flights), cooling linearly from ``TEMPERATURE`` (higher for unequal scores); after
    ``RESTART`` iterations without a new best the search restarts from the best. The
