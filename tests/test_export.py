@@ -9,6 +9,7 @@ their namespaces. Every position is projected back and compared with the instanc
 
 from __future__ import annotations
 
+import itertools
 import json
 import socket
 import zipfile
@@ -26,7 +27,7 @@ from swarmsearch import Plan, generators, geo
 from swarmsearch import plan as make_plan
 from swarmsearch.cli import main
 from swarmsearch.vehicles.mission import mission_nodes
-from test_geo import geo_plan
+from test_geo import geo_instance, geo_plan
 
 KML = "http://www.opengis.net/kml/2.2"
 WPML = "http://www.dji.com/wpmz/1.0.2"
@@ -243,6 +244,61 @@ def test_dji_kmz(plan, exported, k):
     assert heights == {altitude}
     template = docs["wpmz/template.kml"].find("k:Document/k:Folder", ns)
     assert template.findtext("wpml:templateType", namespaces=ns) == "waypoint"
+
+
+# -- legs across exclusion zones ---------------------------------------------------------------
+#: A north-south band through the middle of the test area: the east half is only reached
+#: by legs that cut across it.
+BAND = shape(
+    {
+        "type": "Polygon",
+        "coordinates": [
+            [[8.5500, 47.3685], [8.5512, 47.3685], [8.5512, 47.3815], [8.5500, 47.3815]]
+            + [[8.5500, 47.3685]]
+        ],
+    }
+)
+
+
+def metres_inside(plan: Plan, a: int, b: int, zone: Polygon, step: float = 0.25) -> float:
+    """Length of the leg a->b inside ``zone``, by sampling it every ``step`` metres."""
+    pa, pb = plan.instance.coords[a], plan.instance.coords[b]
+    length = float(np.hypot(*(pb - pa)))
+    count = max(int(length / step), 1)
+    t = (np.arange(count) + 0.5) / count
+    points = geo.frame_of(plan.instance).to_lonlat(pa + t[:, None] * (pb - pa))
+    return length * float(np.mean([zone.contains(Point(p)) for p in points]))
+
+
+def test_legs_across_exclusion_zones_are_found(tmp_path, caplog):
+    from swarmsearch.export import crossings
+    from swarmsearch.export._common import CROSSING_TOLERANCE
+
+    plan = make_plan(geo_instance(exclusions=BAND, budgets=[1500.0, 1500.0]), "gb")
+    found = {(c.a, c.b): c for c in crossings(plan)}
+    assert found, "the east half is reached across the band"
+    for k, tour in enumerate(plan.tours):
+        for a, b in itertools.pairwise(tour):
+            inside = metres_inside(plan, a, b, BAND)
+            if (a, b) in found:
+                assert found[a, b].uav == k and abs(found[a, b].metres - inside) < 1.0
+            else:
+                assert inside <= CROSSING_TOLERANCE + 0.5
+    # the command warns, once, and still writes the files
+    plan.save(tmp_path / "p.json")
+    code = main(["export", str(tmp_path / "p.json"), "--format", "wpl", "-o", str(tmp_path)])
+    warnings = [r.getMessage() for r in caplog.records if r.levelname == "WARNING"]
+    assert code == 0 and len(warnings) == 1 and f"{len(found)} leg(s)" in warnings[0]
+    assert len(list(tmp_path.glob("p-uav*.waypoints"))) == 2
+
+
+def test_no_crossing_warning_without_zones(plan, tmp_path, caplog):
+    from swarmsearch.export import crossings
+
+    assert crossings(plan) == []  # holes are not searched, but legs may cross them
+    plan.save(tmp_path / "p.json")
+    assert main(["export", str(tmp_path / "p.json"), "--format", "kml", "-o", str(tmp_path)]) == 0
+    assert not [r for r in caplog.records if r.levelname == "WARNING"]
 
 
 # -- errors ----------------------------------------------------------------------------------------

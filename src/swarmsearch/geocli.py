@@ -5,10 +5,14 @@ from __future__ import annotations
 import argparse
 import logging
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from swarmsearch.argtypes import nonneg_float, positive_float, positive_int
 from swarmsearch.errors import SwarmSearchError
 from swarmsearch.generators import draw_budgets
+
+if TYPE_CHECKING:
+    from swarmsearch.plan import Plan
 
 logger = logging.getLogger("swarmsearch")
 
@@ -89,7 +93,17 @@ def _cmd_export(args: argparse.Namespace) -> int:
         print(f"wrote {path}")
     if idle:
         print(f"({idle} UAV(s) stay home in this plan: no mission file for them)")
+    _warn_crossings(plan, None)
     return 0
+
+
+def _warn_crossings(plan: Plan, uav: int | None) -> None:
+    """Warn about legs (of every UAV, or of UAV ``uav`` only) across exclusion zones."""
+    from swarmsearch.export import crossing_warning, crossings
+
+    found = [c for c in crossings(plan) if uav is None or c.uav == uav]
+    if found:
+        logger.warning(crossing_warning(found))
 
 
 _PER_UAV = ("qgc", "wpl", "dji")
@@ -104,6 +118,7 @@ def _cmd_upload(args: argparse.Namespace) -> int:
     plan = Plan.load(args.plan)
     k = args.uav - 1
     items = vehicles.uav_mission(plan, k)
+    _warn_crossings(plan, k)
     vehicle = vehicles.connect(args.connection, args.timeout)
     try:
         if getattr(vehicle, "is_ardupilot", False):
