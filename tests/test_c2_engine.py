@@ -252,3 +252,28 @@ def test_hundred_simulated_missions_with_faults(capsys):
     assert figures["coverage_ratio_mean"] > 0.7
     assert math.isfinite(figures["coverage_mean"])
     assert np.isclose(figures["missions"], 100)
+
+
+def test_plans_across_an_exclusion_zone_raise_an_event():
+    """Every plan version whose legs fly through a zone says so (and which legs) in an event."""
+    from swarmsearch import geo
+    from test_export import BAND
+    from test_geo import geo_instance
+
+    for zones, expected in ((BAND, True), (None, False)):
+        inst = geo_instance(exclusions=zones, budgets=[1500.0, 1500.0])
+        engine = MissionEngine("m", inst, SimFleet(inst, seed=0), planner="gb")
+        engine.initial_plan()
+        engine.start()
+        _run(engine, until=60.0)
+        engine.replan("operator")
+        events = [e for e in engine.outbox.events if e["kind"] == "zone_crossing"]
+        routes = {int(k): r for k, r in engine.outbox.plans[0]["routes"].items()}
+        starts = {k: tuple(inst.coords[inst.starts[k]]) for k in routes}
+        first = geo.crossings(inst, routes, starts)
+        assert bool(first) == expected
+        if expected:
+            assert events[0]["message"].startswith(f"plan v1: {len(first)} leg(s)")
+            assert any(e["message"].startswith(f"plan v{engine.version}:") for e in events)
+        else:
+            assert events == []

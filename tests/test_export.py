@@ -271,11 +271,8 @@ def metres_inside(plan: Plan, a: int, b: int, zone: Polygon, step: float = 0.25)
 
 
 def test_legs_across_exclusion_zones_are_found(tmp_path, caplog):
-    from swarmsearch.export import crossings
-    from swarmsearch.export._common import CROSSING_TOLERANCE
-
     plan = make_plan(geo_instance(exclusions=BAND, budgets=[1500.0, 1500.0]), "gb")
-    found = {(c.a, c.b): c for c in crossings(plan)}
+    found = {(c.a, c.b): c for c in geo.crossings(plan.instance, dict(enumerate(plan.tours)))}
     assert found, "the east half is reached across the band"
     for k, tour in enumerate(plan.tours):
         for a, b in itertools.pairwise(tour):
@@ -283,7 +280,7 @@ def test_legs_across_exclusion_zones_are_found(tmp_path, caplog):
             if (a, b) in found:
                 assert found[a, b].uav == k and abs(found[a, b].metres - inside) < 1.0
             else:
-                assert inside <= CROSSING_TOLERANCE + 0.5
+                assert inside <= geo.CROSSING_TOLERANCE + 0.5
     # the command warns, once, and still writes the files
     plan.save(tmp_path / "p.json")
     code = main(["export", str(tmp_path / "p.json"), "--format", "wpl", "-o", str(tmp_path)])
@@ -293,9 +290,9 @@ def test_legs_across_exclusion_zones_are_found(tmp_path, caplog):
 
 
 def test_no_crossing_warning_without_zones(plan, tmp_path, caplog):
-    from swarmsearch.export import crossings
-
-    assert crossings(plan) == []  # holes are not searched, but legs may cross them
+    assert (
+        geo.crossings(plan.instance, dict(enumerate(plan.tours))) == []
+    )  # holes are not searched, but legs may cross them
     plan.save(tmp_path / "p.json")
     assert main(["export", str(tmp_path / "p.json"), "--format", "kml", "-o", str(tmp_path)]) == 0
     assert not [r for r in caplog.records if r.levelname == "WARNING"]

@@ -15,6 +15,7 @@ takes the launch point as ``LAT,LON`` like most maps show it.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import logging
 import math
 from collections.abc import Mapping, Sequence
@@ -193,6 +194,76 @@ def to_lonlat(instance: Instance, nodes: Sequence[int] | np.ndarray | None = Non
 def from_lonlat(instance: Instance, lonlat: np.ndarray | Sequence[Sequence[float]]) -> np.ndarray:
     """Local metres of longitude/latitude points in a geographic instance's frame."""
     return frame_of(instance).from_lonlat(np.asarray(lonlat, dtype=np.float64))
+
+
+# -- legs across exclusion zones ------------------------------------------------------------
+@dataclasses.dataclass(frozen=True)
+class Crossing:
+    """A straight leg of UAV ``uav`` (0-based) from node ``a`` to node ``b`` that flies
+    ``metres`` through the exclusion zones; ``a == -1`` is the UAV's own position."""
+
+    uav: int
+    a: int
+    b: int
+    metres: float
+
+
+#: Legs inside the exclusion zones for less than this (metres) graze a boundary only.
+CROSSING_TOLERANCE = 0.5
+
+
+def crossings(
+    instance: Instance,
+    routes: Mapping[int, Sequence[int]],
+    origins: Mapping[int, tuple[float, float]] | None = None,
+) -> list[Crossing]:
+    """The legs of ``routes`` (UAV -> nodes in flight order) through the exclusion zones.
+
+    The area builder keeps waypoints out of the zones, but tours join waypoints by
+    straight legs, which may cut across a zone. With ``origins[k]`` (local metres) UAV
+    ``k`` first flies from there to its route's first node (a C2 replan). Computed in
+    the instance's local metres, the zones projected there. Empty for an instance
+    without a geographic frame or without zones.
+    """
+    if instance.frame is None:
+        return []
+    frame = frame_of(instance)
+    excluded = frame.exclusion_geometry()
+    if excluded is None:
+        return []
+    zones = shapely.transform(excluded, frame.from_lonlat)
+    coords = instance.coords
+    legs, ends = [], []
+    for k, route in routes.items():
+        stops = [(-1, origins[k])] if origins and k in origins else []
+        stops += [(v, tuple(coords[v])) for v in route]
+        for (a, pa), (b, pb) in itertools.pairwise(stops):
+            legs.append((k, a, b))
+            ends.append([pa, pb])
+    if not legs:
+        return []
+    inside = shapely.length(shapely.intersection(shapely.linestrings(np.array(ends)), zones))
+    return [
+        Crossing(k, a, b, float(m)) for (k, a, b), m in zip(legs, inside) if m > CROSSING_TOLERANCE
+    ]
+
+
+def describe_crossings(found: Sequence[Crossing], shown: int = 3, number_from: int = 1) -> str:
+    """One line about ``found``, worst legs first.
+
+    UAVs are numbered from ``number_from``: 1 as in the mission file names, 0 as in the
+    C2 server.
+    """
+    worst = sorted(found, key=lambda c: -c.metres)[:shown]
+    legs = ", ".join(
+        f"UAV {c.uav + number_from} {'position' if c.a < 0 else c.a}->{c.b} ({c.metres:.0f} m)"
+        for c in worst
+    )
+    more = f" and {len(found) - shown} more" if len(found) > shown else ""
+    return (
+        f"{len(found)} leg(s) fly through an exclusion zone: {legs}{more}; the zones keep "
+        "waypoints out, not the straight legs between them: check before flying"
+    )
 
 
 # -- reading GeoJSON ------------------------------------------------------------------------

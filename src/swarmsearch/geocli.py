@@ -99,11 +99,12 @@ def _cmd_export(args: argparse.Namespace) -> int:
 
 def _warn_crossings(plan: Plan, uav: int | None) -> None:
     """Warn about legs (of every UAV, or of UAV ``uav`` only) across exclusion zones."""
-    from swarmsearch.export import crossing_warning, crossings
+    from swarmsearch import geo
 
-    found = [c for c in crossings(plan) if uav is None or c.uav == uav]
+    found = geo.crossings(plan.instance, dict(enumerate(plan.tours)))
+    found = [c for c in found if uav is None or c.uav == uav]
     if found:
-        logger.warning(crossing_warning(found))
+        logger.warning(geo.describe_crossings(found))
 
 
 _PER_UAV = ("qgc", "wpl", "dji")

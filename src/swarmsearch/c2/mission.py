@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 import swarmsearch
+from swarmsearch import geo
 from swarmsearch.c2.fleet import Fleet, Telemetry
 from swarmsearch.errors import SwarmSearchError
 from swarmsearch.instance import Instance
@@ -473,6 +474,11 @@ class MissionEngine:
         }
         self.outbox.plans.append(entry)
         logger.info("mission %s: plan v%d (%s)", self.id, self.version, reason)
+        origins = {k: (self.tracks[k].x, self.tracks[k].y) for k in routes}
+        found = geo.crossings(self.instance, routes, origins)
+        if found:
+            text = geo.describe_crossings(found, number_from=0)
+            self._event("zone_crossing", None, f"plan v{self.version}: {text}")
 
     # -- figures -------------------------------------------------------------------------------
     def home_time(self, t: Track) -> float:

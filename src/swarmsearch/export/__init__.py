@@ -13,13 +13,7 @@ from pathlib import Path
 
 from swarmsearch.errors import SwarmSearchError
 from swarmsearch.export import dji, geojson, kml, qgc, wpl
-from swarmsearch.export._common import (
-    Crossing,
-    crossing_warning,
-    crossings,
-    geo_frame,
-    write_files,
-)
+from swarmsearch.export._common import geo_frame, write_files
 from swarmsearch.plan import Plan
 
 Renderer = Callable[[Plan, str], dict[str, bytes]]
@@ -53,4 +47,4 @@ def export(plan: Plan, fmt: str, outdir: str | Path, stem: str = "plan") -> list
     return write_files(outdir, render(plan, fmt, stem))
 
 
-__all__ = ["FORMATS", "Crossing", "crossing_warning", "crossings", "export", "render"]
+__all__ = ["FORMATS", "export", "render"]

@@ -2,11 +2,9 @@
 
 from __future__ import annotations
 
-import itertools
 import os
 import tempfile
 from collections.abc import Mapping
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -78,55 +76,6 @@ def fence(plan: Plan) -> list[Polygon]:
         return [Polygon(p.exterior) for p in polygons(area)]
     hull = shapely.convex_hull(shapely.union_all([area, shapely.Point(frame.lon, frame.lat)]))
     return [Polygon(hull.exterior)] if isinstance(hull, Polygon) else []
-
-
-@dataclass(frozen=True)
-class Crossing:
-    """A straight leg of UAV ``uav`` (0-based) from node ``a`` to node ``b`` that flies
-    ``metres`` through the exclusion zones."""
-
-    uav: int
-    a: int
-    b: int
-    metres: float
-
-
-#: Legs inside the exclusion zones for less than this (metres) graze a boundary only.
-CROSSING_TOLERANCE = 0.5
-
-
-def crossings(plan: Plan) -> list[Crossing]:
-    """The legs of ``plan`` that fly through its instance's exclusion zones.
-
-    The area builder keeps waypoints out of the zones, but the tours join waypoints
-    by straight legs, which may cut across a zone. Computed in the instance's local
-    metres (the frame's zones projected there). Empty for a plan without zones.
-    """
-    frame = geo_frame(plan)
-    excluded = frame.exclusion_geometry()
-    if excluded is None:
-        return []
-    zones = shapely.transform(excluded, frame.from_lonlat)
-    coords = plan.instance.coords
-    legs = [(k, a, b) for k, tour in enumerate(plan.tours) for a, b in itertools.pairwise(tour)]
-    if not legs:
-        return []
-    lines = shapely.linestrings(np.stack([[coords[a], coords[b]] for _, a, b in legs]))
-    inside = shapely.length(shapely.intersection(lines, zones))
-    return [
-        Crossing(k, a, b, float(m)) for (k, a, b), m in zip(legs, inside) if m > CROSSING_TOLERANCE
-    ]
-
-
-def crossing_warning(found: list[Crossing], shown: int = 3) -> str:
-    """One line about ``found`` (UAVs numbered from 1, as in the mission file names)."""
-    worst = sorted(found, key=lambda c: -c.metres)[:shown]
-    legs = ", ".join(f"UAV {c.uav + 1} {c.a}->{c.b} ({c.metres:.0f} m)" for c in worst)
-    more = f" and {len(found) - shown} more" if len(found) > shown else ""
-    return (
-        f"{len(found)} leg(s) fly through an exclusion zone: {legs}{more}; the zones keep "
-        "waypoints out, not the straight legs between them: check before flying"
-    )
 
 
 def write_files(outdir: str | Path, files: Mapping[str, bytes]) -> list[Path]:

@@ -313,7 +313,7 @@ function openStream(mid, delay = 0) {
     if (msg.type === "state") onState(msg);
     else if (msg.type === "event") {
       addEvent(msg);
-      if (["lost", "planner_fallback", "down"].includes(msg.kind)) showMessage(msg.message, "info");
+      if (["lost", "planner_fallback", "down", "zone_crossing"].includes(msg.kind)) showMessage(msg.message, "info");
     }
   };
   ws.onerror = () => {}; // the close handler explains
