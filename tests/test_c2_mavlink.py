@@ -8,6 +8,7 @@ hold, return to launch) and arming, and puts the mode it accepted in its heartbe
 
 from __future__ import annotations
 
+import json
 import socket
 import threading
 import time
@@ -26,6 +27,7 @@ from swarmsearch.instance import Instance
 mavsdk = pytest.importorskip("mavsdk")
 try:
     from mavsdk.plugins.action_server import action_server as acs
+    from mavsdk.plugins.mavlink_direct_server.mavlink_direct_server import MavlinkDirectServer
     from mavsdk.plugins.mission_raw_server.mission_raw_server import MissionRawServer
     from mavsdk.plugins.telemetry_server import telemetry_server as tls
 except Exception as err:  # the native library cannot load on this machine
@@ -104,6 +106,19 @@ class Autopilot:
         self.mission.subscribe_incoming_mission(incoming)
         self.action.subscribe_flight_mode_change(mode_change)
         self.action.subscribe_arm_disarm(arm)
+        # MISSION_SET_CURRENT requests as they arrive: (seq, missions uploaded before it)
+        self.set_current: list[tuple[int, int]] = []
+        self.uploads = 0
+        self.direct = MavlinkDirectServer(component)
+
+        def counted(result: Any, mission: Any, _ud: Any) -> None:
+            self.uploads += 1
+
+        def set_current(message: Any, _ud: Any) -> None:
+            self.set_current.append((json.loads(message.fields_json)["seq"], self.uploads))
+
+        self.mission.subscribe_incoming_mission(counted)
+        self.direct.subscribe_message("MISSION_SET_CURRENT", set_current)
 
     def publish(self, lat: float, lon: float, battery: float) -> None:
         self.telemetry.publish_position(
@@ -234,6 +249,32 @@ def test_upload_telemetry_hold_rtl_and_restore(autopilots):
         assert np.hypot(tel.x - inst.coords[2][0], tel.y - inst.coords[2][1]) < 0.5
     finally:
         again.close()
+
+
+def test_a_reupload_in_flight_starts_the_new_mission_at_its_first_node(autopilots):
+    """Autopilots may keep the old mission's index after an upload (ArduPilot in AUTO)."""
+    inst = geo_instance()
+    ap = autopilots()
+    fleet = make_fleet("mavlink", inst, {"connections": [ap.url], "timeout": 5})
+    try:
+        fleet.upload(0, [3, 1, 4, 2, inst.source])
+        assert ap.uploaded.wait(8.0)
+        wait_for(lambda: "MISSION" in ap.modes)
+        assert ap.set_current == []  # a mission started on the ground starts at item 0
+        lon, lat = lonlat_of(inst, 1)
+        ap.landed(tls.LandedState.IN_AIR)
+        ap.publish(lat, lon, 0.7)
+        for _ in range(3):
+            ap.mission.set_current_item_complete()
+        collect(fleet, lambda t, reached: len(reached) >= 2)
+        ap.uploaded.clear()
+        fleet.upload(0, [2, 4, inst.source])
+        assert ap.uploaded.wait(8.0)
+        assert [it.command for it in ap.items] == [16, 16, 20]  # no takeoff in flight
+        wait_for(lambda: ap.set_current)
+        assert ap.set_current == [(0, 2)]  # the first waypoint, after the new upload
+    finally:
+        fleet.close()
 
 
 def test_engine_flies_a_plan_on_two_vehicles(autopilots):

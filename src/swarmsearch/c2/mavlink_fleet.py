@@ -288,6 +288,11 @@ class _Link:
                 self.mission_total, self.reported, self.state.progress = len(items), 0, None
             if self.fleet.arm and not airborne and not armed:
                 vehicle.arm()
+            if airborne:  # a re-upload in flight: fly the new mission from its first node
+                try:
+                    vehicle.set_current_item(seqs[0])
+                except SwarmSearchError as err:
+                    logger.warning("UAV %d: %s (the vehicle may skip new items)", self.uav, err)
             vehicle.start_mission()
 
     def _on_telemetry(self, kind: str, value: Any) -> None:

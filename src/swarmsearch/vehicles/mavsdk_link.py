@@ -225,6 +225,17 @@ class MavsdkVehicle:
         action = self._action_plugin()
         self._command("arm", action.arm_async)
 
+    def set_current_item(self, seq: int) -> None:
+        """Make mission item ``seq`` the one flown next (``MISSION_SET_CURRENT``).
+
+        After a new mission is uploaded in flight, autopilots may carry on from the old
+        mission's index (ArduPilot does in AUTO), which would skip the new first items.
+        """
+        self._command(
+            "set current mission item",
+            lambda on_result: self._mission.set_current_mission_item_async(seq, on_result),
+        )
+
     def start_mission(self) -> None:
         """Start (or resume) the uploaded mission: MAVSDK switches to mission / AUTO mode."""
         self._command("start mission", self._mission.start_mission_async)
