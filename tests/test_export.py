@@ -289,6 +289,16 @@ def test_legs_across_exclusion_zones_are_found(tmp_path, caplog):
     assert len(list(tmp_path.glob("p-uav*.waypoints"))) == 2
 
 
+def test_plan_command_warns_about_crossings(tmp_path, caplog):
+    geo_instance(exclusions=BAND, budgets=[1500.0, 1500.0]).save(tmp_path / "i.json")
+    argv = ["plan", str(tmp_path / "i.json"), "-a", "gb", "-o", str(tmp_path / "p.json")]
+    assert main(argv) == 0
+    plan = Plan.load(tmp_path / "p.json")
+    found = geo.crossings(plan.instance, dict(enumerate(plan.tours)))
+    warnings = [r.getMessage() for r in caplog.records if r.levelname == "WARNING"]
+    assert found and len(warnings) == 1 and warnings[0].startswith(f"{len(found)} leg(s)")
+
+
 def test_no_crossing_warning_without_zones(plan, tmp_path, caplog):
     assert (
         geo.crossings(plan.instance, dict(enumerate(plan.tours))) == []

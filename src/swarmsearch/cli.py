@@ -90,6 +90,9 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     result.save(out)
     print(format_plan_table(result))
     print(f"wrote {out}")
+    from swarmsearch.geocli import warn_crossings
+
+    warn_crossings(result)
     if plot:
         from swarmsearch.plotting import save_plan_figure
 

@@ -93,12 +93,14 @@ def _cmd_export(args: argparse.Namespace) -> int:
         print(f"wrote {path}")
     if idle:
         print(f"({idle} UAV(s) stay home in this plan: no mission file for them)")
-    _warn_crossings(plan, None)
+    warn_crossings(plan, None)
     return 0
 
 
-def _warn_crossings(plan: Plan, uav: int | None) -> None:
+def warn_crossings(plan: Plan, uav: int | None = None) -> None:
     """Warn about legs (of every UAV, or of UAV ``uav`` only) across exclusion zones."""
+    if plan.instance.frame is None:
+        return
     from swarmsearch import geo
 
     found = geo.crossings(plan.instance, dict(enumerate(plan.tours)))
@@ -119,7 +121,7 @@ def _cmd_upload(args: argparse.Namespace) -> int:
     plan = Plan.load(args.plan)
     k = args.uav - 1
     items = vehicles.uav_mission(plan, k)
-    _warn_crossings(plan, k)
+    warn_crossings(plan, k)
     vehicle = vehicles.connect(args.connection, args.timeout)
     try:
         if getattr(vehicle, "is_ardupilot", False):
