@@ -1,4 +1,5 @@
-"""What the C2 tests share: a real ``swarmsearch serve`` process and a small search area."""
+"""What the server and vehicle tests share: a real ``swarmsearch serve`` process, a small
+search area, free loopback ports and waiting for a condition."""
 
 from __future__ import annotations
 
@@ -8,8 +9,9 @@ import socket
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
 import httpx
 
@@ -38,6 +40,35 @@ def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return int(s.getsockname()[1])
+
+
+def free_udp_port() -> int:
+    """A UDP port on 127.0.0.1 that nothing is bound to right now (for MAVLink peers)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def wait_for(
+    condition: Callable[[], Any],
+    timeout: float = 8.0,
+    what: str = "the condition",
+    show: Callable[[], str] | None = None,
+    interval: float = 0.05,
+) -> Any:
+    """Poll ``condition`` until it returns something truthy (returned) or ``timeout`` s.
+
+    On timeout the assertion names ``what`` and, with ``show``, what was seen instead.
+    """
+    deadline = time.monotonic() + timeout
+    while True:
+        value = condition()
+        if value:
+            return value
+        if time.monotonic() > deadline:
+            seen = f" (seen: {show()})" if show else ""
+            raise AssertionError(f"timed out after {timeout:g} s waiting for {what}{seen}")
+        time.sleep(interval)
 
 
 @contextlib.contextmanager

@@ -9,7 +9,6 @@ hold, return to launch) and arming, and puts the mode it accepted in its heartbe
 from __future__ import annotations
 
 import json
-import socket
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -18,6 +17,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from c2support import free_udp_port, wait_for
 from swarmsearch import geo
 from swarmsearch.c2.fleet import Telemetry, make_fleet, restore_fleet
 from swarmsearch.c2.mission import MissionEngine
@@ -50,22 +50,6 @@ def geo_instance(n_uavs: int = 1) -> Instance:
     return geo.area_instance(
         geo.parse_area(AREA), LAUNCH, [900.0] * n_uavs, spacing=60.0, altitude=35.0
     )
-
-
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def wait_for(condition: Callable[[], Any], timeout: float = 8.0) -> Any:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        value = condition()
-        if value:
-            return value
-        time.sleep(0.05)
-    raise AssertionError("timed out")
 
 
 class Autopilot:

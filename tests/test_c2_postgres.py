@@ -9,12 +9,11 @@ from __future__ import annotations
 
 import os
 import signal
-import time
 
 import httpx
 import pytest
 
-from c2support import free_port, serve
+from c2support import free_port, serve, wait_for
 
 URL = os.environ.get("SWARMSEARCH_TEST_POSTGRES")
 pytestmark = pytest.mark.skipif(not URL, reason="SWARMSEARCH_TEST_POSTGRES is not set")
@@ -38,10 +37,7 @@ def test_sigkill_and_restart_on_postgres(tmp_path):
     api = f"http://127.0.0.1:{port}/api"
     with serve(URL, port, "--sim", "0", "--speedup", "20", cwd=tmp_path) as proc:
         mid = httpx.post(f"{api}/missions", json=MISSION).json()["mission"]
-        deadline = time.monotonic() + 30
-        while len(httpx.get(f"{api}/missions/{mid}/visits").json()) < 5:
-            assert time.monotonic() < deadline, "no visits within 30 s"
-            time.sleep(0.2)
+        wait_for(lambda: len(httpx.get(f"{api}/missions/{mid}/visits").json()) >= 5, 30, "visits")
         before = {v["node"] for v in httpx.get(f"{api}/missions/{mid}/visits").json()}
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait()

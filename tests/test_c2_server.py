@@ -5,12 +5,11 @@ from __future__ import annotations
 import json
 import os
 import signal
-import time
 from typing import Any
 
 import pytest
 
-from c2support import free_port, serve
+from c2support import free_port, serve, wait_for
 
 httpx = pytest.importorskip("httpx")
 pytest.importorskip("uvicorn")
@@ -24,16 +23,6 @@ def _get(port: int, path: str) -> Any:
     r = httpx.get(f"http://127.0.0.1:{port}{path}", headers=AUTH, timeout=10)
     r.raise_for_status()
     return r.json()
-
-
-def _wait(cond: Any, timeout: float, what: str) -> Any:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        value = cond()
-        if value:
-            return value
-        time.sleep(0.1)
-    raise AssertionError(f"timed out waiting for {what}")
 
 
 def test_real_server_stream_sigkill_and_restart(tmp_path):
@@ -59,7 +48,7 @@ def test_real_server_stream_sigkill_and_restart(tmp_path):
         refused = pytest.importorskip("websockets.exceptions").InvalidStatus
         with pytest.raises(refused), ws_client.connect(url.split("?")[0], open_timeout=10):
             pass
-        _wait(lambda: len(_get(port, f"/api/missions/{mid}/visits")) >= 8, 30, "visits")
+        wait_for(lambda: len(_get(port, f"/api/missions/{mid}/visits")) >= 8, 30, "visits")
         visits = _get(port, f"/api/missions/{mid}/visits")
         clock = _get(port, f"/api/missions/{mid}")["clock"]
         os.kill(proc.pid, signal.SIGKILL)
@@ -71,7 +60,7 @@ def test_real_server_stream_sigkill_and_restart(tmp_path):
         assert all(after[v["node"]] == v for v in visits)  # nothing visited is forgotten
         reasons = [p["reason"] for p in _get(port, f"/api/missions/{mid}/plans")]
         assert "server restarted" in reasons
-        _wait(
+        wait_for(
             lambda: (
                 len(_get(port, f"/api/missions/{mid}/visits")) > len(after)
                 or _get(port, f"/api/missions/{mid}")["state"] == "completed"

@@ -16,14 +16,14 @@ import json
 import os
 import time
 import zipfile
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import pytest
 
 import c2support
-from c2support import AREA, free_port
+from c2support import AREA, free_port, wait_for
 
 CHROMIUM = "/usr/bin/chromium"
 if not os.path.exists(CHROMIUM):
@@ -110,20 +110,6 @@ def page(browser: Any, server: str) -> Iterator[Page]:
         p.close()
 
 
-def _wait(
-    cond: Callable[[], Any], timeout: float, what: str, show: Callable[[], str] | None = None
-) -> Any:
-    deadline = time.monotonic() + timeout
-    while True:
-        value = cond()
-        if value:
-            return value
-        if time.monotonic() > deadline:
-            seen = f" (page shows: {show()})" if show else ""
-            raise AssertionError(f"timed out after {timeout} s waiting for {what}{seen}")
-        time.sleep(0.1)
-
-
 def _fleet(pg: Any) -> list[dict[str, Any]]:
     rows = pg.eval_on_selector_all(
         "#fleet .uav",
@@ -189,15 +175,15 @@ def test_mission_from_page_flies(page: Page, tmp_path: Path) -> None:
     _create(pg, tmp_path, **AREA_FORM, spacing="80", bmin="8", bmax="10")
     pg.click("#create-submit")
     pg.wait_for_selector("#create-dialog", state="hidden", timeout=20000)
-    _wait(lambda: len(_fleet(pg)) == 4, 10, "four UAVs in the fleet panel")
+    wait_for(lambda: len(_fleet(pg)) == 4, 10, "four UAVs in the fleet panel")
     assert pg.get_attribute("#m-state", "data-value") == "created"
     assert "created" in _messages(pg)
     MISSION["id"] = pg.eval_on_selector("#mission-select", "s => s.value")
     before = {u["uav"]: (u["x"], u["y"]) for u in _fleet(pg)}
     cov0 = _value(pg, "#m-coverage")
     pg.click("#btn-start")
-    _wait(lambda: pg.get_attribute("#m-state", "data-value") == "running", 10, "running")
-    _wait(lambda: pg.get_attribute("#conn", "data-state") == "live", 10, "a live stream")
+    wait_for(lambda: pg.get_attribute("#m-state", "data-value") == "running", 10, "running")
+    wait_for(lambda: pg.get_attribute("#conn", "data-state") == "live", 10, "a live stream")
 
     def moved() -> bool:
         now = _fleet(pg)
@@ -205,8 +191,8 @@ def test_mission_from_page_flies(page: Page, tmp_path: Path) -> None:
             abs(u["x"] - before[u["uav"]][0]) + abs(u["y"] - before[u["uav"]][1]) > 20 for u in now
         )
 
-    _wait(moved, 15, "every UAV to move")
-    _wait(lambda: _value(pg, "#m-coverage") > cov0 + 0.05, 20, "coverage to rise")
+    wait_for(moved, 15, "every UAV to move")
+    wait_for(lambda: _value(pg, "#m-coverage") > cov0 + 0.05, 20, "coverage to rise")
     positions = [(u["x"], u["y"]) for u in _fleet(pg)]
     time.sleep(0.6)
     assert positions != [(u["x"], u["y"]) for u in _fleet(pg)], "positions stopped changing"
@@ -229,8 +215,8 @@ def test_fault_from_page_triggers_a_visible_replan(page: Page, shots: Path) -> N
     pg.select_option("#fault-uav", str(k))
     pg.fill("#fault-amount", "0.3")
     pg.click("#btn-fault")
-    _wait(lambda: _value(pg, "#m-replans") > replans, 15, "the replan count to rise")
-    _wait(
+    wait_for(lambda: _value(pg, "#m-replans") > replans, 15, "the replan count to rise")
+    wait_for(
         lambda: f"UAV {k} battery drop" in pg.inner_text("#m-reason"),
         10,
         "the replan reason",
@@ -242,12 +228,12 @@ def test_fault_from_page_triggers_a_visible_replan(page: Page, shots: Path) -> N
         ),
     )
     assert "Fault injected" in _messages(pg)
-    _wait(lambda: "battery_drop" in pg.inner_text("#events"), 5, "the fault event")
+    wait_for(lambda: "battery_drop" in pg.inner_text("#events"), 5, "the fault event")
     # operator replan through the new endpoint
     replans = _value(pg, "#m-replans")
     pg.click("#btn-replan")
-    _wait(lambda: _value(pg, "#m-replans") > replans, 10, "the operator replan")
-    _wait(lambda: "operator" in pg.inner_text("#m-reason"), 10, "reason operator")
+    wait_for(lambda: _value(pg, "#m-replans") > replans, 10, "the operator replan")
+    wait_for(lambda: "operator" in pg.inner_text("#m-reason"), 10, "reason operator")
     time.sleep(1.0)  # a little more history in the charts
     pg.screenshot(path=str(shots / "c2-page.png"), full_page=True)
     assert page.errors == []
@@ -269,8 +255,8 @@ def test_rtl_one_uav_from_page_brings_it_home(page: Page) -> None:
     assert pg.get_attribute(row, "data-status") == "flying"
     pg.click(f"{row} .rtl-one")
     pg.click("#confirm-yes")
-    _wait(lambda: pg.get_attribute(row, "data-status") in ("rtl", "home"), 5, "RTL")
-    _wait(lambda: pg.get_attribute(row, "data-status") == "home", 30, f"UAV {k} to land")
+    wait_for(lambda: pg.get_attribute(row, "data-status") in ("rtl", "home"), 5, "RTL")
+    wait_for(lambda: pg.get_attribute(row, "data-status") == "home", 30, f"UAV {k} to land")
     assert "landed" in pg.inner_text(f"{row} .status").lower()
     assert "at home" in pg.inner_text(row)
     assert pg.is_disabled(f"{row} .rtl-one")
@@ -311,17 +297,17 @@ def test_api_errors_are_shown(page: Page, tmp_path: Path) -> None:
         bmax="6",
     )
     pg.click("#create-submit")
-    _wait(lambda: pg.inner_text("#create-error").strip(), 20, "the create error")
+    wait_for(lambda: pg.inner_text("#create-error").strip(), 20, "the create error")
     text = pg.inner_text("#create-error")
     assert "p1" in text and "HTTP 422" in text, text
     assert "Create mission:" in _messages(pg)
     pg.select_option("#c-planner", "gb")
     pg.click("#create-submit")
     pg.wait_for_selector("#create-dialog", state="hidden", timeout=20000)
-    _wait(lambda: pg.get_attribute("#m-state", "data-value") == "created", 10, "the new mission")
+    wait_for(lambda: pg.get_attribute("#m-state", "data-value") == "created", 10, "the new mission")
     with pg.expect_response(lambda r: "/export" in r.url):
         pg.click("#btn-export")
-    _wait(lambda: "no geographic frame" in _messages(pg), 10, "the export error")
+    wait_for(lambda: "no geographic frame" in _messages(pg), 10, "the export error")
     # the two deliberate 4xx responses are the only console errors
     unexpected = [e for e in page.errors if "status of 422" not in e]
     assert unexpected == []
@@ -339,14 +325,14 @@ def test_token_prompt(browser: Any, tmp_path: Path) -> None:
             pg.wait_for_selector("#token-dialog[open]", timeout=10000)
             pg.fill("#token-input", "wrong")
             pg.click("#token-submit")
-            _wait(lambda: pg.is_visible("#token-dialog"), 10, "the prompt again")
-            _wait(lambda: "refused" in pg.inner_text("#token-error"), 10, "the refusal")
+            wait_for(lambda: pg.is_visible("#token-dialog"), 10, "the prompt again")
+            wait_for(lambda: "refused" in pg.inner_text("#token-error"), 10, "the refusal")
             pg.fill("#token-input", TOKEN)
             pg.click("#token-submit")
             pg.wait_for_selector("body[data-ready=yes]", timeout=20000)
             assert "demo" in pg.inner_text("#mission-select")
-            _wait(lambda: pg.get_attribute("#conn", "data-state") == "live", 10, "the stream")
-            _wait(lambda: len(_fleet(pg)) == 2, 10, "the fleet")
+            wait_for(lambda: pg.get_attribute("#conn", "data-state") == "live", 10, "the stream")
+            wait_for(lambda: len(_fleet(pg)) == 2, 10, "the fleet")
             assert pg.evaluate("sessionStorage.getItem('swarmsearch-c2-token')") == TOKEN
             assert errors == []
         finally:

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import itertools
 import json
-import socket
 import zipfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -23,6 +22,7 @@ from lxml import etree
 from pymavlink import mavwp
 from shapely.geometry import LineString, Point, Polygon, shape
 
+from c2support import free_udp_port
 from swarmsearch import Plan, generators, geo
 from swarmsearch import plan as make_plan
 from swarmsearch.cli import main
@@ -94,12 +94,6 @@ def test_wpl_read_by_pymavlink(plan, exported, k):
 
 
 # -- QGroundControl .plan ------------------------------------------------------------------------
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 @pytest.fixture(scope="module")
 def mission_raw() -> Iterator[object]:
     """MAVSDK's MissionRaw plugin of a ground station connected to a MAVSDK autopilot."""

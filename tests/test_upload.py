@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from c2support import free_udp_port
 from swarmsearch import Plan, geo
 from swarmsearch.cli import main
 from swarmsearch.vehicles.mission import mission_nodes
@@ -42,12 +43,6 @@ def plan_file(tmp_path_factory: pytest.TempPathFactory) -> tuple[Plan, str]:
     path = tmp_path_factory.mktemp("upload") / "plan.json"
     plan.save(path)
     return plan, str(path)
-
-
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def check_items(plan: Plan, k: int, items: list[Any], home: bool) -> None:
