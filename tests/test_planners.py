@@ -49,20 +49,24 @@ def test_spatial_index_gives_the_same_tours_as_the_matrix(monkeypatch, method, s
     assert spatial == dense
 
 
-def test_spatial_nearest_survives_rebuilds():
-    inst = generators.random(300, 1000, 1000, rng=5)
+@pytest.mark.parametrize("wind", [None, (6.0, -3.0)])
+def test_spatial_nearest_survives_rebuilds(wind):
+    inst = generators.random(300, 1000, 1000, rng=5).replace(wind=wind, waypoint_time=2.0)
     visited = np.zeros(inst.n, dtype=bool)
     visited[0] = True
     spatial = _nearest.SpatialNearest(inst, visited)
     dense = _nearest.DenseNearest(inst, visited)
     rng = np.random.default_rng(0)
-    for _ in range(inst.n - 1):
+    for step in range(inst.n - 1):
         i = int(rng.integers(inst.n))
-        j = dense.nearest(i)
-        assert spatial.nearest(i) == j
+        j = dense.nearest(i, 0)
+        assert spatial.nearest(i, 0) == j
+        assert spatial.nearest_to(i, 0) == dense.nearest_to(i, 0)
+        if step % 2:
+            j = dense.nearest_to(i, 0)
         dense.visit(j)
         spatial.visit(j)
-    assert spatial.nearest(3) is None and dense.nearest(3) is None
+    assert spatial.nearest(3, 0) is None and dense.nearest(3, 0) is None
 
 
 # -- the pieces of the Christofides variants --------------------------------------------------
@@ -197,7 +201,7 @@ def test_cv_quick_bound_does_not_change_decisions(monkeypatch, method, maker):
     inst = maker(n_uavs=4, rng=3).replace(budgets=[600.0, 900.0, 700.0, 800.0])
     fast = swarmsearch.plan(inst, method)
     # without the tree + greedy-matching bound, every check builds the real tour
-    monkeypatch.setattr(christofides, "_matching_cost", lambda instance, pairs: np.inf)
+    monkeypatch.setattr(christofides, "_matching_cost", lambda instance, k, pairs: np.inf)
     slow = swarmsearch.plan(inst, method)
     assert slow.tours == fast.tours
     assert fast.is_feasible() and fast.coverage < 1.0
@@ -263,7 +267,7 @@ def test_front_door_refuses_what_a_planner_cannot_do():
 
 def test_uav_that_cannot_fly_home_is_infeasible():
     inst = Instance([[0, 0], [100, 0]], source=0, speed=1.0, budgets=[50.0], starts=[1])
-    with pytest.raises(InfeasibleError, match="UAV 0 cannot fly home"):
+    with pytest.raises(InfeasibleError, match="UAV 1 cannot fly home"):
         swarmsearch.plan(inst, "gb")
 
 

@@ -1,8 +1,27 @@
-"""The search problem: waypoints, a source, a speed and one flight-time budget per UAV.
+"""The search problem: waypoints, a source, the fleet's flight model and budgets.
 
-An :class:`Instance` is immutable and knows nothing of planners. Every flight time
-in swarmsearch comes from :meth:`Instance.travel_times` (euclidean distance divided
-by the speed), so planners, plan checks, metrics and exports agree to the last bit.
+An :class:`Instance` is immutable and knows nothing of planners. Every flight time in
+swarmsearch comes from its flight model (:mod:`swarmsearch.flight`): per-UAV cruise
+airspeed, a steady wind, take-off and landing time per sortie and an overhead per
+visited waypoint. Planners, plan checks, metrics, exports, the simulator and the C2
+all ask the instance (:meth:`Instance.cost_matrix`, :meth:`Instance.leg_times`,
+:meth:`Instance.tour_time`, :meth:`Instance.time_between`), so they agree to the last
+bit. Without the optional fields a leg takes euclidean distance / ``speed``, exactly
+as before they existed.
+
+Time of a tour ``[t_0, ..., t_m]`` of UAV ``k`` (:meth:`Instance.tour_time`)::
+
+    takeoff_time[k] + sum of leg times + waypoint_time * (arrivals) + landing_time[k]
+
+where the legs are flown at ``speeds[k]`` in ``wind``, an *arrival* is an entry
+``t_p`` (``p >= 1``) that is not the source and differs from ``t_{p-1}``, and a tour
+that never leaves the source (``[s, s]``) takes 0. Take-off is charged to every tour
+that flies: a residual instance of a fleet in flight sets it to 0 for airborne UAVs.
+
+Planners see the same model as arc costs (:meth:`Instance.cost_matrix`):
+``c_k(i, j) = leg_k(i, j) + waypoint_time * [j != s]`` for ``i != j``, and budgets
+less take-off and landing (applied by the front door), so a planner's sum of arc
+costs is exactly the tour time the plan check computes.
 """
 
 from __future__ import annotations
@@ -18,6 +37,7 @@ from typing import Any
 
 import numpy as np
 
+from swarmsearch import flight
 from swarmsearch.errors import InvalidInstanceError, SwarmSearchError, TooLargeError
 
 #: Largest instance for which :meth:`Instance.cost_matrix` builds a dense n x n matrix
@@ -28,7 +48,27 @@ DENSE_LIMIT = 10_000
 #: a different order than the checker, which changes the last bits of a sum.
 BUDGET_RTOL = 1e-9
 
-_FIELDS = ("nodes", "source", "speed", "budgets", "name", "scores", "starts", "frame", "meta")
+_FIELDS = (
+    "nodes",
+    "source",
+    "speed",
+    "budgets",
+    "name",
+    "scores",
+    "starts",
+    "speeds",
+    "wind",
+    "takeoff_time",
+    "landing_time",
+    "waypoint_time",
+    "frame",
+    "meta",
+)
+
+#: Largest speed (m/s) and time (s) the loader accepts: far above any UAV, far below
+#: anything that would overflow a sum.
+MAX_SPEED = 1000.0
+MAX_SECONDS = 1e7
 
 
 @dataclasses.dataclass(frozen=True, eq=False, init=False)
@@ -43,7 +83,7 @@ class Instance:
         Index of the source node ``s``, where every tour ends (and, by default,
         starts).
     speed
-        Cruise speed ``v`` in m/s; the arc cost is ``distance / speed`` seconds.
+        Cruise airspeed ``v`` in m/s of every UAV without its own entry in ``speeds``.
     budgets
         Flight-time budget ``B(k)`` of each UAV in seconds.
     scores
@@ -51,6 +91,16 @@ class Instance:
     starts
         Start node of each UAV (default the source). A UAV already in flight
         starts where it is and still ends at the source.
+    speeds
+        Cruise airspeed of each UAV in m/s (default ``speed`` for all).
+    wind
+        Steady wind ``(wx, wy)`` in m/s, the vector the air moves towards, in the
+        instance's metres frame (default calm). Must be slower than every UAV.
+    takeoff_time, landing_time
+        Seconds per sortie for take-off and climb, and descent and landing: one number
+        for every UAV or one per UAV (default 0).
+    waypoint_time
+        Seconds of overhead per waypoint arrival (stop-and-go, photo, turn; default 0).
     name
         Free-form label.
     frame
@@ -63,6 +113,11 @@ class Instance:
     >>> inst = Instance([[0, 0], [30, 40]], source=0, speed=10.0, budgets=[60.0])
     >>> inst.travel_time(0, 1)
     5.0
+    >>> windy = inst.replace(wind=(5.0, 0.0), takeoff_time=20.0, landing_time=15.0)
+    >>> round(windy.travel_time(0, 1), 3), round(windy.travel_time(1, 0), 3)
+    (4.11, 8.11)
+    >>> round(windy.tour_time(0, [0, 1, 0]), 3)
+    47.22
     """
 
     coords: np.ndarray
@@ -74,6 +129,11 @@ class Instance:
     name: str
     frame: Mapping[str, Any] | None
     meta: Mapping[str, Any] | None
+    speeds: tuple[float, ...]
+    wind: tuple[float, float]
+    takeoff_time: tuple[float, ...]
+    landing_time: tuple[float, ...]
+    waypoint_time: float
 
     def __init__(
         self,
@@ -86,6 +146,11 @@ class Instance:
         name: str = "",
         frame: Mapping[str, Any] | None = None,
         meta: Mapping[str, Any] | None = None,
+        speeds: Sequence[float] | np.ndarray | None = None,
+        wind: Sequence[float] | np.ndarray | None = None,
+        takeoff_time: float | Sequence[float] | np.ndarray = 0.0,
+        landing_time: float | Sequence[float] | np.ndarray = 0.0,
+        waypoint_time: float = 0.0,
     ) -> None:
         # All validation lives here, so every way of building an instance is checked.
         xy = _coords(coords)
@@ -107,16 +172,24 @@ class Instance:
         for label, value in (("frame", frame), ("meta", meta)):
             if value is not None and not isinstance(value, Mapping):
                 raise InvalidInstanceError(f"{label}: must be an object")
+        cruise = _bounded(_positive(speed, "speed"), MAX_SPEED, "speed", "m/s")
+        airspeeds = _per_uav(speeds, len(fleet), "speeds", cruise, positive=True)
+        air = _wind(wind, airspeeds)
         values: tuple[tuple[str, Any], ...] = (
             ("coords", xy),
             ("source", s),
-            ("speed", _positive(speed, "speed")),
+            ("speed", cruise),
             ("budgets", fleet),
             ("scores", _scores(scores, n)),
             ("starts", begin),
             ("name", name),
-            ("frame", frame),
-            ("meta", meta),
+            ("frame", None if frame is None else freeze(frame, "frame")),
+            ("meta", None if meta is None else freeze(meta, "meta")),
+            ("speeds", airspeeds),
+            ("wind", air),
+            ("takeoff_time", _per_uav(takeoff_time, len(fleet), "takeoff_time", 0.0)),
+            ("landing_time", _per_uav(landing_time, len(fleet), "landing_time", 0.0)),
+            ("waypoint_time", _seconds(waypoint_time, "waypoint_time")),
         )
         for field, value in values:
             object.__setattr__(self, field, value)
@@ -137,51 +210,172 @@ class Instance:
         """Score of visiting every node."""
         return float(self.scores.sum())
 
-    # -- flight times ----------------------------------------------------------------------
-    def travel_times(self, i: int, js: np.ndarray | Sequence[int] | None = None) -> np.ndarray:
-        """Flight times in seconds from node ``i`` to nodes ``js`` (default: all nodes)."""
+    # -- the flight model ----------------------------------------------------------------
+    @property
+    def calm(self) -> bool:
+        """Whether there is no wind (every leg takes as long both ways)."""
+        return self.wind == (0.0, 0.0)
+
+    @property
+    def uniform(self) -> bool:
+        """Whether every UAV has the same airspeed, take-off and landing time."""
+        return (
+            len(set(self.speeds)) == 1
+            and len(set(self.takeoff_time)) == 1
+            and len(set(self.landing_time)) == 1
+        )
+
+    @property
+    def has_flight_model(self) -> bool:
+        """Whether any optional flight-model field differs from still air and no overheads."""
+        return not (
+            self.calm
+            and all(v == self.speed for v in self.speeds)
+            and not any(self.takeoff_time)
+            and not any(self.landing_time)
+            and self.waypoint_time == 0.0
+        )
+
+    def _uav(self, k: int | None) -> int:
+        if k is None:
+            if len(set(self.speeds)) > 1:
+                raise ValueError("the UAVs fly at different speeds: say which UAV (k=...)")
+            return 0
+        if not 0 <= k < self.n_uavs:
+            raise IndexError(f"UAV index {k} out of range (0..{self.n_uavs - 1})")
+        return int(k)
+
+    def leg_times(self, a: np.ndarray, b: np.ndarray, k: int | None = None) -> np.ndarray:
+        """Seconds UAV ``k`` takes to fly straight legs ``a[i] -> b[i]`` (points in metres).
+
+        ``k`` may be omitted when every UAV flies at the same speed.
+        """
+        return flight.leg_times(a, b, self.speeds[self._uav(k)], self.wind)
+
+    def time_between(
+        self, a: Sequence[float] | np.ndarray, b: Sequence[float] | np.ndarray, k: int | None = None
+    ) -> float:
+        """Seconds UAV ``k`` takes from any point ``a`` to any point ``b`` (metres).
+
+        This is the one way to time a flight from a position that is not a node, e.g.
+        a UAV in flight to its next waypoint or home.
+        """
+        pa = np.asarray(a, dtype=np.float64).reshape(1, 2)
+        pb = np.asarray(b, dtype=np.float64).reshape(1, 2)
+        return float(self.leg_times(pa, pb, k)[0])
+
+    def travel_times(
+        self, i: int, js: np.ndarray | Sequence[int] | None = None, k: int | None = None
+    ) -> np.ndarray:
+        """Leg times in seconds from node ``i`` to nodes ``js`` (default all) for UAV ``k``."""
         other = self.coords if js is None else self.coords[np.asarray(js, dtype=np.intp)]
-        d = other - self.coords[i]
-        return np.hypot(d[:, 0], d[:, 1]) / self.speed
+        return self.leg_times(self.coords[i], other, k)
 
-    def travel_time(self, i: int, j: int) -> float:
-        """Flight time in seconds of the arc ``(i, j)``."""
-        d = self.coords[j] - self.coords[i]
-        return float(np.hypot(d[0], d[1]) / self.speed)
+    def travel_time(self, i: int, j: int, k: int | None = None) -> float:
+        """Leg time in seconds of the arc ``(i, j)`` for UAV ``k``."""
+        return self.time_between(self.coords[i], self.coords[j], k)
 
-    def path_time(self, nodes: Sequence[int] | np.ndarray) -> float:
-        """Flight time in seconds along ``nodes`` in order (0 for fewer than two)."""
+    def path_time(self, nodes: Sequence[int] | np.ndarray, k: int | None = None) -> float:
+        """Sum of the leg times along ``nodes`` in order (no overheads; 0 for < 2 nodes)."""
         idx = np.asarray(nodes, dtype=np.intp)
         if len(idx) < 2:
             return 0.0
-        d = np.diff(self.coords[idx], axis=0)
-        return float(np.sum(np.hypot(d[:, 0], d[:, 1]) / self.speed))
+        return float(np.sum(self.leg_times(self.coords[idx[:-1]], self.coords[idx[1:]], k)))
 
-    def cost_matrix(self) -> np.ndarray:
-        """The dense matrix of flight times, computed once (read-only).
+    def arrivals(self, tour: Sequence[int] | np.ndarray) -> int:
+        """Waypoint arrivals of a tour: entries after the first that are not the source
+        and differ from the entry before them (each costs ``waypoint_time``)."""
+        idx = np.asarray(tour, dtype=np.intp)
+        if len(idx) < 2:
+            return 0
+        later = idx[1:]
+        return int(np.count_nonzero((later != self.source) & (later != idx[:-1])))
+
+    def flies(self, tour: Sequence[int] | np.ndarray) -> bool:
+        """Whether a tour leaves the ground: it starts away from the source or moves."""
+        idx = np.asarray(tour, dtype=np.intp)
+        return bool(len(idx) and (idx[0] != self.source or np.any(idx != self.source)))
+
+    def tour_time(self, k: int, tour: Sequence[int] | np.ndarray) -> float:
+        """Seconds UAV ``k`` needs for ``tour``: take-off, legs, waypoint overheads, landing."""
+        k = self._uav(k)
+        if not self.flies(tour):
+            return 0.0
+        legs = self.path_time(tour, k)
+        overhead = self.waypoint_time * self.arrivals(tour)
+        return float(self.takeoff_time[k] + legs + overhead + self.landing_time[k])
+
+    def tour_breakdown(self, k: int, tour: Sequence[int] | np.ndarray) -> dict[str, float]:
+        """The parts of :meth:`tour_time`, and the time the wind costs on the legs."""
+        k = self._uav(k)
+        if not self.flies(tour):
+            return dict.fromkeys(("takeoff", "legs", "waypoints", "landing", "wind"), 0.0)
+        legs = self.path_time(tour, k)
+        still = self.replace(wind=None).path_time(tour, k) if not self.calm else legs
+        return {
+            "takeoff": self.takeoff_time[k],
+            "legs": legs,
+            "waypoints": self.waypoint_time * self.arrivals(tour),
+            "landing": self.landing_time[k],
+            "wind": legs - still,
+        }
+
+    def uav_classes(self) -> tuple[int, ...]:
+        """For each UAV, the index of the first UAV with the same airspeed.
+
+        UAVs of one class share one cost matrix.
+        """
+        first: dict[float, int] = {}
+        return tuple(first.setdefault(v, k) for k, v in enumerate(self.speeds))
+
+    def cost_matrix(self, k: int | None = None) -> np.ndarray:
+        """UAV ``k``'s dense matrix of planner arc costs, computed once (read-only).
+
+        ``c[i, j]`` is the leg time of ``(i, j)`` plus ``waypoint_time`` when ``j`` is
+        not the source, and ``c[i, i] = 0``; it is asymmetric in wind. ``k`` may be
+        omitted when every UAV flies at the same speed.
 
         Raises
         ------
         TooLargeError
             If the instance has more than :data:`DENSE_LIMIT` nodes.
         """
-        return self._cost_matrix
+        cls = self.uav_classes()[self._uav(k)]
+        matrix = self._cost_matrices.get(cls)
+        if matrix is None:
+            matrix = self._build_cost_matrix(cls)
+            self._cost_matrices[cls] = matrix
+        return matrix
 
     @cached_property
-    def _cost_matrix(self) -> np.ndarray:
+    def _cost_matrices(self) -> dict[int, np.ndarray]:
+        return {}
+
+    def _build_cost_matrix(self, k: int) -> np.ndarray:
         if self.n > DENSE_LIMIT:
             raise TooLargeError(
                 f"a dense cost matrix of {self.n} nodes would need "
                 f"{self.n**2 * 8 / 2**30:.1f} GiB; this method is limited to {DENSE_LIMIT} nodes"
             )
-        d = self.coords[:, None, :] - self.coords[None, :, :]
-        matrix = np.hypot(d[..., 0], d[..., 1]) / self.speed
+        matrix = self.leg_times(self.coords[:, None, :], self.coords[None, :, :], k)
+        if self.waypoint_time:
+            matrix += self.waypoint_time
+            matrix[:, self.source] -= self.waypoint_time
+            np.fill_diagonal(matrix, 0.0)
         matrix.flags.writeable = False
         return matrix
 
+    def arc_cost(self, k: int, i: int, j: int) -> float:
+        """Planner arc cost of ``(i, j)`` for UAV ``k``, as in :meth:`cost_matrix`."""
+        if i == j:
+            return 0.0
+        extra = self.waypoint_time if j != self.source else 0.0
+        return self.travel_time(i, j, k) + extra
+
     def distances_from_source(self) -> np.ndarray:
         """Euclidean distance in metres from the source to every node."""
-        return self.travel_times(self.source) * self.speed
+        d = self.coords - self.coords[self.source]
+        return np.hypot(d[:, 0], d[:, 1])
 
     def within_budget(self, time: float, k: int) -> bool:
         """Whether a flight of ``time`` seconds fits UAV ``k``'s budget (with tolerance)."""
@@ -190,7 +384,18 @@ class Instance:
 
     # -- identity and changes ------------------------------------------------------------
     def replace(self, **changes: Any) -> Instance:
-        """A copy with some fields changed (validated again)."""
+        """A copy with some fields changed (validated again).
+
+        When the number of budgets changes, per-UAV fields that are the same for every
+        UAV (speeds, take-off and landing times) follow the new fleet size; others must
+        be given anew.
+        """
+        budgets = changes.get("budgets")
+        if budgets is not None and len(budgets) != self.n_uavs:
+            for field in ("speeds", "takeoff_time", "landing_time"):
+                values = getattr(self, field)
+                if field not in changes and len(set(values)) == 1:
+                    changes[field] = [values[0]] * len(budgets)
         return dataclasses.replace(self, **changes)
 
     @cached_property
@@ -214,10 +419,20 @@ class Instance:
             out["scores"] = self.scores.tolist()
         if any(s != self.source for s in self.starts):
             out["starts"] = list(self.starts)
+        if any(v != self.speed for v in self.speeds):
+            out["speeds"] = list(self.speeds)
+        if not self.calm:
+            out["wind"] = list(self.wind)
+        for field in ("takeoff_time", "landing_time"):
+            values = getattr(self, field)
+            if any(values):
+                out[field] = values[0] if len(set(values)) == 1 else list(values)
+        if self.waypoint_time:
+            out["waypoint_time"] = self.waypoint_time
         if self.frame is not None:
-            out["frame"] = dict(self.frame)
+            out["frame"] = thaw(self.frame)
         if self.meta is not None:
-            out["meta"] = dict(self.meta)
+            out["meta"] = thaw(self.meta)
         return out
 
     @classmethod
@@ -243,6 +458,11 @@ class Instance:
             name=data.get("name", ""),
             frame=data.get("frame"),
             meta=data.get("meta"),
+            speeds=data.get("speeds"),
+            wind=data.get("wind"),
+            takeoff_time=data.get("takeoff_time", 0.0),
+            landing_time=data.get("landing_time", 0.0),
+            waypoint_time=data.get("waypoint_time", 0.0),
         )
 
     def save(self, path: str | Path) -> None:
@@ -268,6 +488,68 @@ class Instance:
             f"Instance(name={self.name!r}, n={self.n}, source={self.source}, "
             f"speed={self.speed}, n_uavs={self.n_uavs})"
         )
+
+
+# -- deep freezing ------------------------------------------------------------------------------
+class FrozenDict(dict[str, Any]):
+    """A ``dict`` that refuses changes (json and shapely still read it as a dict).
+
+    Written here because the standard library has no frozen mapping that ``json``
+    serialises (``types.MappingProxyType`` is not a ``dict``).
+    """
+
+    def _refuse(self, *_: Any, **__: Any) -> None:
+        raise TypeError("this mapping is read-only (make a copy to change it)")
+
+    __setitem__ = __delitem__ = _refuse
+    clear = pop = popitem = setdefault = update = _refuse  # type: ignore[assignment]
+    __ior__ = _refuse  # type: ignore[assignment]
+
+    def __hash__(self) -> int:  # type: ignore[override]
+        return id(self)
+
+
+def freeze(value: Any, where: str = "value", finite: bool = True) -> Any:
+    """A deep, read-only copy of JSON-like data (dicts -> FrozenDict, lists -> tuples).
+
+    Raises
+    ------
+    InvalidInstanceError
+        If the data holds something JSON cannot carry (or, with ``finite``, a
+        non-finite number).
+    """
+    if isinstance(value, Mapping):
+        out = FrozenDict()
+        for key, item in value.items():
+            if not isinstance(key, str):
+                raise InvalidInstanceError(f"{where}: keys must be strings, got {key!r}")
+            dict.__setitem__(out, key, freeze(item, f"{where}.{key}", finite))
+        return out
+    if isinstance(value, (list, tuple)):
+        return tuple(freeze(item, f"{where}[{i}]", finite) for i, item in enumerate(value))
+    if isinstance(value, np.ndarray):
+        return freeze(value.tolist(), where, finite)
+    if isinstance(value, (np.integer, np.floating, np.bool_)):
+        value = value.item()
+    if finite and isinstance(value, float) and not math.isfinite(value):
+        raise InvalidInstanceError(f"{where}: numbers must be finite, got {value!r}")
+    if value is None or isinstance(value, (str, int, float, bool)):
+        return value
+    raise InvalidInstanceError(f"{where}: {type(value).__name__} is not JSON data")
+
+
+def thaw(value: Any, json_safe: bool = False) -> Any:
+    """A mutable deep copy of frozen data (FrozenDict -> dict, tuples -> lists).
+
+    With ``json_safe``, non-finite numbers become ``None`` (JSON has none).
+    """
+    if isinstance(value, Mapping):
+        return {key: thaw(item, json_safe) for key, item in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [thaw(item, json_safe) for item in value]
+    if json_safe and isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
 
 
 # -- JSON helpers shared by instances and plans -----------------------------------------------
@@ -317,6 +599,58 @@ def _positive(value: Any, field: str) -> float:
     if out <= 0:
         raise InvalidInstanceError(f"{field}: must be positive, got {value!r}")
     return out
+
+
+def _bounded(value: float, limit: float, field: str, unit: str) -> float:
+    if value > limit:
+        raise InvalidInstanceError(f"{field}: {value:g} {unit} is above the limit of {limit:g}")
+    return value
+
+
+def _seconds(value: Any, field: str) -> float:
+    out = _finite(value, field)
+    if out < 0:
+        raise InvalidInstanceError(f"{field}: must not be negative, got {value!r}")
+    return _bounded(out, MAX_SECONDS, field, "s")
+
+
+def _per_uav(
+    value: Any, count: int, field: str, default: float, positive: bool = False
+) -> tuple[float, ...]:
+    """One number per UAV: ``None`` -> default, a number -> for all, a list -> one each."""
+    if value is None:
+        return (default,) * count
+    check = (lambda v, f: _bounded(_positive(v, f), MAX_SPEED, f, "m/s")) if positive else _seconds
+    if isinstance(value, (str, bytes)):
+        raise InvalidInstanceError(f"{field}: must be a number or a list, got {value!r}")
+    if isinstance(value, (Sequence, np.ndarray)):
+        if len(value) != count:
+            raise InvalidInstanceError(
+                f"{field}: has {len(value)} entries but there are {count} UAVs"
+            )
+        return tuple(check(v, f"{field}[{k}]") for k, v in enumerate(value))
+    if positive:
+        raise InvalidInstanceError(f"{field}: must be a list with one speed per UAV")
+    return (check(value, field),) * count
+
+
+def _wind(value: Any, speeds: tuple[float, ...]) -> tuple[float, float]:
+    if value is None:
+        return (0.0, 0.0)
+    if isinstance(value, (str, bytes)) or not isinstance(value, (Sequence, np.ndarray)):
+        raise InvalidInstanceError("wind: must be a pair [wx, wy] in m/s")
+    if len(value) != 2:
+        raise InvalidInstanceError(f"wind: must be a pair [wx, wy], got {len(value)} numbers")
+    wx, wy = (_finite(v, f"wind[{c}]") for c, v in enumerate(value))
+    strength = math.hypot(wx, wy)
+    slowest = min(speeds)
+    if strength >= slowest:
+        k = speeds.index(slowest)
+        raise InvalidInstanceError(
+            f"wind: {strength:g} m/s is at or above the airspeed of UAV {k + 1} "
+            f"({slowest:g} m/s): it could not fly every leg"
+        )
+    return (wx + 0.0, wy + 0.0)
 
 
 def _index(value: Any, n: int, field: str) -> int:

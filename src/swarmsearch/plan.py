@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from swarmsearch.errors import InvalidInstanceError, InvalidPlanError
-from swarmsearch.instance import Instance, read_json, write_json_atomic
+from swarmsearch.instance import Instance, freeze, read_json, thaw, write_json_atomic
 
 
 @dataclasses.dataclass(frozen=True, eq=False, init=False)
@@ -77,13 +77,20 @@ class Plan:
         object.__setattr__(self, "tours", tuple(clean_tours))
         object.__setattr__(self, "algorithm", algorithm)
         object.__setattr__(self, "runtime", runtime)
-        object.__setattr__(self, "info", dict(info or {}))
+        try:
+            frozen_info = freeze(info or {}, "info", finite=False)
+        except InvalidInstanceError as err:
+            raise InvalidPlanError(str(err)) from None
+        object.__setattr__(self, "info", frozen_info)
 
     # -- figures, all computed from the instance -------------------------------------------
     @cached_property
     def tour_times(self) -> np.ndarray:
-        """Flight time of each tour in seconds."""
-        return np.array([self.instance.path_time(t) for t in self.tours])
+        """Flight time of each tour in seconds (:meth:`Instance.tour_time`: take-off, legs
+        in the wind at the UAV's speed, waypoint overheads, landing)."""
+        times = np.array([self.instance.tour_time(k, t) for k, t in enumerate(self.tours)])
+        times.flags.writeable = False
+        return times
 
     @property
     def total_time(self) -> float:
@@ -159,7 +166,7 @@ class Plan:
             "tours": [list(t) for t in self.tours],
             "runtime": self.runtime,
             **self.figures(),
-            "info": dict(self.info),
+            "info": thaw(self.info, json_safe=True),
             "instance_digest": self.instance.digest,
             "instance": self.instance.to_dict(),
         }

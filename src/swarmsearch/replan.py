@@ -62,6 +62,8 @@ def residual_instance(
     visited: Iterable[int],
     positions: Sequence[tuple[float, float] | None],
     remaining: Sequence[float],
+    airborne: Sequence[bool] | None = None,
+    wind: tuple[float, float] | None = None,
 ) -> Residual:
     """The instance left to plan for a fleet in flight.
 
@@ -77,6 +79,11 @@ def residual_instance(
     remaining
         Per original UAV its remaining flight time in seconds (a reserve, if any, is
         applied by the front door's ``reserve``).
+    airborne
+        Per original UAV whether it is in the air (no take-off left to fly); default:
+        every UAV away from the source is airborne, one at the source is not.
+    wind
+        The wind to plan with (e.g. estimated from telemetry); default the instance's.
 
     Returns
     -------
@@ -93,19 +100,27 @@ def residual_instance(
     done[seen] = True
     done[instance.source] = True
     open_nodes = np.flatnonzero(~done)
+    if airborne is not None and len(airborne) != instance.n_uavs:
+        raise InvalidInstanceError(
+            f"residual: need an airborne flag for each of {instance.n_uavs} UAVs"
+        )
+    model = instance if wind is None else instance.replace(wind=wind)
     s_xy = instance.coords[instance.source]
-    planned, stranded, starts_xy, budgets = [], [], [], []
+    planned, stranded, starts_xy, budgets, takeoff = [], [], [], [], []
     for k, (pos, left) in enumerate(zip(positions, remaining)):
         if pos is None:
             continue
         xy = np.asarray(pos, dtype=np.float64)
-        home = float(np.hypot(*(s_xy - xy)) / instance.speed)
+        flying = bool(np.any(xy != s_xy)) if airborne is None else bool(airborne[k])
+        up = 0.0 if flying else instance.takeoff_time[k]
+        home = model.time_between(xy, s_xy, k) + up + instance.landing_time[k]
         if not left >= home:
             stranded.append(k)
             continue
         planned.append(k)
         starts_xy.append(xy)
         budgets.append(float(left))
+        takeoff.append(up)
     node_ids = [instance.source, *open_nodes.tolist()] + [-1] * len(planned)
     coords = np.vstack([instance.coords[[instance.source, *open_nodes.tolist()]], *starts_xy])
     scores = np.concatenate([[0.0], instance.scores[open_nodes], np.zeros(len(planned))])
@@ -122,5 +137,10 @@ def residual_instance(
         starts=list(range(first_start, first_start + len(planned))),
         name=f"{instance.name} (residual)".strip(),
         frame=instance.frame,
+        speeds=[instance.speeds[k] for k in planned],
+        wind=model.wind,
+        takeoff_time=takeoff,
+        landing_time=[instance.landing_time[k] for k in planned],
+        waypoint_time=instance.waypoint_time,
     )
     return Residual(residual, tuple(node_ids), tuple(planned), tuple(stranded))

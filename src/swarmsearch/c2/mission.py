@@ -411,7 +411,10 @@ class MissionEngine:
         routes: dict[int, list[int]] = {}
         runtime = None
         if any(p is not None for p in positions):
-            res = residual_instance(self.instance, self.visited, positions, remaining)
+            airborne = [t.status != "idle" for t in self.tracks]
+            res = residual_instance(
+                self.instance, self.visited, positions, remaining, airborne=airborne
+            )
             logger.addFilter(_QUIET)
             try:
                 rng = self.seed + self.version
@@ -482,16 +485,26 @@ class MissionEngine:
 
     # -- figures -------------------------------------------------------------------------------
     def home_time(self, t: Track) -> float:
-        """Flight time in seconds from the UAV's position straight to the source."""
-        sx, sy = self.instance.coords[self.instance.source]
-        return math.hypot(t.x - float(sx), t.y - float(sy)) / self.instance.speed
+        """Flight time in seconds from the UAV's position straight to the source, landing
+        included (0 for a UAV on the ground at the source), from the instance's model."""
+        inst = self.instance
+        legs = inst.time_between((t.x, t.y), inst.coords[inst.source], t.uav)
+        return legs + inst.landing_time[t.uav] if legs > 0 else 0.0
 
     def route_time(self, t: Track) -> float:
-        """Flight time in seconds from the UAV's position along its route (to the source)."""
-        route = t.route or [self.instance.source]
-        pts = np.vstack([[t.x, t.y], self.instance.coords[route]])
-        d = np.diff(pts, axis=0)
-        return float(np.hypot(d[:, 0], d[:, 1]).sum() / self.instance.speed)
+        """Flight time in seconds from the UAV's position along its route to the source:
+        legs at its speed in the wind, waypoint overheads and landing (instance's model)."""
+        inst = self.instance
+        route = t.route or [inst.source]
+        pts = np.vstack([[t.x, t.y], inst.coords[route]])
+        legs = float(inst.leg_times(pts[:-1], pts[1:], t.uav).sum())
+        idx = np.asarray(route, dtype=np.intp)
+        arrivals = np.count_nonzero(idx != inst.source) - np.count_nonzero(
+            (idx[1:] == idx[:-1]) & (idx[1:] != inst.source)
+        )
+        if legs == 0 and arrivals == 0:
+            return 0.0
+        return legs + inst.waypoint_time * int(arrivals) + inst.landing_time[t.uav]
 
     @property
     def coverage(self) -> float:

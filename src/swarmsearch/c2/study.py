@@ -10,7 +10,6 @@ from the source and how much was covered compared with the offline plan.
 from __future__ import annotations
 
 import dataclasses
-import math
 import statistics
 from typing import Any
 
@@ -68,8 +67,8 @@ def _inject(
     if kind == "battery_drop":
         fault["amount"] = float(gen.uniform(0.05, 0.2))
     engine.inject(fault)
-    sx, sy = fleet.coords[fleet.source]
-    home = math.hypot(v.x - float(sx), v.y - float(sy)) / fleet.speed
+    inst = engine.instance
+    home = inst.time_between((v.x, v.y), inst.coords[inst.source], v.uav)
     doomed = kind == "battery_drop" and v.energy < v.bias * (1 + fleet.noise) * home
     return kind, v.uav if doomed else None
 

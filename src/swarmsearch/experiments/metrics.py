@@ -70,12 +70,21 @@ def mean_node_distance(plan: Plan) -> float:
 
 
 def elapsed_times(plan: Plan, k: int) -> np.ndarray:
-    """Flight time in seconds at which UAV ``k`` reaches each node of its tour (0 at the start)."""
+    """Flight time in seconds at which UAV ``k`` reaches each node of its tour (0 at the start).
+
+    From the instance's flight model: take-off before the first leg, each leg at the
+    UAV's speed in the wind, the waypoint overhead at each arrival; landing after the
+    last entry is not included.
+    """
     inst = plan.instance
-    idx = np.asarray(plan.tours[k], dtype=np.intp)
-    d = np.diff(inst.coords[idx], axis=0)
-    legs = np.hypot(d[:, 0], d[:, 1]) / inst.speed
-    return np.concatenate([[0.0], np.cumsum(legs)])
+    tour = list(plan.tours[k])
+    if not inst.flies(tour):
+        return np.zeros(len(tour))
+    idx = np.asarray(tour, dtype=np.intp)
+    legs = inst.leg_times(inst.coords[idx[:-1]], inst.coords[idx[1:]], k)
+    arrive = (idx[1:] != inst.source) & (idx[1:] != idx[:-1])
+    steps = legs + inst.waypoint_time * arrive
+    return np.concatenate([[0.0], inst.takeoff_time[k] + np.cumsum(steps)])
 
 
 def battery_levels(plan: Plan, k: int) -> np.ndarray:

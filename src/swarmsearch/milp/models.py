@@ -82,6 +82,7 @@ use :math:`Q \not\ni s`, and the component holding :math:`p_k` must contain
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import logging
 import math
 import os
@@ -267,14 +268,16 @@ def allowance(budget: float) -> float:
 def arc_bounds(instance: Instance) -> np.ndarray:
     """Upper bounds ``ub[k, i, j]`` on :math:`x^k_{ij}` implied by (2) and the triangle
     inequality (see the module docstring); 0 on the diagonal and on unaffordable arcs."""
-    c = instance.cost_matrix()
     n, s = instance.n, instance.source
     ub = np.zeros((instance.n_uavs, n, n), dtype=np.int64)
     for k, (p, budget) in enumerate(zip(instance.starts, instance.budgets)):
+        c = instance.cost_matrix(k)
         slack = allowance(budget)
         ends = c[p][:, None] + c[:, s][None, :]  # c(p, i) + c(j, s)
+        # Flying (i, j) m times means flying back from j to i m - 1 times, each at
+        # least c(j, i) (the costs obey the triangle inequality, in wind too).
         with np.errstate(divide="ignore", invalid="ignore"):
-            times = np.floor((slack - ends + c) / (2.0 * c) + 1e-7)
+            times = np.floor((slack - ends + c.T) / (c + c.T) + 1e-7)
         times = np.where(c > 0, np.minimum(times, n), n)
         times = np.where(ends + c <= slack, times, 0)
         np.fill_diagonal(times, 0)
@@ -302,9 +305,9 @@ class _Model:
 
 def _reach(instance: Instance) -> np.ndarray:
     """``reach[k, v]``: UAV ``k`` can afford to visit ``v`` (start -> v -> source)."""
-    c = instance.cost_matrix()
     out = np.zeros((instance.n_uavs, instance.n), dtype=bool)
     for k, (p, budget) in enumerate(zip(instance.starts, instance.budgets)):
+        c = instance.cost_matrix(k)
         out[k] = c[p] + c[:, instance.source] <= allowance(budget)
     return out
 
@@ -320,11 +323,11 @@ def build(
     if kind not in MODELS:
         raise UnsupportedError(f"unknown model {kind!r} (choose from: {', '.join(MODELS)})")
     n, n_uavs = instance.n, instance.n_uavs
-    c = instance.cost_matrix()
     ub = arc_bounds(instance)
     b = _Builder()
     x = np.full((n_uavs, n, n), -1, dtype=np.int64)
     for k in range(n_uavs):
+        c = instance.cost_matrix(k)
         for i, j in zip(*np.nonzero(ub[k])):
             cost = c[i, j] if kind != "p3" else 0.0
             x[k, i, j] = b.cols(1, 0.0, ub[k, i, j], cost)[0]
@@ -357,8 +360,8 @@ def _in_cols(model: _Model, k: int, v: int) -> list[int]:
 
 
 def _budget_rows(model: _Model) -> None:
-    c = model.instance.cost_matrix()
     for k, budget in enumerate(model.instance.budgets):
+        c = model.instance.cost_matrix(k)
         arcs = model.arcs(k)
         model.builder.row(
             -_INF, budget, [model.x[k, i, j] for i, j in arcs], [c[i, j] for i, j in arcs]
@@ -578,7 +581,13 @@ def _objective(model: _Model, tours: list[list[int]]) -> float:
     if model.kind == "p3":
         visited = np.unique(np.concatenate([np.asarray(t) for t in tours]))
         return float(inst.scores[visited].sum())
-    return float(sum(inst.path_time(t) for t in tours))
+    return float(sum(_walk_cost(inst, k, t) for k, t in enumerate(tours)))
+
+
+def _walk_cost(inst: Instance, k: int, tour: list[int]) -> float:
+    """The model's cost of a walk: its arc costs (legs plus waypoint overheads)."""
+    c = inst.cost_matrix(k)
+    return float(sum(c[i, j] for i, j in itertools.pairwise(tour)))
 
 
 # -- solving -------------------------------------------------------------------------------------

@@ -65,12 +65,14 @@ def _idle(instance: Instance) -> list[list[int]]:
     return [[start, instance.source] for start in instance.starts]
 
 
-#: What both baselines support: start nodes, scores, and a time limit (1 s by default).
+#: What both baselines support: start nodes, scores, a time limit (1 s by default) and
+#: asymmetric (wind) times; one cost matrix for the whole fleet, so one airspeed.
 _BASELINE: dict[str, Any] = {
     "starts": True,
     "scores": True,
     "time_limit": True,
     "default_time_limit": 1.0,
+    "mixed_speeds": False,
 }
 
 

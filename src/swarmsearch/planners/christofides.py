@@ -89,15 +89,37 @@ def exact_matching(cost: np.ndarray) -> list[tuple[int, int]]:
     return sorted((min(a, b), max(a, b)) for a, b in matched)
 
 
+def _costs(instance: Instance, k: int, v: int, js: Any = None) -> np.ndarray:
+    """UAV ``k``'s symmetric edge costs from ``v`` to ``js`` (default all nodes).
+
+    Leg time plus half the waypoint overhead at each end that is not the source: on a
+    closed walk through the source every other node has two edge ends, so the walk
+    costs its legs plus one overhead per node (:meth:`Instance.tour_time` less take-off
+    and landing, which the front door takes off the budget). The costs stay metric.
+    """
+    times = instance.travel_times(v, js, k)
+    w = instance.waypoint_time
+    if not w:
+        return times
+    ids = np.arange(instance.n) if js is None else np.asarray(js, dtype=np.intp)
+    ends = (ids != instance.source).astype(np.float64) + (v != instance.source)
+    return times + 0.5 * w * ends
+
+
+def _tour_cost(instance: Instance, k: int, tour: list[int]) -> float:
+    return instance.path_time(tour, k) + instance.waypoint_time * instance.arrivals(tour)
+
+
 class _Subtree:
     """One UAV's subtree: its nodes, edges, cost and Prim frontier."""
 
-    def __init__(self, instance: Instance, start: int) -> None:
+    def __init__(self, instance: Instance, k: int, start: int) -> None:
         s = instance.source
+        self.k = k
         self.start = start
         self.nodes = [start] if start == s else [start, s]
         self.edges: list[tuple[int, int]] = [] if start == s else [(start, s)]
-        self.cost = 0.0 if start == s else instance.travel_time(start, s)
+        self.cost = 0.0 if start == s else float(_costs(instance, k, start, [s])[0])
         self.best = np.full(instance.n, np.inf)
         self.parent = np.zeros(instance.n, dtype=np.intp)
         for v in sorted(self.nodes):
@@ -105,7 +127,7 @@ class _Subtree:
 
     def absorb(self, instance: Instance, v: int) -> None:
         """Update the frontier with the arcs leaving the new node ``v``."""
-        row = instance.travel_times(v)
+        row = _costs(instance, self.k, v)
         better = (row < self.best) | ((row == self.best) & (v < self.parent))
         self.best[better] = row[better]
         self.parent[better] = v
@@ -128,18 +150,18 @@ def _wrong_parity(nodes: list[int], edges: list[tuple[int, int]], a: int, b: int
     return sorted(odd)
 
 
-def _match(instance: Instance, odd: list[int], matching: Matching) -> list[tuple[int, int]]:
+def _match(instance: Instance, k: int, odd: list[int], matching: Matching) -> list[tuple[int, int]]:
     if not odd:
         return []
-    if instance.n <= SPATIAL_THRESHOLD:
-        cost = instance.cost_matrix()[np.ix_(odd, odd)]
+    if instance.n <= SPATIAL_THRESHOLD and not instance.waypoint_time:
+        cost = instance.cost_matrix(k)[np.ix_(odd, odd)]
     else:
-        cost = np.vstack([instance.travel_times(v, odd) for v in odd])
+        cost = np.vstack([_costs(instance, k, v, odd) for v in odd])
     return [(odd[p], odd[q]) for p, q in matching(cost)]
 
 
-def _matching_cost(instance: Instance, pairs: list[tuple[int, int]]) -> float:
-    return float(sum(instance.travel_time(u, v) for u, v in pairs))
+def _matching_cost(instance: Instance, k: int, pairs: list[tuple[int, int]]) -> float:
+    return float(sum(float(_costs(instance, k, u, [v])[0]) for u, v in pairs))
 
 
 def christofides_tour(
@@ -148,12 +170,13 @@ def christofides_tour(
     edges: list[tuple[int, int]],
     a: int,
     matching: Matching,
+    k: int = 0,
 ) -> list[int]:
     """Christofides walk of a tree from ``a`` to the source, shortcut to a simple tour."""
     b = instance.source
     if len(nodes) == 1:
         return [a, b]
-    pairs = _match(instance, _wrong_parity(nodes, edges, a, b), matching)
+    pairs = _match(instance, k, _wrong_parity(nodes, edges, a, b), matching)
     return _shortcut(euler_trail(edges + pairs, a), a, b)
 
 
@@ -225,7 +248,7 @@ def _christofides_variant(
     taken[s] = True
     taken[list(instance.starts)] = True
     penalty = np.where(taken, np.inf, 0.0)
-    trees = [_Subtree(instance, start) for start in instance.starts]
+    trees = [_Subtree(instance, k, start) for k, start in enumerate(instance.starts)]
     checks = 0
     active = list(range(instance.n_uavs))
     while active:
@@ -243,13 +266,15 @@ def _christofides_variant(
                 checks += 1
                 nodes, edges = tree.nodes + [j], tree.edges + [(parent, j)]
                 odd = _wrong_parity(nodes, edges, tree.start, s)
-                greedy = _match(instance, odd, greedy_matching)
-                if tree.cost + arc + _matching_cost(instance, greedy) > budget:
+                greedy = _match(instance, k, odd, greedy_matching)
+                if tree.cost + arc + _matching_cost(instance, k, greedy) > budget:
                     pairs = (
-                        greedy if matching is greedy_matching else _match(instance, odd, matching)
+                        greedy
+                        if matching is greedy_matching
+                        else _match(instance, k, odd, matching)
                     )
                     tour = _shortcut(euler_trail(edges + pairs, tree.start), tree.start, s)
-                    if instance.path_time(tour) > budget:
+                    if _tour_cost(instance, k, tour) > budget:
                         continue
             tree.add(instance, parent, j, arc)
             penalty[j] = np.inf
@@ -257,21 +282,27 @@ def _christofides_variant(
         active = still
     tours, fallbacks = [], 0
     for k, tree in enumerate(trees):
-        tour = christofides_tour(instance, tree.nodes, tree.edges, tree.start, matching)
-        if instance.path_time(tour) > instance.budgets[k]:
+        tour = christofides_tour(instance, tree.nodes, tree.edges, tree.start, matching, k)
+        if _tour_cost(instance, k, tour) > instance.budgets[k]:
             tour = double_tree_tour(instance, tree.nodes, tree.edges, tree.start)
             fallbacks += 1
         tours.append(tour)
     return Output(tours, {"tour_checks": checks, "double_tree_fallbacks": fallbacks})
 
 
-@register("cv-opt", "Christofides variant (paper Alg. 1) with exact blossom matching")
+@register(
+    "cv-opt", "Christofides variant (paper Alg. 1) with exact blossom matching", asymmetric=False
+)
 def cv_opt(instance: Instance, **_: Any) -> Output:
     """CV-OPT: subtrees accepted freely below ``B(k)/2``, exact matching in the check."""
     return _christofides_variant(instance, exact_matching, lambda budget: budget / 2.0)
 
 
-@register("cv-ax", "Christofides variant (paper Alg. 1) with greedy approximate matching")
+@register(
+    "cv-ax",
+    "Christofides variant (paper Alg. 1) with greedy approximate matching",
+    asymmetric=False,
+)
 def cv_ax(instance: Instance, **_: Any) -> Output:
     """CV-AX: subtrees accepted freely below ``B(k)/(1 + ln n)``, greedy matching."""
     factor = 1.0 + math.log(instance.n)

@@ -42,11 +42,11 @@ def greedy_best(instance: Instance, **_: Any) -> Output:
         still = []
         for k in active:
             i = paths[k][-1]
-            j = oracle.nearest(i)
+            j = oracle.nearest(i, k)
             if j is None:
                 continue
-            step = oracle.arc(i, j)
-            if times[k] + step + oracle.arc(j, s) > instance.budgets[k]:
+            step = oracle.arc(i, j, k)
+            if times[k] + step + oracle.arc(j, s, k) > instance.budgets[k]:
                 continue
             paths[k].append(j)
             times[k] += step
@@ -80,11 +80,16 @@ def dual_path(instance: Instance, **_: Any) -> Output:
         other_t: list[float],
     ) -> bool:
         a, b = grown[k][-1], other[k][-1]
-        j = oracle.nearest(a)
+        # The return path P2 is flown from b back to s, so in wind its arcs are timed
+        # in the direction of flight: growing P2 from b by j flies j -> b.
+        j = oracle.nearest(a, k) if grown is out_paths else oracle.nearest_to(a, k)
         if j is None:
             return False
-        step = oracle.arc(a, j)
-        if grown_t[k] + step + other_t[k] + oracle.arc(j, b) > instance.budgets[k]:
+        if grown is out_paths:
+            step, join = oracle.arc(a, j, k), oracle.arc(j, b, k)
+        else:
+            step, join = oracle.arc(j, a, k), oracle.arc(b, j, k)
+        if grown_t[k] + step + other_t[k] + join > instance.budgets[k]:
             return False
         grown[k].append(j)
         grown_t[k] += step

@@ -68,6 +68,10 @@ class PlannerSpec:
         Largest instance it accepts, or ``None``.
     options
         Names of the extra keyword options it accepts.
+    asymmetric
+        Handles flight times that differ by direction (wind).
+    mixed_speeds
+        Handles UAVs with different airspeeds (one cost matrix per UAV).
     """
 
     name: str
@@ -80,6 +84,8 @@ class PlannerSpec:
     exact: bool = False
     max_nodes: int | None = None
     options: tuple[str, ...] = ()
+    asymmetric: bool = True
+    mixed_speeds: bool = True
 
 
 _REGISTRY: dict[str, PlannerSpec] = {}
@@ -176,16 +182,16 @@ def plan(
         raise UnsupportedError(f"{spec.name} needs every UAV to start at the source")
     if not spec.scores and np.ptp(instance.scores) > 0:
         logger.warning("%s ignores node scores: it treats every node alike", spec.name)
+    _check_flight_model(spec, instance)
 
-    working = instance
-    if reserve > 0:
-        working = instance.replace(budgets=[b * (1.0 - reserve) for b in instance.budgets])
+    working = planning_instance(instance, reserve)
     for k, start in enumerate(working.starts):
-        home = working.travel_time(start, working.source)
+        home = working.travel_time(start, working.source, k)
         if not working.within_budget(home, k):
             raise InfeasibleError(
-                f"UAV {k} cannot fly home: {home:.1f} s from its start node {start} to the "
-                f"source, budget {working.budgets[k]:.1f} s"
+                f"UAV {k + 1} cannot fly home: {home:.1f} s from its start node {start} to the "
+                f"source, {working.budgets[k]:.1f} s of budget left after take-off, landing "
+                "and reserve"
             )
 
     generator = np.random.default_rng(rng)
@@ -201,3 +207,34 @@ def plan(
     if not result.is_feasible():
         logger.warning("%s returned an infeasible plan: %s", spec.name, result.violations())
     return result
+
+
+def _check_flight_model(spec: PlannerSpec, instance: Instance) -> None:
+    """Refuse, naming the planners that can, what the planner's model cannot express."""
+    needs = []
+    if not instance.calm and not spec.asymmetric:
+        needs.append(("asymmetric", "flight times that differ by direction (wind)"))
+    if len(set(instance.speeds)) > 1 and not spec.mixed_speeds:
+        needs.append(("mixed_speeds", "UAVs with different speeds"))
+    if not needs:
+        return
+    field, what = needs[0]
+    able = [name for name, other in _REGISTRY.items() if getattr(other, field)]
+    raise UnsupportedError(f"{spec.name} cannot plan {what}; planners that can: {', '.join(able)}")
+
+
+def planning_instance(instance: Instance, reserve: float = 0.0) -> Instance:
+    """The instance a planner sees: budgets less the reserve, take-off and landing.
+
+    Take-off and landing are fixed costs of every UAV that flies, so the planner gets
+    ``B(k) (1 - reserve) - takeoff(k) - landing(k)`` (at least 0) and an instance
+    without them; its arc costs (:meth:`Instance.cost_matrix`) keep the waypoint
+    overhead. A tour within these budgets is within the real ones.
+    """
+    if reserve == 0 and not any(instance.takeoff_time) and not any(instance.landing_time):
+        return instance
+    budgets = [
+        max(0.0, b * (1.0 - reserve) - up - down)
+        for b, up, down in zip(instance.budgets, instance.takeoff_time, instance.landing_time)
+    ]
+    return instance.replace(budgets=budgets, takeoff_time=0.0, landing_time=0.0)

@@ -363,6 +363,10 @@ def _deadline(time_limit: float | None, share: float, began: float) -> float:
     default_time_limit=0.5,
     max_nodes=DENSE_LIMIT,
     options=("objective", "iterations", "fallback"),
+    # The kernels' 2-opt and or-opt moves assume a leg takes as long both ways, and
+    # they read one cost matrix for the whole fleet.
+    asymmetric=False,
+    mixed_speeds=False,
 )
 def swarm(
     instance: Instance,

@@ -1,0 +1,102 @@
+"""The flight model: how long a UAV takes to fly a leg, in still air or in wind.
+
+Every flight time in swarmsearch comes from here through
+:class:`~swarmsearch.instance.Instance`: planners, plan checks, metrics, exports, the
+simulator and the C2 all ask the instance, so they agree to the last bit.
+
+A leg from ``a`` to ``b`` is flown straight at constant airspeed ``v`` (the UAV's
+cruise speed) in a steady wind ``w`` (the vector the air moves towards, m/s, in the
+instance's metres frame: ``x`` east, ``y`` north). The UAV crabs into the wind so
+that its ground track stays on the leg. With ``u`` the unit vector along the leg,
+the ground speed ``g`` solves ``|g u - w| = v`` (the wind triangle)::
+
+    g = w . u + sqrt(v^2 - (w x u)^2)
+
+and the leg takes ``|b - a| / g`` seconds. A head wind slows a leg, a tail wind
+speeds it up, a cross wind slows it a little: legs become asymmetric, and a round
+trip always takes longer in wind than in calm air. A wind at or above the airspeed
+is refused by the instance (the UAV could not hold every track).
+
+In calm air the formula is skipped and the time is exactly ``distance / speed``,
+so instances without wind give the same numbers as before the model existed.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def leg_times(
+    a: np.ndarray, b: np.ndarray, airspeed: float, wind: tuple[float, float]
+) -> np.ndarray:
+    """Seconds to fly each straight leg ``a[i] -> b[i]`` at ``airspeed`` in ``wind``.
+
+    Parameters
+    ----------
+    a, b
+        Leg ends in metres, shape ``(m, 2)`` each (or broadcastable to it).
+    airspeed
+        Cruise airspeed in m/s, positive.
+    wind
+        ``(wx, wy)`` in m/s, the direction the air moves towards; its speed must be
+        below ``airspeed``.
+
+    Returns
+    -------
+    numpy.ndarray
+        Flight time of each leg in seconds (0 for a leg of zero length).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> a, b = np.array([[0.0, 0.0]]), np.array([[100.0, 0.0]])
+    >>> float(leg_times(a, b, 10.0, (0.0, 0.0))[0])
+    10.0
+    >>> float(leg_times(a, b, 10.0, (5.0, 0.0))[0])  # tail wind: 15 m/s over ground
+    6.666666666666667
+    >>> float(leg_times(b, a, 10.0, (5.0, 0.0))[0])  # head wind: 5 m/s over ground
+    20.0
+    """
+    d = np.asarray(b, dtype=np.float64) - np.asarray(a, dtype=np.float64)
+    length = np.hypot(d[..., 0], d[..., 1])
+    wx, wy = float(wind[0]), float(wind[1])
+    if wx == 0.0 and wy == 0.0:
+        return length / airspeed
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ux, uy = d[..., 0] / length, d[..., 1] / length
+        along = wx * ux + wy * uy
+        across = wx * uy - wy * ux
+        ground = along + np.sqrt(airspeed * airspeed - across * across)
+        out = length / ground
+    return np.where(length > 0, out, 0.0)
+
+
+def wind_from(speed: float, from_deg: float) -> tuple[float, float]:
+    """The wind vector ``(wx, wy)`` of a meteorological report.
+
+    Parameters
+    ----------
+    speed
+        Wind speed in m/s (>= 0).
+    from_deg
+        The direction the wind blows *from*, degrees clockwise from (true) north.
+
+    Examples
+    --------
+    >>> wx, wy = wind_from(5.0, 0.0)  # a north wind blows towards the south
+    >>> round(wx, 9), round(wy, 9)
+    (-0.0, -5.0)
+    """
+    theta = math.radians(from_deg)
+    return (-speed * math.sin(theta), -speed * math.cos(theta))
+
+
+def wind_report(wind: tuple[float, float]) -> tuple[float, float]:
+    """``(speed, from_deg)`` of a wind vector: the inverse of :func:`wind_from`."""
+    wx, wy = float(wind[0]), float(wind[1])
+    speed = math.hypot(wx, wy)
+    if speed == 0.0:
+        return 0.0, 0.0
+    return speed, math.degrees(math.atan2(-wx, -wy)) % 360.0
