@@ -60,6 +60,11 @@ def rows(nodes: int, uavs: int, seeds: int) -> list[dict]:
     return out
 
 
+def _num(value: float | None) -> str:
+    """A table cell: no solution or no bound yet (None, inf) shows as a dash."""
+    return f"{value:.2f}" if value is not None and np.isfinite(value) else "-"
+
+
 def markdown(table: list[dict], nodes: int, uavs: int, command: str) -> str:
     lines = [
         "# Exact models benchmark",
@@ -74,8 +79,8 @@ def markdown(table: list[dict], nodes: int, uavs: int, command: str) -> str:
     ]
     for r in table:
         lines.append(
-            f"| {r['seed']} | {r['model']} | {r['status']} | {r['objective']:.2f} | "
-            f"{r['bound']:.2f} | {r['time']:.2f} | {r['solves']} | {r['cuts']} |"
+            f"| {r['seed']} | {r['model']} | {r['status']} | {_num(r['objective'])} | "
+            f"{_num(r['bound'])} | {r['time']:.2f} | {r['solves']} | {r['cuts']} |"
         )
     lines += ["", "| model | mean time (s) | worst time (s) | proven optimal |"]
     lines.append("|---|---|---|---|")

@@ -101,3 +101,23 @@ def independent_violations(inst, tours) -> list[str]:
         if time > inst.budgets[k] * (1 + 1e-9) + 1e-9:
             problems.append(f"UAV {k}: {time} > {inst.budgets[k]}")
     return problems
+
+
+def best_score(inst) -> float:
+    """Highest total score of the distinct nodes the UAVs can visit within their budgets.
+
+    Brute force: for each UAV every set of nodes it can fly (best order, from its start
+    to the source, within its budget), then every combination of one set per UAV.
+    """
+    fixed = {inst.source, *inst.starts}
+    free = [v for v in range(inst.n) if v not in fixed]
+    subsets = [c for r in range(len(free) + 1) for c in itertools.combinations(free, r)]
+    options = []
+    for k, start in enumerate(inst.starts):
+        budget = inst.budgets[k]
+        fits = [set(sub) for sub in subsets if best_path_time(inst, start, sub) <= budget + 1e-9]
+        options.append(fits)
+    best = 0.0
+    for choice in itertools.product(*options):
+        best = max(best, math.fsum(inst.scores[v] for v in fixed.union(*choice)))
+    return best

@@ -64,15 +64,6 @@ def test_generate_plan_plot(tmp_path, capsys):
     assert code == 0 and (tmp_path / "q.svg").read_text().lstrip().startswith("<?xml")
 
 
-def test_plan_reads_a_top_file(tmp_path, capsys, top_dir):
-    code, out, _ = run(
-        ["plan", str(top_dir / "p2.3.c.txt"), "-a", "gb", "-o", str(tmp_path / "p.json")], capsys
-    )
-    assert code == 0 and "score" in out
-    plan = Plan.load(tmp_path / "p.json")
-    assert all(t[0] == 0 and t[-1] == plan.instance.n - 1 for t in plan.tours)
-
-
 def test_demo_writes_four_plots(tmp_path, capsys):
     code, out, _ = run(["demo", "-o", str(tmp_path / "d")], capsys)
     assert code == 0

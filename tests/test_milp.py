@@ -296,25 +296,55 @@ def test_size_limits_are_refused() -> None:
         plan(generators.random(41, rng=0), "p3")
 
 
-def test_time_limit_gives_a_plan_with_a_bound_or_a_clear_error() -> None:
+def _check_bound(result: Plan, maximise: bool) -> None:
+    """What an exact planner says about its answer: status, and a bound only if it has one."""
+    info = result.info
+    objective = result.score if maximise else result.total_time
+    assert info["objective"] == pytest.approx(objective, rel=1e-9)
+    assert info["status"] in ("optimal", "time limit")
+    if info["bound"] is None:
+        # honestly no bound yet (HiGHS stopped before its first dual bound): then no gap
+        # either, and no claim of optimality
+        assert info["gap"] is None
+        assert info["status"] == "time limit"
+        return
+    assert math.isfinite(info["bound"]) and math.isfinite(info["gap"])
+    if maximise:
+        assert info["bound"] >= objective - 1e-6
+    else:
+        assert info["bound"] <= objective * (1 + RTOL)
+    assert info["gap"] == pytest.approx(abs(info["bound"] - objective) / abs(objective), abs=1e-9)
+    if info["status"] == "optimal":
+        assert info["gap"] <= 1e-4  # HiGHS' optimality tolerance (ours is tighter)
+
+
+@pytest.mark.parametrize("limit", [0.01, 0.2])
+def test_time_limit_gives_a_plan_with_a_bound_or_a_clear_error(limit: float) -> None:
     inst = scaled_instance(30, 3, np.random.default_rng(5), 0.5)
     # P3 always has an incumbent (everyone flies home), so a short limit still gives a plan
-    result = plan(inst, "p3", time_limit=0.2)
+    result = plan(inst, "p3", time_limit=limit)
     _check(result)
-    assert result.info["status"] in ("optimal", "time limit")
-    assert result.info["bound"] >= result.score - 1e-6
-    assert result.info["gap"] == pytest.approx(
-        (result.info["bound"] - result.score) / result.score, abs=1e-9
-    )
+    _check_bound(result, maximise=True)
     full = generators.random(25, 2000, 3000, n_uavs=3, rng=5)
     try:
-        covered = plan(full, "p1", time_limit=0.05)
+        covered = plan(full, "p1", time_limit=limit / 4)
     except SwarmSearchError as err:
-        assert "time limit" in str(err)
+        assert not isinstance(err, InfeasibleError)  # the budgets do cover every node
+        assert "no solution within the time limit" in str(err)
     else:
         _check(covered)
         assert len(covered.visited) == full.n
-        assert covered.info["bound"] <= covered.total_time * (1 + RTOL)
+        _check_bound(covered, maximise=False)
+
+
+def test_no_bound_yet_is_reported_as_none_not_a_number() -> None:
+    """The JSON-ready summary never carries inf or nan: an unknown bound is None."""
+    from swarmsearch.milp.models import MilpResult
+
+    open_ = MilpResult("p3", "time limit", 5.0, math.inf, math.inf, 0.1, [[0, 0]])
+    info = open_.info()
+    assert info["bound"] is None and info["gap"] is None
+    assert info["objective"] == 5.0 and info["status"] == "time limit"
 
 
 def test_every_uav_flies_option() -> None:

@@ -33,7 +33,8 @@ def test_plan_above_reference_is_feasible(top_dir, path):
     assert plan.score > references(top_dir)[name]
 
 
-def test_a_plan_without_its_instance_must_match_the_digest(top_dir):
-    other = Instance.load(top_dir / "p1.2.a.txt")
+def test_a_plan_without_its_instance_must_match_the_digest():
+    assert PLANS, "no committed plans above the reference"
+    other = Instance.load(Path(__file__).parent / "data" / "tiny.2.a.txt")  # not its instance
     with pytest.raises(InvalidPlanError, match="another instance"):
         Plan.load(PLANS[0], other)
