@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import io
 import warnings
 import zipfile
@@ -12,9 +11,6 @@ from typing import Any
 import pytest
 
 from c2support import AREA as WEB_AREA
-
-pytest.importorskip("fastapi")
-pytest.importorskip("sqlalchemy")
 
 with warnings.catch_warnings():
     warnings.simplefilter("ignore")
@@ -205,13 +201,7 @@ def test_openapi_and_page(client):
 
 def test_geojson_area(client):
     body = {"geojson": AREA, "launch": [47.37, 8.54], "budgets": [600, 600], "spacing": 150}
-    r = client.post("/api/missions", json=body)
-    if (
-        importlib.util.find_spec("swarmsearch.geo") is None
-        or importlib.util.find_spec("pyproj") is None
-    ):
-        assert r.status_code == 400 and "not available" in r.text
-        return
+    r = client.post("/api/missions", json=body)  # swarmsearch.geo and pyproj are required
     assert r.status_code == 201, r.text
     uav = r.json()["uavs"][0]
     assert uav["lon"] == pytest.approx(8.54) and uav["lat"] == pytest.approx(47.37)

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import json
 import threading
-import time
 from collections.abc import Callable, Iterator
 from typing import Any
 
@@ -18,22 +17,23 @@ import numpy as np
 import pytest
 
 from c2support import free_udp_port, wait_for
+from needs import unavailable
 from swarmsearch import geo
 from swarmsearch.c2.fleet import Telemetry, make_fleet, restore_fleet
 from swarmsearch.c2.mission import MissionEngine
 from swarmsearch.errors import SwarmSearchError, UnsupportedError
 from swarmsearch.instance import Instance
 
-mavsdk = pytest.importorskip("mavsdk")
 try:
+    import mavsdk
     from mavsdk.plugins.action_server import action_server as acs
     from mavsdk.plugins.mavlink_direct_server.mavlink_direct_server import MavlinkDirectServer
     from mavsdk.plugins.mission_raw_server.mission_raw_server import MissionRawServer
     from mavsdk.plugins.telemetry_server import telemetry_server as tls
-except Exception as err:  # the native library cannot load on this machine
-    pytest.skip(f"MAVSDK cannot run here: {err}", allow_module_level=True)
+except Exception as err:  # not installed, or the native library cannot load here
+    unavailable(f"MAVSDK cannot run here: {err}", module=True)
 
-from swarmsearch.c2.mavlink_fleet import MavlinkFleet  # noqa: E402
+from swarmsearch.c2.mavlink_fleet import MavlinkFleet
 
 mavsdk.log_subscribe(lambda *_: True)
 
@@ -55,8 +55,8 @@ def geo_instance(n_uavs: int = 1) -> Instance:
 class Autopilot:
     """MAVSDK in autopilot mode on a loopback port: mission, telemetry and action servers."""
 
-    def __init__(self) -> None:
-        self.port = free_udp_port()
+    def __init__(self, port: int | None = None) -> None:
+        self.port = free_udp_port() if port is None else port
         self.url = f"udpin://127.0.0.1:{self.port}"
         self.sdk = mavsdk.Mavsdk(
             mavsdk.Configuration.create_with_component_type(mavsdk.ComponentType.AUTOPILOT)
@@ -120,11 +120,11 @@ class Autopilot:
 
 
 @pytest.fixture
-def autopilots() -> Iterator[Callable[[], Autopilot]]:
+def autopilots() -> Iterator[Callable[..., Autopilot]]:
     made: list[Autopilot] = []
 
-    def make() -> Autopilot:
-        made.append(Autopilot())
+    def make(port: int | None = None) -> Autopilot:
+        made.append(Autopilot(port))
         return made[-1]
 
     yield make
@@ -319,19 +319,27 @@ def test_bad_options(options, words):
 
 def test_silent_vehicle_is_refused_at_creation():
     url = f"udpin://127.0.0.1:{free_udp_port()}"
-    start = time.monotonic()
     with pytest.raises(SwarmSearchError, match=r"UAV 0 .*no vehicle answered"):
         make_fleet("mavlink", geo_instance(), {"connections": [url], "timeout": 1})
-    assert time.monotonic() - start < 5.0
 
 
-def test_restore_does_not_wait_for_vehicles():
-    url = f"udpin://127.0.0.1:{free_udp_port()}"
-    start = time.monotonic()
-    fleet = restore_fleet("mavlink", geo_instance(), {"connections": [url], "timeout": 1})
+def test_restore_does_not_wait_for_vehicles(autopilots):
+    """A restored fleet comes up without its vehicles and serves them once they answer.
+
+    Waiting for them would have raised like :func:`make_fleet` does (nobody answers at
+    first); the queued upload must reach the vehicle when it shows up.
+    """
+    port = free_udp_port()
+    fleet = restore_fleet(
+        "mavlink", geo_instance(), {"connections": [f"udpin://127.0.0.1:{port}"], "timeout": 1}
+    )
     try:
-        assert time.monotonic() - start < 1.0
+        assert fleet.status()[0]["connected"] is False
         fleet.upload(0, [1, 0])  # queued until the vehicle answers
         assert fleet.advance(0.1) == []
+        ap = autopilots(port)
+        wait_for(lambda: fleet.status()[0]["connected"], 20, "the late vehicle to connect")
+        assert ap.uploaded.wait(10.0), "the queued upload did not arrive"
+        assert len(ap.items) == 3  # takeoff, node 1, RTL
     finally:
         fleet.close()

@@ -7,13 +7,12 @@ import os
 import signal
 from typing import Any
 
+import httpx
 import pytest
+import websockets.exceptions
+import websockets.sync.client as ws_client
 
 from c2support import free_port, serve, wait_for
-
-httpx = pytest.importorskip("httpx")
-pytest.importorskip("uvicorn")
-ws_client = pytest.importorskip("websockets.sync.client")
 
 TOKEN = "test-token-123"
 AUTH = {"Authorization": f"Bearer {TOKEN}"}
@@ -45,7 +44,7 @@ def test_real_server_stream_sigkill_and_restart(tmp_path):
             states = [json.loads(ws.recv(timeout=10)) for _ in range(15)]
         clocks = [m["clock"] for m in states if m["type"] == "state"]
         assert clocks == sorted(clocks) and clocks[-1] > clocks[0]
-        refused = pytest.importorskip("websockets.exceptions").InvalidStatus
+        refused = websockets.exceptions.InvalidStatus
         with pytest.raises(refused), ws_client.connect(url.split("?")[0], open_timeout=10):
             pass
         wait_for(lambda: len(_get(port, f"/api/missions/{mid}/visits")) >= 8, 30, "visits")
@@ -72,7 +71,6 @@ def test_real_server_stream_sigkill_and_restart(tmp_path):
 
 def test_non_loopback_bind_needs_a_token(monkeypatch, tmp_path, capsys):
     """Binding another address generates and prints a token (uvicorn is not started)."""
-    pytest.importorskip("fastapi")
     import uvicorn
 
     from swarmsearch.c2.cli import is_loopback

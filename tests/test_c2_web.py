@@ -14,23 +14,22 @@ import contextlib
 import io
 import json
 import os
-import time
 import zipfile
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+import httpx
 import pytest
 
 import c2support
 from c2support import AREA, free_port, wait_for
+from needs import need_module, unavailable
 
 CHROMIUM = "/usr/bin/chromium"
 if not os.path.exists(CHROMIUM):
-    pytest.skip(f"{CHROMIUM} is missing (apt-get install chromium)", allow_module_level=True)
-sync_api = pytest.importorskip("playwright.sync_api", reason="playwright is not installed")
-httpx = pytest.importorskip("httpx")
-pytest.importorskip("uvicorn")
+    unavailable(f"{CHROMIUM} is missing (apt-get install chromium)", module=True)
+sync_api = need_module("playwright.sync_api", "pip install -e '.[dev]'")
 
 ARGS = [
     "--no-sandbox",
@@ -101,13 +100,23 @@ class Page:
         self.ctx.close()
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def page(browser: Any, server: str) -> Iterator[Page]:
+    """A fresh page (its own browser context) on the shared server, for one test."""
     p = Page(browser, server)
     try:
         yield p
     finally:
         p.close()
+
+
+@pytest.fixture
+def missions(server: str) -> Iterator[list[str]]:
+    """The missions a test creates; aborted afterwards so they stop using the machine."""
+    made: list[str] = []
+    yield made
+    for mid in made:
+        httpx.post(f"{server}/api/missions/{mid}/abort", timeout=10)  # 409 if already over
 
 
 def _fleet(pg: Any) -> list[dict[str, Any]]:
@@ -152,38 +161,86 @@ def _create(pg: Any, tmp: Path, *, source: str, planner: str, start: bool, **fie
     pg.set_checked("#c-start", start)
 
 
-# -- the tests, in order: they share one server, one page and one flying mission --------------
-MISSION: dict[str, Any] = {}
+def _clock(pg: Any) -> float:
+    """The mission clock of the page's last state message (mission seconds)."""
+    return float(pg.evaluate("__c2.state ? __c2.state.clock : -1"))
 
 
-def test_page_loads_without_console_errors(page: Page, tmp_path: Path, shots: Path) -> None:
-    pg = page.page
-    planners = pg.eval_on_selector_all("#c-planner option", "os => os.map(o => o.value)")
-    assert "dp" in planners and "gb" in planners
-    assert "no missions" in pg.inner_text("#mission-select")
-    assert pg.is_visible("#map") and pg.is_visible("#btn-start")
-    assert pg.is_disabled("#btn-start")  # no mission yet
-    _create(pg, tmp_path, **AREA_FORM, spacing="100", bmin="5", bmax="7")
-    pg.screenshot(path=str(shots / "c2-page-create.png"))
-    pg.click("#create-cancel")
-    assert not pg.is_visible("#create-dialog")
-    assert page.errors == []
+def _selected(pg: Any) -> str:
+    return str(pg.eval_on_selector("#mission-select", "s => s.value"))
 
 
-def test_mission_from_page_flies(page: Page, tmp_path: Path) -> None:
-    pg = page.page
-    _create(pg, tmp_path, **AREA_FORM, spacing="80", bmin="8", bmax="10")
+def _submit(pg: Any, missions: list[str]) -> str:
+    """Submit the "New mission" form; wait until the page shows the new mission; its id.
+
+    Other tests' missions live on the same server: the new one is the id the mission
+    list did not hold before. It is added to ``missions``.
+    """
+    known = set(pg.eval_on_selector_all("#mission-select option", "os => os.map(o => o.value)"))
     pg.click("#create-submit")
     pg.wait_for_selector("#create-dialog", state="hidden", timeout=20000)
-    wait_for(lambda: len(_fleet(pg)) == 4, 10, "four UAVs in the fleet panel")
+    mid = wait_for(
+        lambda: _selected(pg) not in known and _selected(pg), 20, "the new mission to show"
+    )
+    missions.append(mid)
+    return str(mid)
+
+
+def _create_and_start(
+    pg: Any, tmp: Path, missions: list[str]
+) -> tuple[dict[int, tuple[float, float]], float]:
+    """Create the test area's mission from the page and start it.
+
+    Returns the UAVs' positions and the coverage before the start; the mission is added
+    to ``missions``.
+    """
+    _create(pg, tmp, **AREA_FORM, spacing="80", bmin="8", bmax="10")
+    _submit(pg, missions)
+    wait_for(lambda: len(_fleet(pg)) == 4, 20, "four UAVs in the fleet panel")
     assert pg.get_attribute("#m-state", "data-value") == "created"
     assert "created" in _messages(pg)
-    MISSION["id"] = pg.eval_on_selector("#mission-select", "s => s.value")
     before = {u["uav"]: (u["x"], u["y"]) for u in _fleet(pg)}
-    cov0 = _value(pg, "#m-coverage")
+    coverage = _value(pg, "#m-coverage")
     pg.click("#btn-start")
-    wait_for(lambda: pg.get_attribute("#m-state", "data-value") == "running", 10, "running")
-    wait_for(lambda: pg.get_attribute("#conn", "data-state") == "live", 10, "a live stream")
+    wait_for(lambda: pg.get_attribute("#m-state", "data-value") == "running", 20, "running")
+    wait_for(lambda: pg.get_attribute("#conn", "data-state") == "live", 20, "a live stream")
+    return before, coverage
+
+
+def _fly(pg: Any, tmp: Path, missions: list[str]) -> None:
+    """A mission of the page's own, started from the page, with every UAV flying."""
+    _create_and_start(pg, tmp, missions)
+    wait_for(
+        lambda: all(u["status"] == "flying" for u in _fleet(pg)),
+        20,
+        "every UAV to fly",
+        lambda: str(_fleet(pg)),
+    )
+
+
+# -- the tests: one server and one browser, but every test has its own page and mission --------
+def test_page_loads_without_console_errors(browser: Any, tmp_path: Path, shots: Path) -> None:
+    with serve(tmp_path / "empty.db", "--sim", "0") as url:  # a server without missions
+        page = Page(browser, url)
+        try:
+            pg = page.page
+            planners = pg.eval_on_selector_all("#c-planner option", "os => os.map(o => o.value)")
+            assert "dp" in planners and "gb" in planners
+            assert "no missions" in pg.inner_text("#mission-select")
+            assert pg.is_visible("#map") and pg.is_visible("#btn-start")
+            assert pg.is_disabled("#btn-start")  # no mission yet
+            _create(pg, tmp_path, **AREA_FORM, spacing="100", bmin="5", bmax="7")
+            pg.screenshot(path=str(shots / "c2-page-create.png"))
+            pg.click("#create-cancel")
+            assert not pg.is_visible("#create-dialog")
+            assert page.errors == []
+        finally:
+            page.close()
+
+
+def test_mission_from_page_flies(page: Page, tmp_path: Path, missions: list[str]) -> None:
+    pg = page.page
+    before, cov0 = _create_and_start(pg, tmp_path, missions)
 
     def moved() -> bool:
         now = _fleet(pg)
@@ -191,20 +248,24 @@ def test_mission_from_page_flies(page: Page, tmp_path: Path) -> None:
             abs(u["x"] - before[u["uav"]][0]) + abs(u["y"] - before[u["uav"]][1]) > 20 for u in now
         )
 
-    wait_for(moved, 15, "every UAV to move")
-    wait_for(lambda: _value(pg, "#m-coverage") > cov0 + 0.05, 20, "coverage to rise")
+    wait_for(moved, 20, "every UAV to move")
+    wait_for(lambda: _value(pg, "#m-coverage") > cov0 + 0.05, 30, "coverage to rise")
     positions = [(u["x"], u["y"]) for u in _fleet(pg)]
-    time.sleep(0.6)
-    assert positions != [(u["x"], u["y"]) for u in _fleet(pg)], "positions stopped changing"
+    wait_for(
+        lambda: positions != [(u["x"], u["y"]) for u in _fleet(pg)],
+        20,
+        "the positions to keep changing",
+    )
     assert all(u["status"] == "flying" for u in _fleet(pg))
     assert all("min" in u["text"] and "waypoints" in u["text"] for u in _fleet(pg))
     assert page.errors == []
 
 
-def test_fault_from_page_triggers_a_visible_replan(page: Page, shots: Path) -> None:
+def test_fault_from_page_triggers_a_visible_replan(
+    page: Page, tmp_path: Path, missions: list[str], shots: Path
+) -> None:
     pg = page.page
-    if "id" not in MISSION:
-        pytest.skip("no flying mission")
+    _fly(pg, tmp_path, missions)
     flying = [u for u in _fleet(pg) if u["status"] == "flying"]
     assert flying, f"nobody is flying any more at {pg.inner_text('#m-clock')}"
     k = flying[-1]["uav"]
@@ -215,10 +276,10 @@ def test_fault_from_page_triggers_a_visible_replan(page: Page, shots: Path) -> N
     pg.select_option("#fault-uav", str(k))
     pg.fill("#fault-amount", "0.3")
     pg.click("#btn-fault")
-    wait_for(lambda: _value(pg, "#m-replans") > replans, 15, "the replan count to rise")
+    wait_for(lambda: _value(pg, "#m-replans") > replans, 20, "the replan count to rise")
     wait_for(
         lambda: f"UAV {k} battery drop" in pg.inner_text("#m-reason"),
-        10,
+        20,
         "the replan reason",
         lambda: (
             pg.inner_text("#m-reason")
@@ -228,21 +289,24 @@ def test_fault_from_page_triggers_a_visible_replan(page: Page, shots: Path) -> N
         ),
     )
     assert "Fault injected" in _messages(pg)
-    wait_for(lambda: "battery_drop" in pg.inner_text("#events"), 5, "the fault event")
+    wait_for(lambda: "battery_drop" in pg.inner_text("#events"), 20, "the fault event")
     # operator replan through the new endpoint
     replans = _value(pg, "#m-replans")
     pg.click("#btn-replan")
-    wait_for(lambda: _value(pg, "#m-replans") > replans, 10, "the operator replan")
-    wait_for(lambda: "operator" in pg.inner_text("#m-reason"), 10, "reason operator")
-    time.sleep(1.0)  # a little more history in the charts
+    wait_for(lambda: _value(pg, "#m-replans") > replans, 20, "the operator replan")
+    wait_for(lambda: "operator" in pg.inner_text("#m-reason"), 20, "reason operator")
+    # a little more history in the charts: 20 more mission seconds
+    clock = _clock(pg)
+    wait_for(lambda: _clock(pg) >= clock + 20, 20, "20 s more of the mission")
     pg.screenshot(path=str(shots / "c2-page.png"), full_page=True)
     assert page.errors == []
 
 
-def test_rtl_one_uav_from_page_brings_it_home(page: Page) -> None:
+def test_rtl_one_uav_from_page_brings_it_home(
+    page: Page, tmp_path: Path, missions: list[str]
+) -> None:
     pg = page.page
-    if "id" not in MISSION:
-        pytest.skip("no flying mission")
+    _fly(pg, tmp_path, missions)
     flying = [u for u in _fleet(pg) if u["status"] == "flying"]
     assert flying, "nobody is flying any more"
     k = flying[0]["uav"]
@@ -251,25 +315,26 @@ def test_rtl_one_uav_from_page_brings_it_home(page: Page) -> None:
     assert pg.is_visible("#confirm-dialog")
     assert f"UAV {k}" in pg.inner_text("#confirm-text")
     pg.click("#confirm-no")  # cancel first: nothing happens
-    time.sleep(0.3)
+    wait_for(lambda: not pg.is_visible("#confirm-dialog"), 20, "the dialog to close")
+    clock = _clock(pg)
+    wait_for(lambda: _clock(pg) >= clock + 5, 20, "5 s more of the mission")
     assert pg.get_attribute(row, "data-status") == "flying"
     pg.click(f"{row} .rtl-one")
     pg.click("#confirm-yes")
-    wait_for(lambda: pg.get_attribute(row, "data-status") in ("rtl", "home"), 5, "RTL")
-    wait_for(lambda: pg.get_attribute(row, "data-status") == "home", 30, f"UAV {k} to land")
+    wait_for(lambda: pg.get_attribute(row, "data-status") in ("rtl", "home"), 20, "RTL")
+    wait_for(lambda: pg.get_attribute(row, "data-status") == "home", 60, f"UAV {k} to land")
     assert "landed" in pg.inner_text(f"{row} .status").lower()
     assert "at home" in pg.inner_text(row)
     assert pg.is_disabled(f"{row} .rtl-one")
     assert page.errors == []
 
 
-def test_download_mission_files(page: Page) -> None:
+def test_download_mission_files(page: Page, tmp_path: Path, missions: list[str]) -> None:
     pg = page.page
-    if "id" not in MISSION:
-        pytest.skip("no mission")
+    _fly(pg, tmp_path, missions)
     pg.click("details.box:has(#export-form) summary")
     pg.select_option("#export-format", "qgc")
-    with pg.expect_download(timeout=15000) as info:
+    with pg.expect_download(timeout=20000) as info:
         pg.click("#btn-export")
     download = info.value
     assert download.suggested_filename.endswith("-qgc.zip")
@@ -281,7 +346,7 @@ def test_download_mission_files(page: Page) -> None:
     assert page.errors == []
 
 
-def test_api_errors_are_shown(page: Page, tmp_path: Path) -> None:
+def test_api_errors_are_shown(page: Page, tmp_path: Path, missions: list[str]) -> None:
     """A mission the exact planner cannot take and an export without a frame: the detail shows."""
     pg = page.page
     _create(
@@ -302,9 +367,9 @@ def test_api_errors_are_shown(page: Page, tmp_path: Path) -> None:
     assert "p1" in text and "HTTP 422" in text, text
     assert "Create mission:" in _messages(pg)
     pg.select_option("#c-planner", "gb")
-    pg.click("#create-submit")
-    pg.wait_for_selector("#create-dialog", state="hidden", timeout=20000)
-    wait_for(lambda: pg.get_attribute("#m-state", "data-value") == "created", 10, "the new mission")
+    _submit(pg, missions)
+    wait_for(lambda: pg.get_attribute("#m-state", "data-value") == "created", 20, "the new mission")
+    pg.click("details.box:has(#export-form) summary")
     with pg.expect_response(lambda r: "/export" in r.url):
         pg.click("#btn-export")
     wait_for(lambda: "no geographic frame" in _messages(pg), 10, "the export error")

@@ -23,6 +23,7 @@ from pymavlink import mavwp
 from shapely.geometry import LineString, Point, Polygon, shape
 
 from c2support import free_udp_port
+from needs import unavailable
 from swarmsearch import Plan, generators, geo
 from swarmsearch import plan as make_plan
 from swarmsearch.cli import main
@@ -97,11 +98,11 @@ def test_wpl_read_by_pymavlink(plan, exported, k):
 @pytest.fixture(scope="module")
 def mission_raw() -> Iterator[object]:
     """MAVSDK's MissionRaw plugin of a ground station connected to a MAVSDK autopilot."""
-    mavsdk = pytest.importorskip("mavsdk")
     try:
+        import mavsdk
         from mavsdk.plugins.mission_raw.mission_raw import MissionRaw
-    except Exception as err:  # the native library cannot load on this machine
-        pytest.skip(f"MAVSDK cannot run here: {err}")
+    except Exception as err:  # not installed, or the native library cannot load here
+        unavailable(f"MAVSDK cannot run here: {err}")
     mavsdk.log_subscribe(lambda *_: True)
     port = free_udp_port()
     autopilot = mavsdk.Mavsdk(
@@ -114,7 +115,7 @@ def mission_raw() -> Iterator[object]:
     station.add_any_connection(f"udpin://127.0.0.1:{port}")
     system = station.first_autopilot(10.0)
     if system is None:
-        pytest.skip("the loopback MAVSDK autopilot did not show up")
+        unavailable("the loopback MAVSDK autopilot did not show up")
     yield MissionRaw(system)
     station.destroy()
     autopilot.destroy()

@@ -8,6 +8,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import swarmsearch
+from needs import unavailable
 from reference import independent_violations, reference_dp, reference_gb
 from strategies import instances
 from swarmsearch import (
@@ -227,7 +228,7 @@ def test_every_planner_is_feasible_and_deterministic(method, inst):
         first = swarmsearch.plan(inst, method, rng=1, **options)
     except UnsupportedError as err:
         if "pip install" in str(err):
-            pytest.skip(str(err))
+            unavailable(str(err))
         raise
     except InfeasibleError:
         assert spec.exact or "objective" in spec.options

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 
+from needs import need_module
 from reference import best_path_time
 from strategies import instances
 from swarmsearch import Instance, generators
@@ -138,7 +139,7 @@ def test_time_limit_alone_gives_a_feasible_plan() -> None:
 
 @pytest.mark.parametrize("method, module", [("pyvrp", "pyvrp"), ("ortools", "ortools")])
 def test_baselines_feasible(method: str, module: str) -> None:
-    pytest.importorskip(module)
+    need_module(module, "pip install -e '.[baselines]'")
     inst = generators.random(40, 2000, 3000, n_uavs=3, rng=1, budget_min=4, budget_max=6)
     inst = inst.replace(starts=[0, 5, 9])
     p = plan(inst, method, time_limit=0.5)
@@ -147,13 +148,40 @@ def test_baselines_feasible(method: str, module: str) -> None:
     assert p.score >= plan(inst, "gb").score * 0.8
 
 
-def test_time_limit_is_roughly_kept() -> None:
-    """A loose invariant (speed belongs in the benchmarks): seeding and search stop near it."""
-    plan(tiny(0), "swarm", iterations=1)  # numba's cache load is not part of the limit
+class _Clock:
+    """A stand-in for ``time.perf_counter`` that moves on by ``tick`` seconds per reading."""
+
+    def __init__(self, tick: float) -> None:
+        self.now, self.tick, self.readings = 1000.0, tick, 0
+
+    def perf_counter(self) -> float:
+        self.now += self.tick
+        self.readings += 1
+        return self.now
+
+
+@pytest.mark.parametrize("objective", ["coverage", "total-time"])
+def test_time_limit_is_kept_on_the_planners_own_clock(monkeypatch, objective: str) -> None:
+    """The search stops at its time limit as its clock tells it (no wall clock here).
+
+    The planner's clock is replaced by one that advances a fixed step per reading, so a
+    search that ignored its deadline would run on (and the test would hang), and one
+    that stopped too early would read the clock far fewer times than the limit allows.
+    """
+    from swarmsearch.planners import swarm as sw
+
     inst = generators.random(300, 2000, 3000, n_uavs=3, rng=4, budget_min=6, budget_max=9)
-    p = plan(inst, "swarm", time_limit=0.3)
-    assert p.is_feasible()
-    assert p.runtime is not None and p.runtime < 0.3 * 1.5 + 0.2
+    if objective != "coverage":
+        inst = inst.replace(budgets=[1e6] * inst.n_uavs)  # full coverage is easy
+    clock = _Clock(tick=1e-3)
+    monkeypatch.setattr(sw, "time", clock)
+    began = clock.now
+    p = plan(inst, "swarm", time_limit=0.3, objective=objective)
+    spent = clock.now - began
+    assert p.is_feasible(), p.violations()
+    assert p.info["iterations"] > 0  # it did search
+    # it stops within a few clock readings of the limit: not much before, never far after
+    assert 0.3 * 0.5 <= spent <= 0.3 + 10 * clock.tick
 
 
 def test_weighted_top_like_instance_is_feasible_and_deterministic() -> None:

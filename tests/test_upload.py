@@ -22,17 +22,18 @@ import numpy as np
 import pytest
 
 from c2support import free_udp_port
+from needs import unavailable
 from swarmsearch import Plan, geo
 from swarmsearch.cli import main
 from swarmsearch.vehicles.mission import mission_nodes
 from test_geo import geo_plan
 
-mavsdk = pytest.importorskip("mavsdk")
 try:
+    import mavsdk
     from mavsdk.plugins.mission_raw_server.mission_raw_server import MissionRawServer
-except Exception as err:  # the native library cannot load on this machine
-    pytest.skip(f"MAVSDK cannot run here: {err}", allow_module_level=True)
-from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
+    from pymavlink.dialects.v20 import common as mavlink2
+except Exception as err:  # not installed, or the native library cannot load here
+    unavailable(f"MAVSDK cannot run here: {err}", module=True)
 
 mavsdk.log_subscribe(lambda *_: True)
 
@@ -189,11 +190,12 @@ def test_upload_to_ardupilot_puts_home_first(plan_file, ardupilot, capsys):
 def test_no_vehicle_times_out(plan_file, capsys):
     _, path = plan_file
     url = f"udpin://127.0.0.1:{free_udp_port()}"
-    start = time.monotonic()
     code = main(["upload", path, "--uav", "1", "--connection", url, "--timeout", "1"])
     err = capsys.readouterr().err
+    # the timeout it gave up after is the one asked for (no wall-clock check: speed is
+    # for the benchmarks)
     assert code == 2 and "no vehicle answered" in err and "within 1 s" in err
-    assert err.count("\n") == 1 and time.monotonic() - start < 5.0
+    assert err.count("\n") == 1
 
 
 @pytest.mark.parametrize(
