@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -9,6 +10,7 @@ import pytest
 
 import swarmsearch
 from swarmsearch import SwarmSearchError, generators
+from swarmsearch.c2.fleet import Telemetry
 from swarmsearch.c2.mission import MissionEngine, MissionStateError, UnknownUavError
 from swarmsearch.c2.sim import SimFleet
 from swarmsearch.c2.study import run_mission, run_study
@@ -31,12 +33,154 @@ def _run(engine: MissionEngine, until: float = 1e9, dt: float = 1.0) -> None:
         engine.step(dt)
 
 
-def _assert_everyone_gets_home(engine: MissionEngine) -> None:
+# -- an oracle written from the problem statement, not from the engine ------------------------
+def oracle_time(inst: swarmsearch.Instance, x: float, y: float, route: list[int]) -> float:
+    """Seconds to fly straight from ``(x, y)`` through ``route`` (then home) at the speed.
+
+    An empty route means straight home. Plain Python (``math.dist``), so that a slip in
+    the engine's own figures (say, the leg from the UAV to its first node left out)
+    cannot hide in the check.
+    """
+    sx, sy = (float(c) for c in inst.coords[inst.source])
+    points = [(x, y), *((float(inst.coords[v][0]), float(inst.coords[v][1])) for v in route)]
+    if points[-1] != (sx, sy) or len(points) == 1:
+        points.append((sx, sy))
+    return math.fsum(math.dist(a, b) for a, b in itertools.pairwise(points)) / inst.speed
+
+
+def true_flight_left(fleet: SimFleet, uav: int) -> float:
+    """The simulator's ground truth: energy left at the UAV's own consumption rate."""
+    v = fleet.vehicles[uav]
+    return max(v.energy, 0.0) / v.bias
+
+
+def _assert_everyone_gets_home(engine: MissionEngine, fleet: SimFleet) -> None:
+    """Right after a plan: every UAV in the air can fly its route home, per the oracle."""
+    inst = engine.instance
     for t in engine.tracks:
         if t.status in ("flying", "holding"):
-            assert t.route and t.route[-1] == engine.instance.source
-            assert engine.route_time(t) <= t.available * (1 + 1e-9)
-            assert not (set(t.route) - {engine.instance.source}) & set(engine.visited)
+            v = fleet.vehicles[t.uav]
+            assert t.route and t.route[-1] == inst.source
+            need = oracle_time(inst, v.x, v.y, t.route)
+            assert need <= t.available * (1 + 1e-9), (t.uav, need, t.available)
+            assert not (set(t.route) - {inst.source}) & set(engine.visited)
+
+
+@pytest.mark.parametrize("seed", [0, 3, 9])
+def test_engine_flight_times_agree_with_the_oracle_at_every_step(seed: int) -> None:
+    """What the engine decides on (route and home times, flight left) checked step by step.
+
+    Faults included: a battery drop, a UAV sent home, and a pause.
+    """
+    engine, fleet = _mission(seed=seed)
+    inst = engine.instance
+    engine.start()
+    checked = 0
+    while engine.active:
+        engine.step(1.0)
+        if engine.clock == 40:
+            engine.inject({"kind": "battery_drop", "uav": 0, "amount": 0.2})
+        if engine.clock == 70:
+            engine.rtl(1)
+        if engine.clock == 90 and engine.state == "running":
+            engine.pause()
+        if engine.clock == 110 and engine.state == "paused":
+            engine.resume()
+        for t in engine.tracks:
+            if t.status not in ("flying", "holding", "rtl"):
+                continue
+            v = fleet.vehicles[t.uav]
+            assert (t.x, t.y) == (v.x, v.y)  # the engine knows where the UAV is
+            want = oracle_time(inst, v.x, v.y, t.route)
+            assert engine.route_time(t) == pytest.approx(want, rel=1e-9, abs=1e-9)
+            assert engine.home_time(t) == pytest.approx(oracle_time(inst, v.x, v.y, []), rel=1e-9)
+            if t.status == "flying":  # the margin check keeps every route home affordable
+                assert want <= t.available * (1 + 1e-9), (engine.clock, t.uav, want, t.available)
+            checked += 1
+    assert checked > 100 and not fleet.depleted
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_flight_left_converges_to_the_simulated_truth(seed: int) -> None:
+    """``flight_left`` (battery / estimated rate) against the simulator's own drain rate."""
+    engine, fleet = _mission(seed=seed)
+    engine.start()
+    worst = 0.0
+    while engine.active:
+        engine.step(1.0)
+        for msg, t in zip(engine.state_message()["uavs"], engine.tracks, strict=True):
+            if t.status == "flying" and t.airtime >= 60:
+                truth = true_flight_left(fleet, t.uav)
+                worst = max(worst, abs(msg["flight_left"] - truth) / t.capacity)
+    biases = [v.bias for v in fleet.vehicles]
+    assert max(abs(b - 1) for b in biases) > 0.05  # the estimate had something to learn
+    assert worst <= 0.05
+
+
+class ScriptedFleet:
+    """A fleet that reports what the test says and records the commands (engine unit tests)."""
+
+    kind = "scripted"
+
+    def __init__(self) -> None:
+        self.next: list[Telemetry] = []
+        self.uploads: list[tuple[int, list[int]]] = []
+        self.rtls: list[int] = []
+
+    def upload(self, uav: int, route: list[int]) -> None:
+        self.uploads.append((uav, list(route)))
+
+    def hold(self, uav: int) -> None:
+        pass
+
+    def rtl(self, uav: int) -> None:
+        self.rtls.append(uav)
+
+    def advance(self, dt: float) -> list[Telemetry]:
+        out, self.next = self.next, []
+        return out
+
+    def inject(self, fault: object) -> dict[str, object]:
+        raise NotImplementedError
+
+    def snapshot(self) -> dict[str, object]:
+        return {}
+
+
+@pytest.mark.parametrize("fits", [False, True])
+def test_margin_counts_the_leg_from_the_uav_to_its_next_node(fits: bool) -> None:
+    """A UAV half-way along a long first leg: its route fits its battery only without that leg.
+
+    The engine must see that the route no longer fits (and replan), and must not replan
+    when it does fit, the leg counted once.
+    """
+    inst = swarmsearch.Instance(
+        [[0, 0], [1000, 0], [1000, 100]], source=0, speed=10.0, budgets=[400.0]
+    )
+    fleet = ScriptedFleet()
+    engine = MissionEngine("m", inst, fleet, planner="gb", replan_every=1e6)  # type: ignore[arg-type]
+    engine.initial_plan()
+    engine.start()
+    route = list(engine.tracks[0].route)
+    assert route == [1, 2, 0] and fleet.uploads == [(0, route)]
+    x, y = 500.0, 0.0  # half-way to node 1
+    need = oracle_time(inst, x, y, route)  # 50 + 10 + 100.5 s
+    without_leg = oracle_time(inst, *inst.coords[route[0]], route[1:])  # 110.5 s
+    reserve_half = 1 - engine.reserve / 2
+    # the battery left: either between "fits without the leg" and "fits with it", or ample
+    left = need / reserve_half + 20 if fits else (without_leg / reserve_half + need) / 2
+    assert fits or without_leg / reserve_half < left < need
+    fleet.next = [Telemetry(0, x, y, left / 400.0, 400.0, "mission")]
+    engine.step(1.0)
+    reasons = [p["reason"] for p in engine.take_outbox().plans]
+    if fits:
+        assert reasons == ["initial"] and engine.tracks[0].route == route
+        return
+    assert reasons == ["initial", "battery margin"]
+    t = engine.tracks[0]
+    new = [r for u, r in fleet.uploads[1:] if u == 0]
+    assert fleet.rtls == [0] or (new and new[-1] == t.route)
+    assert oracle_time(inst, x, y, t.route) <= t.available * (1 - engine.reserve) + 1e-9
 
 
 def test_sim_flies_at_speed_and_drains_per_bias():
@@ -74,7 +218,7 @@ def test_nominal_mission_completes_with_everyone_home():
         visited = set(engine.visited)
         if engine.version != version:
             version = engine.version
-            _assert_everyone_gets_home(engine)
+            _assert_everyone_gets_home(engine, fleet)
     assert engine.state == "completed" and not fleet.depleted
     assert all(t.status == "home" for t in engine.tracks)
     assert engine.coverage >= 0.85 * offline
@@ -108,7 +252,7 @@ def test_lost_uav_nodes_are_reassigned():
     assert unvisited and unvisited <= others | set(engine.visited)
     plans = engine.take_outbox().plans
     assert plans[-1]["reason"] == "UAV 1 lost" and "1" not in plans[-1]["routes"]
-    _assert_everyone_gets_home(engine)
+    _assert_everyone_gets_home(engine, fleet)
     _run(engine)
     assert engine.state == "completed" and not fleet.depleted
 
@@ -122,7 +266,7 @@ def test_battery_drop_triggers_replan_and_still_gets_home():
     out = engine.take_outbox()
     assert "battery_drop" in [e["kind"] for e in out.events]
     assert "battery drop" in out.plans[-1]["reason"]
-    _assert_everyone_gets_home(engine)
+    _assert_everyone_gets_home(engine, fleet)
     _run(engine)
     assert not fleet.depleted
 
@@ -157,7 +301,7 @@ def test_return_early_and_join():
 
 
 def test_pause_holds_and_resume_replans():
-    engine, _ = _mission(seed=7)
+    engine, fleet = _mission(seed=7)
     engine.start()
     _run(engine, until=30)
     engine.pause()
@@ -170,7 +314,7 @@ def test_pause_holds_and_resume_replans():
         engine.pause()
     engine.resume()
     assert engine.take_outbox().plans[-1]["reason"] == "resumed"
-    _assert_everyone_gets_home(engine)
+    _assert_everyone_gets_home(engine, fleet)
 
 
 def test_long_pause_sends_uavs_home_before_the_reserve_is_gone():
@@ -221,10 +365,11 @@ def test_checkpoint_restore_continues_and_keeps_visited():
     _run(engine, until=50)
     saved, visited = engine.checkpoint(), dict(engine.visited)
     inst = swarmsearch.Instance.from_dict(saved["instance"])
-    again = MissionEngine("m", inst, SimFleet.restore(inst, saved["fleet"]))
+    restored = SimFleet.restore(inst, saved["fleet"])
+    again = MissionEngine("m", inst, restored)
     again.restore(saved, visited)
     again.replan("server restarted")
-    _assert_everyone_gets_home(again)
+    _assert_everyone_gets_home(again, restored)
     _run(again)
     assert set(visited) <= set(again.visited) and again.state == "completed"
     xy = [(v.x, v.y) for v in fleet.vehicles]
