@@ -121,3 +121,30 @@ def best_score(inst) -> float:
     for choice in itertools.product(*options):
         best = max(best, math.fsum(inst.scores[v] for v in fixed.union(*choice)))
     return best
+
+
+def can_cover_all(inst) -> bool:
+    """Whether the UAVs can visit every node within their budgets (brute force).
+
+    Every split of the free nodes among the UAVs, each share flown in its best order;
+    budgets compared with the instance's own tolerance rule, as a planner must.
+    """
+    fixed = {inst.source, *inst.starts}
+    free = [v for v in range(inst.n) if v not in fixed]
+    for owner in itertools.product(range(inst.n_uavs), repeat=len(free)):
+        shares = [tuple(v for v, o in zip(free, owner) if o == k) for k in range(inst.n_uavs)]
+        if all(
+            inst.within_budget(best_path_time(inst, inst.starts[k], share), k)
+            for k, share in enumerate(shares)
+        ):
+            return True
+    return False
+
+
+def covering_budgets(inst) -> list[float]:
+    """Budgets with which each UAV alone can visit every node (in index order) and get home."""
+    out = []
+    for start in inst.starts:
+        order = [start, *(v for v in range(inst.n) if v not in (start, inst.source)), inst.source]
+        out.append(tour_time(inst, order) + 1.0)
+    return out

@@ -9,7 +9,13 @@ from hypothesis import strategies as st
 
 import swarmsearch
 from needs import unavailable
-from reference import independent_violations, reference_dp, reference_gb
+from reference import (
+    can_cover_all,
+    covering_budgets,
+    independent_violations,
+    reference_dp,
+    reference_gb,
+)
 from strategies import instances
 from swarmsearch import (
     InfeasibleError,
@@ -231,13 +237,42 @@ def test_every_planner_is_feasible_and_deterministic(method, inst):
             unavailable(str(err))
         raise
     except InfeasibleError:
-        assert spec.exact or "objective" in spec.options
+        # only a model bound to cover every node may refuse, and only when it really cannot
+        assert method in COVER_ALL, f"{method} refused an instance every UAV can fly home on"
+        assert not can_cover_all(inst), f"{method} called a coverable instance infeasible"
         return
     assert first.is_feasible(), first.violations()
     assert independent_violations(inst, first.tours) == []
     if spec.time_limit and not spec.exact and "iterations" not in spec.options:
         return  # a pure time limit is not deterministic
     assert swarmsearch.plan(inst, method, rng=1, **options).tours == first.tours
+
+
+#: Planners and options whose objective is to visit every node (minimum total or longest
+#: flight time): they may answer InfeasibleError, and must not when the budgets cover all.
+COVER_ALL_RUNS = [
+    ("p1", {}),
+    ("p2", {}),
+    ("swarm", {"objective": "total-time", "iterations": 30}),
+    ("swarm", {"objective": "makespan", "iterations": 30}),
+]
+COVER_ALL = {name for name, _ in COVER_ALL_RUNS}
+
+
+@pytest.mark.parametrize(
+    ("method", "options"),
+    COVER_ALL_RUNS,
+    ids=[f"{m}-{o.get('objective', '')}" for m, o in COVER_ALL_RUNS],
+)
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(inst=instances(max_nodes=7, max_uavs=2))
+def test_cover_all_planners_cover_an_instance_feasible_by_construction(method, options, inst):
+    """Budgets with which any one UAV could visit everything: no InfeasibleError allowed."""
+    inst = inst.replace(budgets=covering_budgets(inst))
+    result = swarmsearch.plan(inst, method, rng=1, **options)
+    assert independent_violations(inst, result.tours) == []
+    assert result.is_feasible() and result.coverage == 1.0
+    assert set(result.visited) == set(range(inst.n))
 
 
 @pytest.mark.parametrize("method", HEURISTICS)
