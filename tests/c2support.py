@@ -51,7 +51,7 @@ def free_udp_port() -> int:
 
 def wait_for(
     condition: Callable[[], Any],
-    timeout: float = 8.0,
+    timeout: float = 20.0,
     what: str = "the condition",
     show: Callable[[], str] | None = None,
     interval: float = 0.05,

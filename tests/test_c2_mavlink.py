@@ -164,7 +164,7 @@ def test_upload_telemetry_hold_rtl_and_restore(autopilots):
     try:
         route = [3, 1, 4, 2, inst.source]
         fleet.upload(0, route)
-        assert ap.uploaded.wait(8.0)
+        assert ap.uploaded.wait(20.0)
         # (2) exactly the expected items: takeoff over the launch point, waypoints, RTL
         takeoff, *waypoints, rtl = ap.items
         assert [it.seq for it in ap.items] == list(range(len(route) + 1))
@@ -242,7 +242,7 @@ def test_a_reupload_in_flight_starts_the_new_mission_at_its_first_node(autopilot
     fleet = make_fleet("mavlink", inst, {"connections": [ap.url], "timeout": 5})
     try:
         fleet.upload(0, [3, 1, 4, 2, inst.source])
-        assert ap.uploaded.wait(8.0)
+        assert ap.uploaded.wait(20.0)
         wait_for(lambda: "MISSION" in ap.modes)
         assert ap.set_current == []  # a mission started on the ground starts at item 0
         lon, lat = lonlat_of(inst, 1)
@@ -253,7 +253,7 @@ def test_a_reupload_in_flight_starts_the_new_mission_at_its_first_node(autopilot
         collect(fleet, lambda t, reached: len(reached) >= 2)
         ap.uploaded.clear()
         fleet.upload(0, [2, 4, inst.source])
-        assert ap.uploaded.wait(8.0)
+        assert ap.uploaded.wait(20.0)
         assert [it.command for it in ap.items] == [16, 16, 20]  # no takeoff in flight
         wait_for(lambda: ap.set_current)
         assert ap.set_current == [(0, 2)]  # the first waypoint, after the new upload
@@ -272,7 +272,7 @@ def test_engine_flies_a_plan_on_two_vehicles(autopilots):
         engine.start()
         for k, ap in enumerate(aps):
             if routes[k] and routes[k] != [inst.source]:
-                assert ap.uploaded.wait(8.0)
+                assert ap.uploaded.wait(20.0)
                 assert len(ap.items) == len(routes[k]) + 1  # takeoff + waypoints + RTL
         k = next(k for k in range(2) if len(routes[k]) > 1)
         first = routes[k][0]

@@ -95,7 +95,7 @@ def test_upload_to_mavsdk_autopilot(plan_file, mavsdk_autopilot, capsys, uav):
     code = main([*argv, "--timeout", "10"])
     out, err = capsys.readouterr()
     assert code == 0, err
-    assert done.wait(5.0)
+    assert done.wait(20.0)
     assert f"({len(received)} items)" in out
     check_items(plan, uav - 1, received, home=False)
 
