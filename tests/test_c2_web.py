@@ -183,6 +183,11 @@ def _submit(pg: Any, missions: list[str]) -> str:
         lambda: _selected(pg) not in known and _selected(pg), 20, "the new mission to show"
     )
     missions.append(mid)
+    wait_for(
+        lambda: pg.evaluate("__c2.state && __c2.state.mission") == mid,
+        20,
+        f"the page to show mission {mid}",
+    )
     return str(mid)
 
 
@@ -197,7 +202,7 @@ def _create_and_start(
     _create(pg, tmp, **AREA_FORM, spacing="80", bmin="8", bmax="10")
     _submit(pg, missions)
     wait_for(lambda: len(_fleet(pg)) == 4, 20, "four UAVs in the fleet panel")
-    assert pg.get_attribute("#m-state", "data-value") == "created"
+    wait_for(lambda: pg.get_attribute("#m-state", "data-value") == "created", 20, "created")
     assert "created" in _messages(pg)
     before = {u["uav"]: (u["x"], u["y"]) for u in _fleet(pg)}
     coverage = _value(pg, "#m-coverage")

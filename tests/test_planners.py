@@ -319,3 +319,13 @@ def test_reserve_keeps_part_of_each_budget(method):
     assert plan.is_feasible() and plan.info["reserve"] == 0.3
     assert all(t <= 0.7 * b * (1 + 1e-9) for t, b in zip(plan.tour_times, inst.budgets))
     assert plan.coverage <= swarmsearch.plan(inst, method).coverage
+
+
+@pytest.mark.parametrize("method", HEURISTICS)
+def test_two_nodes_out_of_reach_stay_unvisited(method):
+    """Found by the conformance test: with n = 2, 1 + ln n < 2, so CV-AX's free threshold
+    B/(1 + ln n) let in a subtree whose double-tree tour (2 x 6.08 s) overflew B = 12 s."""
+    inst = Instance([[0, 0], [6, 1]], source=0, speed=1.0, budgets=[12.0])
+    plan = swarmsearch.plan(inst, method)
+    assert independent_violations(inst, plan.tours) == []
+    assert plan.tours == ((0, 0),)

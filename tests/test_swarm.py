@@ -170,10 +170,10 @@ def test_time_limit_is_kept_on_the_planners_own_clock(monkeypatch, objective: st
     """
     from swarmsearch.planners import swarm as sw
 
-    inst = generators.random(300, 2000, 3000, n_uavs=3, rng=4, budget_min=6, budget_max=9)
+    inst = generators.random(100, 2000, 3000, n_uavs=3, rng=4, budget_min=4, budget_max=6)
     if objective != "coverage":
         inst = inst.replace(budgets=[1e6] * inst.n_uavs)  # full coverage is easy
-    clock = _Clock(tick=1e-3)
+    clock = _Clock(tick=1e-2)  # about 30 readings in 0.3 s: a few batches of iterations
     monkeypatch.setattr(sw, "time", clock)
     began = clock.now
     p = plan(inst, "swarm", time_limit=0.3, objective=objective)

@@ -274,5 +274,6 @@ def cv_opt(instance: Instance, **_: Any) -> Output:
 @register("cv-ax", "Christofides variant (paper Alg. 1) with greedy approximate matching")
 def cv_ax(instance: Instance, **_: Any) -> Output:
     """CV-AX: subtrees accepted freely below ``B(k)/(1 + ln n)``, greedy matching."""
-    factor = 1.0 + math.log(instance.n)
+    # at least 2: below B/2 the double-tree fallback fits (1 + ln n < 2 when n = 2)
+    factor = max(2.0, 1.0 + math.log(instance.n))
     return _christofides_variant(instance, greedy_matching, lambda budget: budget / factor)
