@@ -5,8 +5,19 @@ import sys
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
 
 sys.path.insert(0, str(Path(__file__).parent))
+
+from needs import CI
+
+# No per-example deadline anywhere (a loaded machine is not a failing test). Under CI the
+# examples are derandomized: the same run every time, so CI never fails at random; an
+# ordinary run draws new examples and may find new bugs (Hypothesis keeps them in its
+# database and replays them first).
+settings.register_profile("dev", deadline=None)
+settings.register_profile("ci", deadline=None, derandomize=True, print_blob=True)
+settings.load_profile("ci" if CI else "dev")
 
 #: The shared TOP benchmark: $SWARMSEARCH_TOP_DIR (as for `experiment top`), else the
 #: folder next to the repository.
