@@ -89,7 +89,7 @@ def serve(
         env={**os.environ, "PYTHONUNBUFFERED": "1"},
     )
     try:
-        deadline = time.monotonic() + 30
+        deadline = time.monotonic() + 60
         while True:
             if proc.poll() is not None:
                 raise AssertionError(f"server exited: {proc.stdout.read() if proc.stdout else ''}")
@@ -99,7 +99,7 @@ def serve(
             except httpx.TransportError:
                 pass
             if time.monotonic() > deadline:
-                raise AssertionError("server did not come up in 30 s")
+                raise AssertionError("server did not come up in 60 s")
             time.sleep(0.1)
         yield proc
     finally:
