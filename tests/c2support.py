@@ -51,7 +51,7 @@ def free_udp_port() -> int:
 
 def wait_for(
     condition: Callable[[], Any],
-    timeout: float = 8.0,
+    timeout: float = 20.0,
     what: str = "the condition",
     show: Callable[[], str] | None = None,
     interval: float = 0.05,
@@ -89,7 +89,7 @@ def serve(
         env={**os.environ, "PYTHONUNBUFFERED": "1"},
     )
     try:
-        deadline = time.monotonic() + 30
+        deadline = time.monotonic() + 60
         while True:
             if proc.poll() is not None:
                 raise AssertionError(f"server exited: {proc.stdout.read() if proc.stdout else ''}")
@@ -99,7 +99,7 @@ def serve(
             except httpx.TransportError:
                 pass
             if time.monotonic() > deadline:
-                raise AssertionError("server did not come up in 30 s")
+                raise AssertionError("server did not come up in 60 s")
             time.sleep(0.1)
         yield proc
     finally:

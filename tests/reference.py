@@ -101,3 +101,50 @@ def independent_violations(inst, tours) -> list[str]:
         if time > inst.budgets[k] * (1 + 1e-9) + 1e-9:
             problems.append(f"UAV {k}: {time} > {inst.budgets[k]}")
     return problems
+
+
+def best_score(inst) -> float:
+    """Highest total score of the distinct nodes the UAVs can visit within their budgets.
+
+    Brute force: for each UAV every set of nodes it can fly (best order, from its start
+    to the source, within its budget), then every combination of one set per UAV.
+    """
+    fixed = {inst.source, *inst.starts}
+    free = [v for v in range(inst.n) if v not in fixed]
+    subsets = [c for r in range(len(free) + 1) for c in itertools.combinations(free, r)]
+    options = []
+    for k, start in enumerate(inst.starts):
+        budget = inst.budgets[k]
+        fits = [set(sub) for sub in subsets if best_path_time(inst, start, sub) <= budget + 1e-9]
+        options.append(fits)
+    best = 0.0
+    for choice in itertools.product(*options):
+        best = max(best, math.fsum(inst.scores[v] for v in fixed.union(*choice)))
+    return best
+
+
+def can_cover_all(inst) -> bool:
+    """Whether the UAVs can visit every node within their budgets (brute force).
+
+    Every split of the free nodes among the UAVs, each share flown in its best order;
+    budgets compared with the instance's own tolerance rule, as a planner must.
+    """
+    fixed = {inst.source, *inst.starts}
+    free = [v for v in range(inst.n) if v not in fixed]
+    for owner in itertools.product(range(inst.n_uavs), repeat=len(free)):
+        shares = [tuple(v for v, o in zip(free, owner) if o == k) for k in range(inst.n_uavs)]
+        if all(
+            inst.within_budget(best_path_time(inst, inst.starts[k], share), k)
+            for k, share in enumerate(shares)
+        ):
+            return True
+    return False
+
+
+def covering_budgets(inst) -> list[float]:
+    """Budgets with which each UAV alone can visit every node (in index order) and get home."""
+    out = []
+    for start in inst.starts:
+        order = [start, *(v for v in range(inst.n) if v not in (start, inst.source)), inst.source]
+        out.append(tour_time(inst, order) + 1.0)
+    return out

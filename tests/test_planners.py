@@ -8,7 +8,14 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import swarmsearch
-from reference import independent_violations, reference_dp, reference_gb
+from needs import unavailable
+from reference import (
+    can_cover_all,
+    covering_budgets,
+    independent_violations,
+    reference_dp,
+    reference_gb,
+)
 from strategies import instances
 from swarmsearch import (
     InfeasibleError,
@@ -231,16 +238,45 @@ def test_every_planner_is_feasible_and_deterministic(method, inst):
         first = swarmsearch.plan(inst, method, rng=1, **options)
     except UnsupportedError as err:
         if "pip install" in str(err):
-            pytest.skip(str(err))
+            unavailable(str(err))
         raise
     except InfeasibleError:
-        assert spec.exact or "objective" in spec.options
+        # only a model bound to cover every node may refuse, and only when it really cannot
+        assert method in COVER_ALL, f"{method} refused an instance every UAV can fly home on"
+        assert not can_cover_all(inst), f"{method} called a coverable instance infeasible"
         return
     assert first.is_feasible(), first.violations()
     assert independent_violations(inst, first.tours) == []
     if spec.time_limit and not spec.exact and "iterations" not in spec.options:
         return  # a pure time limit is not deterministic
     assert swarmsearch.plan(inst, method, rng=1, **options).tours == first.tours
+
+
+#: Planners and options whose objective is to visit every node (minimum total or longest
+#: flight time): they may answer InfeasibleError, and must not when the budgets cover all.
+COVER_ALL_RUNS = [
+    ("p1", {}),
+    ("p2", {}),
+    ("swarm", {"objective": "total-time", "iterations": 30}),
+    ("swarm", {"objective": "makespan", "iterations": 30}),
+]
+COVER_ALL = {name for name, _ in COVER_ALL_RUNS}
+
+
+@pytest.mark.parametrize(
+    ("method", "options"),
+    COVER_ALL_RUNS,
+    ids=[f"{m}-{o.get('objective', '')}" for m, o in COVER_ALL_RUNS],
+)
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(inst=instances(max_nodes=7, max_uavs=2))
+def test_cover_all_planners_cover_an_instance_feasible_by_construction(method, options, inst):
+    """Budgets with which any one UAV could visit everything: no InfeasibleError allowed."""
+    inst = inst.replace(budgets=covering_budgets(inst))
+    result = swarmsearch.plan(inst, method, rng=1, **options)
+    assert independent_violations(inst, result.tours) == []
+    assert result.is_feasible() and result.coverage == 1.0
+    assert set(result.visited) == set(range(inst.n))
 
 
 @pytest.mark.parametrize("method", HEURISTICS)
@@ -287,3 +323,13 @@ def test_reserve_keeps_part_of_each_budget(method):
     assert plan.is_feasible() and plan.info["reserve"] == 0.3
     assert all(t <= 0.7 * b * (1 + 1e-9) for t, b in zip(plan.tour_times, inst.budgets))
     assert plan.coverage <= swarmsearch.plan(inst, method).coverage
+
+
+@pytest.mark.parametrize("method", HEURISTICS)
+def test_two_nodes_out_of_reach_stay_unvisited(method):
+    """Found by the conformance test: with n = 2, 1 + ln n < 2, so CV-AX's free threshold
+    B/(1 + ln n) let in a subtree whose double-tree tour (2 x 6.08 s) overflew B = 12 s."""
+    inst = Instance([[0, 0], [6, 1]], source=0, speed=1.0, budgets=[12.0])
+    plan = swarmsearch.plan(inst, method)
+    assert independent_violations(inst, plan.tours) == []
+    assert plan.tours == ((0, 0),)
