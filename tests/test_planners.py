@@ -206,14 +206,14 @@ def test_cv_quick_bound_does_not_change_decisions(monkeypatch, method, maker):
 
 # -- every planner: feasible and deterministic -------------------------------------------------
 def registered():
-    return list(swarmsearch.planners())
+    return list(swarmsearch.available_planners())
 
 
 @pytest.mark.parametrize("method", registered())
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(inst=instances(max_nodes=7, max_uavs=2))
 def test_every_planner_is_feasible_and_deterministic(method, inst):
-    spec = swarmsearch.planners()[method]
+    spec = swarmsearch.available_planners()[method]
     if not spec.starts and any(s != inst.source for s in inst.starts):
         with pytest.raises(UnsupportedError):
             swarmsearch.plan(inst, method)

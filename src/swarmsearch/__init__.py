@@ -4,9 +4,18 @@
 >>> inst = swarmsearch.generators.grid(10, 10, 1000, 1000, n_uavs=2, rng=0)
 >>> swarmsearch.plan(inst, "dp").is_feasible()
 True
+>>> "gb" in swarmsearch.available_planners()
+True
+
+``swarmsearch.plan`` is the front door (:func:`swarmsearch.planners.plan`), and
+``swarmsearch.planners`` the subpackage of planners and their registry. Importing
+``swarmsearch`` loads numpy and no planner: each planner's module (numba, rustworkx,
+HiGHS, ...) is imported the first time it is used.
 """
 
-from swarmsearch import generators
+from typing import TYPE_CHECKING
+
+from swarmsearch import errors, generators
 from swarmsearch.errors import (
     InfeasibleError,
     InvalidInstanceError,
@@ -17,7 +26,20 @@ from swarmsearch.errors import (
 )
 from swarmsearch.instance import Instance
 from swarmsearch.plan import Plan
-from swarmsearch.planners import plan, planners
+
+if TYPE_CHECKING:
+    # the subpackage, still callable as the deprecated ``swarmsearch.planners()`` (which
+    # the C2 server calls until it moves to ``available_planners()``)
+    from swarmsearch.planners import _CallablePackage
+
+    planners: _CallablePackage
+else:
+    from swarmsearch import planners
+
+# isort: split
+# The front door, bound after ``swarmsearch.plan`` (the module of ``Plan``) was imported,
+# so that the name means the function; the module stays importable by its full name.
+from swarmsearch.planners import available_planners, plan
 
 __version__ = "0.1.0"
 
@@ -30,6 +52,9 @@ __all__ = [
     "SwarmSearchError",
     "TooLargeError",
     "UnsupportedError",
+    "__version__",
+    "available_planners",
+    "errors",
     "generators",
     "plan",
     "planners",

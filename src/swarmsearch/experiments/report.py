@@ -17,7 +17,7 @@ from swarmsearch.experiments.scenario import (
     is_paper_setup,
     planner_rng,
 )
-from swarmsearch.planners import plan, planners
+from swarmsearch.planners import available_planners, plan
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -183,7 +183,7 @@ def _comparison_section(summary: pd.DataFrame) -> list[str]:
 
 
 def _timed_note(exp: Experiment) -> str:
-    known = planners()
+    known = available_planners()
     timed = [
         a
         for a in exp.algorithms
@@ -295,7 +295,7 @@ def save_tour_examples(outdir: Path, exp: Experiment, draw: int = 0) -> list[Pat
     from swarmsearch.plotting import save_plan_figure
 
     k = PAPER_FLEET if PAPER_FLEET in exp.fleets else sorted(exp.fleets)[len(exp.fleets) // 2]
-    known = planners()
+    known = available_planners()
     written = []
     for j, net in enumerate(exp.networks):
         inst = build_instance(exp, j, draw, k)

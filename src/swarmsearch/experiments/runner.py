@@ -29,7 +29,7 @@ from swarmsearch.errors import SwarmSearchError
 from swarmsearch.experiments import metrics
 from swarmsearch.experiments.scenario import Experiment, build_instance, planner_rng
 from swarmsearch.instance import read_json, write_json_atomic
-from swarmsearch.planners import plan, planners
+from swarmsearch.planners import available_planners, plan
 
 logger = logging.getLogger("swarmsearch")
 
@@ -86,7 +86,7 @@ def run_task(task: Task) -> list[dict[str, Any]]:
     exp = task.experiment
     inst = build_instance(exp, task.network, task.draw, task.uavs)
     net = exp.networks[task.network]
-    known = planners()
+    known = available_planners()
     rows = []
     for name in task.algorithms:
         limit = exp.time_limit if known[name].time_limit else None

@@ -25,7 +25,7 @@ import numpy as np
 from swarmsearch import generators
 from swarmsearch.errors import SwarmSearchError
 from swarmsearch.instance import Instance
-from swarmsearch.planners import planners
+from swarmsearch.planners import get_planner, planner_names
 
 #: The paper's heuristics, in the order of its figures.
 PAPER_ALGORITHMS = ("cv-opt", "cv-ax", "gb", "dp")
@@ -145,7 +145,7 @@ class Experiment:
 
 def default_algorithms() -> tuple[str, ...]:
     """The paper's heuristics, plus ``swarm`` when such a planner is registered."""
-    return PAPER_ALGORITHMS + (("swarm",) if "swarm" in planners() else ())
+    return PAPER_ALGORITHMS + (("swarm",) if "swarm" in planner_names() else ())
 
 
 def paper_experiment(
@@ -272,7 +272,7 @@ def _validate_network(net: Network, field: str) -> None:
 
 
 def _validate_algorithms(exp: Experiment) -> None:
-    known = planners()
+    known = planner_names()
     if not exp.algorithms:
         raise _fail("algorithms", "at least one algorithm is needed")
     for name in exp.algorithms:
@@ -289,13 +289,13 @@ def _validate_algorithms(exp: Experiment) -> None:
             raise _fail(f"options.{name}", f"{name!r} is not among the algorithms")
         if not isinstance(opts, Mapping):
             raise _fail(f"options.{name}", "must be a table of option = value")
-        allowed = known[name].options
+        allowed = get_planner(name).options
         for key in opts:
             if key not in allowed:
                 listed = ", ".join(allowed) if allowed else "none"
                 raise _fail(f"options.{name}", f"{name} has no option {key!r} (options: {listed})")
     for name in exp.algorithms:
-        spec = known[name]
+        spec = get_planner(name)
         largest = max(n.size for n in exp.networks)
         if spec.max_nodes is not None and largest > spec.max_nodes:
             raise _fail(

@@ -373,7 +373,9 @@ def _flow_rows(model: _Model) -> None:
             out, into = _out_cols(model, k, i), _in_cols(model, k, i)
             if not out and not into:
                 if net != 0.0:
-                    raise InfeasibleError(f"UAV {k} cannot fly from its start {p} to the source")
+                    raise InfeasibleError(
+                        f"UAV {k + 1} cannot fly from its start {p} to the source"
+                    )
                 continue
             model.builder.row(net, net, out + into, [1.0] * len(out) + [-1.0] * len(into))
 
@@ -437,7 +439,7 @@ def _visit_rows(model: _Model, every_uav_flies: bool) -> None:
             b.row(0.0, _INF, [*leave, int(col)], [1.0] * len(leave) + [-1.0])  # (6)
         if every_uav_flies:
             if not leave:
-                raise InfeasibleError(f"UAV {k} cannot afford to visit any node")
+                raise InfeasibleError(f"UAV {k + 1} cannot afford to visit any node")
             b.row(1.0, _INF, leave, [1.0] * len(leave))  # the paper's literal (6)
 
 

@@ -4,11 +4,18 @@ Each planner registers a :class:`PlannerSpec` saying what it supports; :func:`pl
 checks the request against it, applies the battery reserve, times the run and wraps
 the tours in a :class:`~swarmsearch.plan.Plan` whose figures are computed from the
 instance. The CLI, the experiments and the C2 server all come through here.
+
+The registry is lazy: the built-in planners are declared here by name, with the module
+whose import registers them (:data:`BUILTIN`), and a module is imported the first time
+one of its planners is asked for. Listing the names (:func:`planner_names`) imports
+nothing, so ``swarmsearch --help`` does not load numba, rustworkx or HiGHS, and the
+registry needs no import of the planners (nor of :mod:`swarmsearch.milp`): no cycle.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import importlib
 import logging
 import time
 from collections.abc import Callable, Mapping
@@ -82,6 +89,20 @@ class PlannerSpec:
     options: tuple[str, ...] = ()
 
 
+#: The built-in planners, in listing order: name -> module whose import registers it.
+BUILTIN: Mapping[str, str] = {
+    "cv-opt": "swarmsearch.planners.christofides",
+    "cv-ax": "swarmsearch.planners.christofides",
+    "gb": "swarmsearch.planners.greedy",
+    "dp": "swarmsearch.planners.greedy",
+    "swarm": "swarmsearch.planners.swarm",
+    "pyvrp": "swarmsearch.planners.baselines",
+    "ortools": "swarmsearch.planners.baselines",
+    "p1": "swarmsearch.milp.planners",
+    "p2": "swarmsearch.milp.planners",
+    "p3": "swarmsearch.milp.planners",
+}
+
 _REGISTRY: dict[str, PlannerSpec] = {}
 
 
@@ -97,19 +118,56 @@ def register(name: str, summary: str, **capabilities: Any) -> Callable[[PlannerF
     return deco
 
 
-def planners() -> Mapping[str, PlannerSpec]:
-    """All registered planners by name, in registration order."""
-    return dict(_REGISTRY)
+def planner_names() -> list[str]:
+    """Every planner's name: the built-in ones in :data:`BUILTIN` order, then the others
+    in registration order. Imports no planner."""
+    return list(BUILTIN) + [name for name in _REGISTRY if name not in BUILTIN]
+
+
+def _load(name: str) -> None:
+    """Import the module that registers the built-in planner ``name``, if not done yet."""
+    if name in _REGISTRY or name not in BUILTIN:
+        return
+    importlib.import_module(BUILTIN[name])
+    if name not in _REGISTRY:  # a declaration that its module does not keep: our bug
+        raise RuntimeError(f"{BUILTIN[name]} does not register the planner {name!r}")
+
+
+def available_planners() -> Mapping[str, PlannerSpec]:
+    """All planners by name, in :func:`planner_names` order (imports every planner).
+
+    Examples
+    --------
+    >>> names = list(available_planners())
+    >>> names[:4]
+    ['cv-opt', 'cv-ax', 'gb', 'dp']
+    >>> available_planners()["p3"].exact
+    True
+    """
+    for name in BUILTIN:
+        _load(name)
+    return {name: _REGISTRY[name] for name in planner_names()}
 
 
 def get_planner(method: str) -> PlannerSpec:
-    """The spec of a registered planner, or a clear error listing the names."""
+    """The spec of a planner (importing its module), or a clear error listing the names."""
+    _load(method)
     try:
         return _REGISTRY[method]
     except KeyError:
         raise UnsupportedError(
-            f"unknown algorithm {method!r} (choose from: {', '.join(_REGISTRY)})"
+            f"unknown algorithm {method!r} (choose from: {', '.join(planner_names())})"
         ) from None
+
+
+def _fitting(n: int, exclude: str) -> list[str]:
+    """The heuristics (of gb, dp, swarm) that take ``n`` nodes, for an error's hint."""
+    out = []
+    for name in ("gb", "dp", "swarm"):
+        limit = get_planner(name).max_nodes if name != exclude else 0
+        if limit is None or limit >= n:
+            out.append(name)
+    return out or ["gb"]
 
 
 def plan(
@@ -128,7 +186,7 @@ def plan(
     instance
         The problem.
     method
-        A registry name, see :func:`planners`.
+        A registry name, see :func:`available_planners`.
     rng
         Seed or generator for planners that use randomness.
     time_limit
@@ -168,7 +226,7 @@ def plan(
     elif spec.time_limit:
         time_limit = spec.default_time_limit
     if spec.max_nodes is not None and instance.n > spec.max_nodes:
-        hint = " — use a heuristic such as gb or dp" if spec.exact else ""
+        hint = " — use " + " or ".join(_fitting(instance.n, exclude=spec.name))
         raise TooLargeError(
             f"{spec.name} is limited to {spec.max_nodes} nodes, the instance has {instance.n}{hint}"
         )
@@ -184,7 +242,7 @@ def plan(
         home = working.travel_time(start, working.source)
         if not working.within_budget(home, k):
             raise InfeasibleError(
-                f"UAV {k} cannot fly home: {home:.1f} s from its start node {start} to the "
+                f"UAV {k + 1} cannot fly home: {home:.1f} s from its start node {start} to the "
                 f"source, budget {working.budgets[k]:.1f} s"
             )
 
