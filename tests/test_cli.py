@@ -3,6 +3,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -129,8 +130,10 @@ def test_usage_errors(tmp_path, capsys):
     plan = tmp_path / "p.json"
     assert main(["plan", str(inst), "-o", str(plan)]) == 0
     capsys.readouterr()
+    code, _, err = run(["plot", str(inst), str(plan), "-o", str(tmp_path)], capsys)
+    assert code == 2 and err.count("\n") == 1 and "is a folder" in err
     code, _, err = run(["plot", str(inst), str(plan), "-o", str(tmp_path / "no" / "x.png")], capsys)
-    assert code == 1 and err.count("\n") == 1 and "Traceback" not in err
+    assert code == 0 and (tmp_path / "no" / "x.png").stat().st_size > 1000  # folder made
     with pytest.raises(SystemExit) as info:
         main(["plan", str(inst), "-a", "nope", "-o", str(tmp_path / "p.json")])
     assert info.value.code == 2
@@ -149,3 +152,199 @@ def test_console_script_runs_without_traceback(tmp_path):
     )
     assert proc.returncode == 2
     assert proc.stderr.startswith("swarmsearch: error:") and "Traceback" not in proc.stderr
+
+
+# -- one-line errors, exit codes and atomic outputs (issue 17) ---------------------------------
+def one_error_line(err: str) -> str:
+    """The one stderr line of a failed command (fails the test if there are more)."""
+    lines = err.splitlines()
+    assert len(lines) == 1, err
+    assert "Traceback" not in err
+    return lines[0]
+
+
+@pytest.fixture
+def small_instance(tmp_path) -> Path:
+    path = tmp_path / "small.json"
+    assert main(["generate", "grid", "--rows", "5", "--cols", "5", "-o", str(path)]) == 0
+    return path
+
+
+ARG_ERRORS = {
+    "no command": [],
+    "missing args": ["plan"],
+    "bad choice": ["plan", "x.json", "-a", "nope", "-o", "p.json"],
+    "bad number": ["generate", "grid", "--uavs", "0", "-o", "i.json"],
+    "not a number": ["plan", "x.json", "--time-limit", "abc", "-o", "p.json"],
+    "unknown option": ["plan", "x.json", "-o", "p.json", "--frobnicate"],
+    "experiment": ["experiment", "top", "--algorithm", "nope", "-o", "out"],
+    "experiment workers": ["experiment", "top", "--workers", "0", "-o", "out"],
+    "serve port": ["serve", "--port", "70000"],
+}
+
+
+@pytest.mark.parametrize("case", sorted(ARG_ERRORS))
+def test_argument_errors_are_one_line_and_exit_2(case, capsys):
+    with pytest.raises(SystemExit) as info:
+        main(ARG_ERRORS[case])
+    assert info.value.code == 2
+    out, err = capsys.readouterr()
+    line = one_error_line(err)
+    assert out == ""
+    assert line.startswith("swarmsearch") and ": error: " in line and "--help)" in line
+
+
+def test_version_and_help(capsys):
+    import swarmsearch
+
+    with pytest.raises(SystemExit) as info:
+        main(["--version"])
+    assert info.value.code == 0
+    assert capsys.readouterr().out.strip() == f"swarmsearch {swarmsearch.__version__}"
+    with pytest.raises(SystemExit) as info:
+        main(["--help"])
+    assert info.value.code == 0 and "--version" in capsys.readouterr().out
+
+
+#: Modules that `swarmsearch --help` / `--version` (and `import swarmsearch`) must not load.
+HEAVY = ("numba", "highspy", "rustworkx", "scipy", "matplotlib", "dask", "pandas", "fastapi",
+         "sqlalchemy", "shapely", "pyproj", "networkx", "uvicorn", "tqdm")  # fmt: skip
+
+
+@pytest.mark.parametrize("argv", [[], ["--help"], ["--version"], ["plan", "--help"]])
+def test_start_up_loads_no_heavy_module(argv):
+    code = (
+        "import sys\n"
+        "from swarmsearch.cli import main\n"
+        "if sys.argv[1:]:\n"
+        "    try:\n"
+        "        main(sys.argv[1:])\n"
+        "    except SystemExit:\n"
+        "        pass\n"
+        f"print('loaded:', ','.join(m for m in {HEAVY!r} if m in sys.modules))\n"
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", code, *argv], capture_output=True, text=True, check=True
+    )
+    assert proc.stdout.splitlines()[-1] == "loaded: ", proc.stdout
+
+
+def test_plot_to_a_folder_fails_before_writing_the_plan(tmp_path, capsys, small_instance):
+    out = tmp_path / "plan.json"
+    code, _, err = run(
+        ["plan", str(small_instance), "-o", str(out), "--plot", str(tmp_path)], capsys
+    )
+    assert code == 2 and "is a folder" in one_error_line(err)
+    assert not out.exists()
+    out.write_text("precious")
+    code, _, err = run(
+        ["plan", str(small_instance), "-o", str(out), "--plot", str(tmp_path / "p.pdf")], capsys
+    )
+    assert code == 2 and ".png or .svg" in one_error_line(err)
+    assert out.read_text() == "precious"
+
+
+def test_a_failed_plot_leaves_the_old_file_and_no_temporary(tmp_path, monkeypatch):
+    import matplotlib.figure
+
+    from swarmsearch import generators, plan
+    from swarmsearch.errors import SwarmSearchError
+    from swarmsearch.plotting import save_plan_figure
+
+    target = tmp_path / "plan.png"
+    target.write_bytes(b"old picture")
+
+    def broken(self, fname, **kwargs):
+        fname.write(b"half a picture")
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", broken)
+    result = plan(generators.grid(4, 4, 300, 300, rng=0), "gb")
+    with pytest.raises(SwarmSearchError, match="No space left"):
+        save_plan_figure(result, str(target))
+    assert target.read_bytes() == b"old picture"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["plan.png"]
+
+
+def test_a_plan_file_given_as_the_instance_is_replanned(tmp_path, capsys, small_instance):
+    first, second = tmp_path / "first.json", tmp_path / "second.json"
+    assert main(["plan", str(small_instance), "-a", "gb", "-o", str(first)]) == 0
+    capsys.readouterr()
+    code, out, err = run(["plan", str(first), "-a", "dp", "-o", str(second)], capsys)
+    assert code == 0 and err == ""
+    assert f"{first} is a plan (by gb)" in out
+    again = Plan.load(second)
+    assert again.algorithm == "dp"
+    assert again.instance.digest == Instance.load(small_instance).digest
+    # plot takes the plan alone (it embeds its instance)
+    code, _, _ = run(["plot", str(second), "-o", str(tmp_path / "p.svg")], capsys)
+    assert code == 0 and (tmp_path / "p.svg").exists()
+
+
+def test_exact_status_line():
+    from swarmsearch.cli import format_exact_status
+
+    open_gap = {"model": "p3", "status": "time limit", "objective": 7.0, "bound": 30.03,
+                "gap": 3.29}  # fmt: skip
+    line = format_exact_status(open_gap)
+    assert "P3 status: time limit" in line and "objective 7" in line and "bound 30.03" in line
+    assert "gap 329.0%" in line and "NOT proven" in line
+    closed = {"model": "p1", "status": "optimal", "objective": 812.5, "bound": 812.5, "gap": 0.0}
+    line = format_exact_status(closed)
+    assert "objective 812.5 s" in line and "gap 0.0%" in line and "proven optimal" in line
+    assert "NOT" not in line
+    assert "no bound" in format_exact_status({"model": "p3", "status": "time limit"})
+    assert format_exact_status({"tour_checks": 3}) is None
+
+
+def test_plan_prints_an_exact_model_status_that_matches_the_plan(tmp_path, capsys):
+    import numpy as np
+
+    from swarmsearch.experiments.optimality import scaled_instance
+
+    inst_path, out = tmp_path / "i.json", tmp_path / "p.json"
+    scaled_instance(12, 2, np.random.default_rng(3), 0.5).save(inst_path)
+    code, printed, _ = run(
+        ["plan", str(inst_path), "-a", "p3", "--time-limit", "20", "-o", str(out)], capsys
+    )
+    info = Plan.load(out).info
+    assert code == 0
+    status_line = next(ln for ln in printed.splitlines() if ln.startswith("P3 status:"))
+    assert f"P3 status: {info['status']}" in status_line
+    if info["status"] == "optimal":
+        assert "proven optimal" in status_line
+    else:
+        assert "NOT proven" in status_line
+    if info["gap"] is not None:
+        assert f"gap {info['gap']:.1%}" in status_line
+
+
+def test_messages_number_uavs_from_1():
+    from swarmsearch import InfeasibleError, generators, plan
+
+    inst = generators.grid(3, 3, 200, 200, n_uavs=2, budget_min=10, budget_max=10, rng=0)
+    bad = Plan(inst, [[inst.source, inst.source], [1, inst.source]])
+    assert bad.violations() == [f"UAV 2: starts at node 1, not at its start node {inst.starts[1]}"]
+    far = inst.replace(starts=[inst.source, 8], budgets=[600.0, 1.0])
+    with pytest.raises(InfeasibleError, match=r"^UAV 2 cannot fly home"):
+        plan(far, "gb")
+
+
+def test_export_choices_are_the_export_formats():
+    from swarmsearch.export import FORMATS
+    from swarmsearch.geocli import EXPORT_FORMATS
+
+    assert tuple(FORMATS) == EXPORT_FORMATS
+
+
+def test_too_large_for_cv_opt_names_planners_that_fit(tmp_path, capsys):
+    from swarmsearch import generators
+    from swarmsearch.planners.christofides import CV_OPT_MAX_NODES
+
+    path = tmp_path / "big.json"
+    generators.random(CV_OPT_MAX_NODES + 1, rng=0).save(path)
+    code, _, err = run(["plan", str(path), "-a", "cv-opt", "-o", str(tmp_path / "p.json")], capsys)
+    line = one_error_line(err)
+    assert code == 2 and f"limited to {CV_OPT_MAX_NODES} nodes" in line
+    assert "gb or dp or swarm" in line
+    assert not (tmp_path / "p.json").exists()

@@ -28,9 +28,9 @@ def test_figures_are_computed_from_the_instance():
 def test_violations_name_the_uav_and_the_rule():
     plan = Plan(INST, [[1, 2, 0], [0, 3, 2]])
     text = "\n".join(plan.violations())
-    assert "UAV 0: starts at node 1" in text
-    assert "UAV 1: ends at node 2" in text
-    assert "UAV 1: flies" in text and "over its budget" in text
+    assert "UAV 1: starts at node 1" in text
+    assert "UAV 2: ends at node 2" in text
+    assert "UAV 2: flies" in text and "over its budget" in text
     assert not plan.is_feasible()
 
 

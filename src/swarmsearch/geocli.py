@@ -111,6 +111,10 @@ def warn_crossings(plan: Plan, uav: int | None = None) -> None:
 
 _PER_UAV = ("qgc", "wpl", "dji")
 
+#: The names of :data:`swarmsearch.export.FORMATS`, here so that building the parser does
+#: not import shapely and pyproj (a test keeps the two equal).
+EXPORT_FORMATS = ("qgc", "wpl", "kml", "geojson", "dji")
+
 
 def _cmd_upload(args: argparse.Namespace) -> int:
     from swarmsearch import vehicles
@@ -161,11 +165,9 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     ar.add_argument("-o", "--output", required=True, help="INSTANCE.json to write")
     ar.set_defaults(func=_cmd_area)
 
-    from swarmsearch.export import FORMATS
-
     ex = sub.add_parser("export", help="write mission files of a geographic plan")
     ex.add_argument("plan", help="PLAN.json (of an instance made by `area`)")
-    ex.add_argument("--format", "-f", required=True, choices=list(FORMATS))
+    ex.add_argument("--format", "-f", required=True, choices=EXPORT_FORMATS)
     ex.add_argument("--name", help="file name stem (default: the plan's)")
     ex.add_argument("-o", "--output", required=True, metavar="OUTDIR", help="folder to write to")
     ex.set_defaults(func=_cmd_export)

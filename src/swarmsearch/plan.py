@@ -117,18 +117,18 @@ class Plan:
         for k, tour in enumerate(self.tours):
             if len(tour) < 2:
                 out.append(
-                    f"UAV {k}: a tour needs at least its start and the source, got {list(tour)}"
+                    f"UAV {k + 1}: a tour needs at least its start and the source, got {list(tour)}"
                 )
             if tour[0] != inst.starts[k]:
                 out.append(
-                    f"UAV {k}: starts at node {tour[0]}, not at its start node {inst.starts[k]}"
+                    f"UAV {k + 1}: starts at node {tour[0]}, not at its start node {inst.starts[k]}"
                 )
             if tour[-1] != inst.source:
-                out.append(f"UAV {k}: ends at node {tour[-1]}, not at the source {inst.source}")
+                out.append(f"UAV {k + 1}: ends at node {tour[-1]}, not at the source {inst.source}")
             time = float(self.tour_times[k])
             if not inst.within_budget(time, k):
                 out.append(
-                    f"UAV {k}: flies {time:.3f} s, over its budget of {inst.budgets[k]:.3f} s"
+                    f"UAV {k + 1}: flies {time:.3f} s, over its budget of {inst.budgets[k]:.3f} s"
                 )
         return out
 

@@ -13,9 +13,14 @@ import argparse
 import csv
 import logging
 import os
+import sys
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
+
+from swarmsearch.argtypes import positive_float, positive_int
+from swarmsearch.errors import SwarmSearchError
+from swarmsearch.planners.registry import planner_names
 
 logger = logging.getLogger("swarmsearch")
 
@@ -29,20 +34,41 @@ COLUMNS = ("instance", "set", "reference", "score", "gap_pct", "time_s", "feasib
 
 def add_parser(group: argparse._SubParsersAction) -> None:
     """Add the ``top`` subcommand."""
+    names = planner_names()
     p = group.add_parser("top", help="run a planner over the TOP benchmark instances")
     p.add_argument(
         "--benchmarks",
         type=Path,
         default=None,
-        help=f"benchmark folder (default ${ENV_DIR} or ../shared/benchmarks/top)",
+        help=f"benchmark folder (default ${ENV_DIR}, else shared/benchmarks/top next to "
+        f"the clone: {default_benchmark_dir()})",
     )
     p.add_argument("--instances", default=DEFAULT_GLOB, help=f"file glob (default {DEFAULT_GLOB})")
-    p.add_argument("--algorithm", default="swarm", help="registered planner (default swarm)")
-    p.add_argument("--time-limit", type=float, default=None, help="seconds per instance")
-    p.add_argument("--workers", type=int, default=1, help="Dask workers (default 1)")
+    p.add_argument(
+        "--algorithm",
+        "-a",
+        default="swarm",
+        choices=names,
+        metavar="NAME",
+        help=f"one of: {', '.join(names)} (default swarm)",
+    )
+    p.add_argument("--time-limit", type=positive_float, default=None, help="seconds per instance")
+    p.add_argument("--workers", type=positive_int, default=1, help="Dask workers (default 1)")
     p.add_argument("--seed", type=int, default=0, help="planner seed (default 0)")
-    p.add_argument("-o", "--outdir", type=Path, required=True, help="output folder")
+    p.add_argument(
+        "-o", "--output", "--outdir", dest="output", type=Path, required=True, metavar="OUTDIR",
+        help="output folder (--outdir: the former name)",
+    )  # fmt: skip
     p.set_defaults(func=handler)
+
+
+def default_benchmark_dir() -> Path:
+    """``shared/benchmarks/top`` next to the clone this package runs from.
+
+    Resolved from this file (``<clone>/src/swarmsearch/experiments/top.py``), not from
+    the current folder, so the command finds it wherever it is run.
+    """
+    return Path(__file__).resolve().parents[4] / "shared" / "benchmarks" / "top"
 
 
 def benchmark_dir(given: Path | None) -> Path:
@@ -51,7 +77,7 @@ def benchmark_dir(given: Path | None) -> Path:
         return given
     if os.environ.get(ENV_DIR):
         return Path(os.environ[ENV_DIR])
-    return Path.cwd().parent / "shared" / "benchmarks" / "top"
+    return default_benchmark_dir()
 
 
 def read_references(folder: Path) -> dict[str, float]:
@@ -135,21 +161,36 @@ def summarise(rows: Iterable[dict[str, Any]]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def handler(args: argparse.Namespace) -> int:
-    """Run the experiment; returns the exit code (1 if any plan is infeasible)."""
-    from dask.distributed import Client, LocalCluster, as_completed
-    from tqdm import tqdm
+def _check(args: argparse.Namespace) -> tuple[list[Path], dict[str, float]]:
+    """Every check that can fail, done before Dask starts or a file is written."""
+    from swarmsearch.planners import get_planner
 
+    spec = get_planner(args.algorithm)
+    if args.time_limit is not None and not spec.time_limit:
+        raise SwarmSearchError(f"--time-limit: {spec.name} does not take a time limit")
+    if args.output.exists() and not args.output.is_dir():
+        raise SwarmSearchError(f"-o {args.output}: is a file, not a folder")
     folder = benchmark_dir(args.benchmarks)
     if not folder.is_dir():
-        logger.error("no TOP benchmark folder at %s (use --benchmarks or $%s)", folder, ENV_DIR)
-        return 2
+        raise SwarmSearchError(
+            f"no TOP benchmark folder at {folder} (use --benchmarks or ${ENV_DIR})"
+        )
+    if not (folder / "reference-scores.txt").is_file():
+        raise SwarmSearchError(f"{folder}: no reference-scores.txt in this folder")
     refs = read_references(folder)
     files = sorted(p for p in folder.glob(args.instances) if p.name in refs)
     if not files:
-        logger.error("no benchmark files match %s in %s", args.instances, folder)
-        return 2
-    args.outdir.mkdir(parents=True, exist_ok=True)
+        raise SwarmSearchError(f"no benchmark files match {args.instances} in {folder}")
+    return files, refs
+
+
+def handler(args: argparse.Namespace) -> int:
+    """Run the experiment; returns the exit code (1 if any plan is infeasible)."""
+    files, refs = _check(args)
+    from dask.distributed import Client, LocalCluster, as_completed
+    from tqdm import tqdm
+
+    args.output.mkdir(parents=True, exist_ok=True)
     _quiet_dask()
     rows = []
     with LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True,
@@ -159,16 +200,15 @@ def handler(args: argparse.Namespace) -> int:
         futures = client.map(
             run_one, [str(p) for p in files], [refs[p.name] for p in files],
             algorithm=args.algorithm, time_limit=args.time_limit, seed=args.seed,
-            outdir=str(args.outdir), pure=False,
+            outdir=str(args.output), pure=False,
         )  # fmt: skip
-        for future in tqdm(as_completed(futures), total=len(futures), desc="top"):
+        done = as_completed(futures)
+        progress = tqdm(done, total=len(futures), desc="top", disable=not sys.stderr.isatty())
+        for future in progress:
             rows.append(future.result())
     rows.sort(key=lambda r: _natural(r["instance"]))
-    with open(args.outdir / "results.csv", "w", newline="", encoding="utf-8") as fh:
-        writer = csv.DictWriter(fh, fieldnames=COLUMNS)
-        writer.writeheader()
-        writer.writerows(rows)
-    (args.outdir / "summary.md").write_text(summarise(rows), encoding="utf-8")
+    _write_atomic(args.output / "results.csv", _csv_text(rows))
+    _write_atomic(args.output / "summary.md", summarise(rows))
     for row in rows:
         if row["note"] == ABOVE:
             logger.warning(
@@ -176,6 +216,28 @@ def handler(args: argparse.Namespace) -> int:
             )
     print(summarise(rows), end="")
     return 1 if any(not r["feasible"] for r in rows) else 0
+
+
+def _csv_text(rows: list[dict[str, Any]]) -> str:
+    import io
+
+    buffer = io.StringIO(newline="")
+    writer = csv.DictWriter(buffer, fieldnames=COLUMNS)
+    writer.writeheader()
+    writer.writerows(rows)
+    return buffer.getvalue()
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    """Write ``text`` next to ``path`` and rename it into place (no half file)."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    try:
+        with open(tmp, "w", newline="", encoding="utf-8") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except OSError as err:
+        tmp.unlink(missing_ok=True)
+        raise SwarmSearchError(f"{path}: cannot write: {err.strerror or err}") from None
 
 
 def _quiet_dask() -> None:

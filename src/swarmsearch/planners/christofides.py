@@ -265,13 +265,30 @@ def _christofides_variant(
     return Output(tours, {"tour_checks": checks, "double_tree_fallbacks": fallbacks})
 
 
-@register("cv-opt", "Christofides variant (paper Alg. 1) with exact blossom matching")
+#: Size guards (``max_nodes``): the run time grows about 4x per doubling of the nodes and
+#: the variants take no time limit. Measured on the shared 2-core machine (random nodes in
+#: 2 x 3 km, 5 UAVs, 20-30 min): CV-OPT 1.4 s at 1,000 nodes, 4.3 s at 2,000, 17 s at
+#: 4,000, 70 s at 8,000; CV-AX 0.7 s at 2,000, 2.4 s at 4,000, 9.7 s at 8,000. The guards
+#: keep a run under about half a minute there (200,000 nodes ran over 300 s unguarded).
+CV_OPT_MAX_NODES = 5_000
+CV_AX_MAX_NODES = 10_000
+
+
+@register(
+    "cv-opt",
+    "Christofides variant (paper Alg. 1) with exact blossom matching",
+    max_nodes=CV_OPT_MAX_NODES,
+)
 def cv_opt(instance: Instance, **_: Any) -> Output:
     """CV-OPT: subtrees accepted freely below ``B(k)/2``, exact matching in the check."""
     return _christofides_variant(instance, exact_matching, lambda budget: budget / 2.0)
 
 
-@register("cv-ax", "Christofides variant (paper Alg. 1) with greedy approximate matching")
+@register(
+    "cv-ax",
+    "Christofides variant (paper Alg. 1) with greedy approximate matching",
+    max_nodes=CV_AX_MAX_NODES,
+)
 def cv_ax(instance: Instance, **_: Any) -> Output:
     """CV-AX: subtrees accepted freely below ``B(k)/(1 + ln n)``, greedy matching."""
     factor = 1.0 + math.log(instance.n)

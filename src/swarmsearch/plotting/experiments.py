@@ -150,12 +150,16 @@ def plot_metric_bars(
 def _save(fig: Figure, stem: Path, formats: Sequence[str]) -> list[Path]:
     import matplotlib.pyplot as plt
 
+    from swarmsearch.plotting.tours import save_figure_atomic
+
     out = []
-    for ext in formats:
-        path = stem.with_suffix(f".{ext}")
-        fig.savefig(path, dpi=110)
-        out.append(path)
-    plt.close(fig)
+    try:
+        for ext in formats:
+            path = stem.with_suffix(f".{ext}")
+            save_figure_atomic(fig, path, dpi=110)
+            out.append(path)
+    finally:
+        plt.close(fig)
     return out
 
 

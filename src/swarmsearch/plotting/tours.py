@@ -2,14 +2,19 @@
 
 from __future__ import annotations
 
+import os
+import tempfile
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
+from swarmsearch.errors import SwarmSearchError
 from swarmsearch.plan import Plan
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
 
 
 def plot_plan(plan: Plan, ax: Axes | None = None, *, title: str | None = None) -> Axes:
@@ -79,7 +84,33 @@ def save_plan_figure(plan: Plan, path: str, *, title: str | None = None) -> None
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(9, 7))
-    plot_plan(plan, ax, title=title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    try:
+        plot_plan(plan, ax, title=title)
+        fig.tight_layout()
+        save_figure_atomic(fig, path, dpi=120)
+    finally:
+        plt.close(fig)
+
+
+def save_figure_atomic(fig: Figure, path: str | Path, *, dpi: int) -> None:
+    """Save ``fig`` (format from the suffix) to a temporary file and rename it into place.
+
+    An existing file is replaced only by a complete one; a failure leaves no partial file.
+    The folder is created if needed, as for the JSON outputs.
+    """
+    path = Path(path)
+    fmt = path.suffix.lstrip(".").lower()
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    except OSError as err:
+        raise SwarmSearchError(f"{path}: cannot write: {err.strerror or err}") from None
+    try:
+        with os.fdopen(fd, "wb") as f:
+            fig.savefig(f, format=fmt, dpi=dpi)
+        os.replace(tmp, path)
+    except BaseException as err:
+        Path(tmp).unlink(missing_ok=True)
+        if isinstance(err, OSError):
+            raise SwarmSearchError(f"{path}: cannot write: {err.strerror or err}") from None
+        raise
