@@ -348,3 +348,91 @@ def test_too_large_for_cv_opt_names_planners_that_fit(tmp_path, capsys):
     assert code == 2 and f"limited to {CV_OPT_MAX_NODES} nodes" in line
     assert "gb or dp or swarm" in line
     assert not (tmp_path / "p.json").exists()
+
+
+# -- serve: checks before the database is touched -----------------------------------------------
+def test_serve_on_a_busy_port_fails_before_touching_the_database(tmp_path, capsys):
+    import socket
+
+    db = tmp_path / "c2.db"
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        code, out, err = run(["serve", "--port", str(port), "--db", str(db)], capsys)
+    assert code == 2 and f"cannot listen on 127.0.0.1:{port}" in one_error_line(err)
+    assert out == "" and not db.exists()
+
+
+def _free_tcp_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def test_serve_database_errors_are_one_line(tmp_path, capsys):
+    code, out, err = run(
+        ["serve", "--port", str(_free_tcp_port()), "--db", str(tmp_path / "no" / "c2.db")],
+        capsys,
+    )
+    line = one_error_line(err)
+    assert code == 2 and "--db" in line and "Background on this error" not in line
+    assert out == ""
+
+
+def test_serve_postgresql_without_its_driver_says_what_to_install(capsys):
+    import importlib.util
+
+    if importlib.util.find_spec("psycopg") is not None:
+        pytest.skip("psycopg is installed here")
+    url = "postgresql://search:secret@127.0.0.1:1/c2"
+    code, out, err = run(["serve", "--port", str(_free_tcp_port()), "--db", url], capsys)
+    line = one_error_line(err)
+    assert code == 2 and "pip install 'psycopg[binary]'" in line
+    assert "secret" not in line and out == ""
+
+
+# -- Ctrl-C -------------------------------------------------------------------------------------
+def _interrupt(argv, stream_name, marker, cwd):
+    """Start the CLI, wait until ``marker`` appears on its stdout/stderr, send SIGINT."""
+    import signal
+
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "swarmsearch", *argv],
+        cwd=cwd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    stream = proc.stdout if stream_name == "out" else proc.stderr
+    seen = []
+    for line in stream:
+        seen.append(line)
+        if marker in line:
+            break
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=120)
+    return proc.returncode, "".join(seen), err if stream_name == "err" else out, err
+
+
+def test_ctrl_c_while_planning_exits_130_in_one_line(tmp_path, small_instance):
+    code, seen, rest, err = _interrupt(
+        ["-v", "plan", str(small_instance), "-a", "swarm", "--time-limit", "600", "-o", "p.json"],
+        "err",
+        "planning swarm",
+        tmp_path,
+    )
+    assert "planning swarm" in seen
+    assert code == 130 and rest == "swarmsearch: interrupted\n"
+    assert not (tmp_path / "p.json").exists()
+
+
+def test_ctrl_c_stops_the_server_with_130_in_one_line(tmp_path):
+    port = _free_tcp_port()
+    code, seen, _, err = _interrupt(
+        ["serve", "--port", str(port), "--db", "c2.db", "--sim", "1"], "out", "C2 on", tmp_path
+    )
+    assert "C2 on http://127.0.0.1" in seen
+    assert code == 130 and err == "swarmsearch: interrupted\n"

@@ -380,3 +380,57 @@ def test_outdir_checks(tmp_path: Path) -> None:
     (tmp_path / "raw.csv").unlink()
     assert runner.prepare_outdir(tmp_path, exp) == set()
     assert runner.prepare_outdir(tmp_path, exp) == set()
+
+
+# -- experiment top: checked before Dask, -o like every command, no bar without a terminal ------
+def _tiny_top(folder: Path) -> Path:
+    """Two small TOP files (start (0,0), end (0,0), tmax 30, speed 1) and their references."""
+    folder.mkdir()
+    points = [(0, 0, 0), (3, 4, 10), (6, 8, 5), (-5, 0, 7), (20, 20, 9), (0, 0, 0)]
+    for name, paths in (("p1.2.a.txt", 2), ("p1.3.a.txt", 3)):
+        lines = [f"n {len(points)}", f"m {paths}", "tmax 30"]
+        lines += [f"{x}\t{y}\t{s}" for x, y, s in points]
+        (folder / name).write_text("\n".join(lines) + "\n")
+    (folder / "reference-scores.txt").write_text("p1.2.a.txt 22\np1.3.a.txt 22\n")
+    return folder
+
+
+def test_experiment_top_refuses_bad_requests_before_dask(tmp_path, capsys):
+    bench = _tiny_top(tmp_path / "top")
+    out = tmp_path / "out"
+    code = main(["experiment", "top", "--benchmarks", str(bench), "-a", "gb",
+                 "--time-limit", "1", "-o", str(out)])  # fmt: skip
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and "gb does not take a time limit" in err
+    assert not out.exists()
+    code = main(["experiment", "top", "--benchmarks", str(tmp_path / "none"), "-o", str(out)])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and "no TOP benchmark folder" in err
+    assert not out.exists()
+
+
+def test_experiment_top_runs_with_o_and_draws_no_bar_off_a_terminal(tmp_path, capsys):
+    bench = _tiny_top(tmp_path / "top")
+    for flag, out in (("-o", tmp_path / "a"), ("--outdir", tmp_path / "b")):
+        code = main(["experiment", "top", "--benchmarks", str(bench), "-a", "gb", flag, str(out)])
+        printed = capsys.readouterr()
+        assert code == 0, printed.err
+        assert "top:" not in printed.err and "it/s" not in printed.err  # no progress bar
+        with (out / "results.csv").open() as f:
+            rows = list(csv.DictReader(f))
+        assert sorted(r["instance"] for r in rows) == ["p1.2.a.txt", "p1.3.a.txt"]
+        # the 2-path instance: gb's score is checked independently by Plan
+        assert all(r["feasible"] == "True" for r in rows)
+
+
+def test_experiment_top_default_folder_does_not_depend_on_the_current_folder(
+    tmp_path, monkeypatch
+):
+    from swarmsearch.experiments import top
+
+    monkeypatch.delenv(top.ENV_DIR, raising=False)
+    monkeypatch.chdir(tmp_path)
+    expected = Path(top.__file__).resolve().parents[4] / "shared" / "benchmarks" / "top"
+    assert top.benchmark_dir(None) == expected
+    monkeypatch.setenv(top.ENV_DIR, str(tmp_path))
+    assert top.benchmark_dir(None) == tmp_path
