@@ -32,9 +32,8 @@ from typing import Any
 import httpx
 import websockets
 
+from _results import add_options, output_dir, write_text
 from swarmsearch.c2.study import run_study
-
-RESULTS = Path(__file__).parent / "results"
 
 
 def study() -> list[dict[str, Any]]:
@@ -215,13 +214,13 @@ def main() -> None:
     parser.add_argument("--clients", type=int, default=50)
     parser.add_argument("--uavs", type=int, default=20)
     parser.add_argument("--skip-load", action="store_true")
+    add_options(parser)
     args = parser.parse_args()
+    out = output_dir(parser, args, skipped=["--skip-load"] if args.skip_load else [])
     rows = study()
     loaded = None if args.skip_load else load(args.duration, args.clients, args.uavs)
-    RESULTS.mkdir(exist_ok=True)
     print(json.dumps({"study": rows, "load": loaded}))
-    (RESULTS / "c2.md").write_text(report(rows, loaded))
-    print(f"wrote {RESULTS / 'c2.md'}")
+    write_text(out, "c2.md", report(rows, loaded))
 
 
 if __name__ == "__main__":

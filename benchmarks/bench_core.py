@@ -18,14 +18,13 @@ import statistics
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
 import swarmsearch
+from _results import add_options, output_dir, write_text
 from swarmsearch import generators
 
-RESULTS = Path(__file__).parent / "results"
 TARGETS_MS = {"gb": 5.0, "dp": 5.0, "cv-ax": 100.0, "cv-opt": 2000.0}
 
 SCALE_CHILD = """
@@ -103,12 +102,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=10)
     parser.add_argument("--skip-scale", action="store_true")
+    add_options(parser)
     args = parser.parse_args()
+    out = output_dir(parser, args, skipped=["--skip-scale"] if args.skip_scale else [])
     base = baseline_seconds()
     rows = time_heuristics(args.seeds)
     scale = [] if args.skip_scale else time_scale()
     base_after = baseline_seconds()
-    RESULTS.mkdir(exist_ok=True)
     record = {
         "command": "python benchmarks/bench_core.py " + " ".join(sys.argv[1:]),
         "machine": f"{platform.machine()}, {platform.python_version()}",
@@ -116,7 +116,7 @@ def main() -> None:
         "heuristics": rows,
         "scale": scale,
     }
-    (RESULTS / "core.json").write_text(json.dumps(record, indent=2))
+    write_text(out, "core.json", json.dumps(record, indent=2) + "\n")
     lines = [
         "# Core heuristics: speed",
         "",
@@ -147,8 +147,8 @@ def main() -> None:
                 f"| {r['algorithm']} | {r['seconds']:.2f} | {r['peak_gib']:.2f} | "
                 f"{r['coverage']:.3f} | {r['feasible']} |"
             )
-    (RESULTS / "core.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
+    write_text(out, "core.md", "\n".join(lines) + "\n")
 
 
 if __name__ == "__main__":

@@ -16,15 +16,14 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
+from _results import add_options, output_dir, write_text
 from swarmsearch import generators
 from swarmsearch.experiments.optimality import scaled_instance
 from swarmsearch.milp import solve
 
-RESULTS = Path(__file__).parent / "results"
 TIME_LIMIT = 60.0
 
 
@@ -92,13 +91,14 @@ def main() -> int:
     parser.add_argument("--nodes", type=int, default=12)
     parser.add_argument("--uavs", type=int, default=2)
     parser.add_argument("--seeds", type=int, default=5)
+    add_options(parser)
     args = parser.parse_args()
+    folder = output_dir(parser, args)
     table = rows(args.nodes, args.uavs, args.seeds)
     command = "python benchmarks/bench_milp.py " + " ".join(sys.argv[1:])
-    RESULTS.mkdir(parents=True, exist_ok=True)
-    out = RESULTS / "milp.md"
-    out.write_text(markdown(table, args.nodes, args.uavs, command.strip()), encoding="utf-8")
-    print(out.read_text(encoding="utf-8"))
+    text = markdown(table, args.nodes, args.uavs, command.strip())
+    print(text)
+    write_text(folder, "milp.md", text)
     return 0
 
 

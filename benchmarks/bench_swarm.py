@@ -6,10 +6,13 @@ U[20, 30] min, ``--seeds`` seeds each. Targets: swarm at 1 s >= PyVRP at 10 s, s
 0.2 s > OR-Tools at 10 s (mean coverage). With ``--top`` it also runs swarm on TOP
 benchmark files (mean gap to the reference scores, per set).
 
-Writes ``benchmarks/results/swarm.md`` and ``swarm.csv`` (and ``swarm-top.csv``)::
+Writes ``swarm.md`` and ``swarm.csv`` (and ``swarm-top.csv``) into a new temporary folder
+or ``--out DIR``; ``--write`` replaces the committed ones in ``benchmarks/results/``
+(a full run only: not with ``--no-paper``)::
 
     python benchmarks/bench_swarm.py --quick
-    python benchmarks/bench_swarm.py --seeds 10 --top --top-glob 'p[1-6].*.txt'
+    python benchmarks/bench_swarm.py --seeds 10 --write
+    python benchmarks/bench_swarm.py --no-paper --top --top-glob 'p[1-6].*.txt' --out top-run
 
 ``--top`` runs the files one after the other in this process; the full TOP table in
 ``benchmarks/results/top.md`` comes from the parallel experiment instead::
@@ -20,17 +23,16 @@ Writes ``benchmarks/results/swarm.md`` and ``swarm.csv`` (and ``swarm-top.csv``)
 from __future__ import annotations
 
 import argparse
-import csv
 import time
 from pathlib import Path
 from statistics import mean
 
+from _results import add_options, output_dir, write_csv, write_text
 from swarmsearch import generators
 from swarmsearch.experiments.top import benchmark_dir, read_references, run_one, summarise
 from swarmsearch.planners import plan
 from swarmsearch.planners.swarm import warmup
 
-RESULTS = Path(__file__).parent / "results"
 SOLVERS = [
     ("gb", None),
     ("dp", None),
@@ -94,7 +96,7 @@ def paper_table(rows: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def top_rows(pattern: str, limit: float) -> list[dict]:
+def top_rows(pattern: str, limit: float, outdir: Path) -> list[dict]:
     folder = benchmark_dir(None)
     refs = read_references(folder)
     rows = []
@@ -107,18 +109,11 @@ def top_rows(pattern: str, limit: float) -> list[dict]:
                     algorithm="swarm",
                     time_limit=limit,
                     seed=0,
-                    outdir=str(RESULTS / "top-above"),
+                    outdir=str(outdir),
                 )
             )
             print(rows[-1], flush=True)
     return rows
-
-
-def write_csv(path: Path, rows: list[dict]) -> None:
-    with open(path, "w", newline="", encoding="utf-8") as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
 
 
 def main() -> None:
@@ -129,8 +124,9 @@ def main() -> None:
     ap.add_argument("--top", action="store_true", help="also run the TOP benchmark")
     ap.add_argument("--top-glob", default="p[1-6].*.txt")
     ap.add_argument("--top-time", type=float, default=10.0)
+    add_options(ap)
     args = ap.parse_args()
-    RESULTS.mkdir(parents=True, exist_ok=True)
+    out = output_dir(ap, args, skipped=["--no-paper"] if args.no_paper else [])
     began = time.perf_counter()
     warmup()
     parts = [
@@ -140,20 +136,22 @@ def main() -> None:
     if not args.no_paper:
         seeds = 2 if args.quick else args.seeds
         rows = paper_rows(seeds, SOLVERS)
-        write_csv(RESULTS / "swarm.csv", rows)
+        write_csv(out, "swarm.csv", rows)
         parts.append(
             f"\n## 600-node instances, {seeds} seeds each: mean coverage (mean time)\n\n"
             + paper_table(rows)
         )
     if args.top:
-        rows = top_rows(args.top_glob, args.top_time)
-        write_csv(RESULTS / "swarm-top.csv", rows)
+        above = out / "top-above"
+        above.mkdir(exist_ok=True)
+        rows = top_rows(args.top_glob, args.top_time, above)
+        write_csv(out, "swarm-top.csv", rows)
         parts.append(
             f"\n## TOP benchmark ({args.top_glob}), swarm at {args.top_time:g} s\n\n"
             + summarise(rows)
         )
-    (RESULTS / "swarm.md").write_text("".join(parts), encoding="utf-8")
     print("".join(parts))
+    write_text(out, "swarm.md", "".join(parts))
 
 
 if __name__ == "__main__":

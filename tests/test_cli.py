@@ -418,7 +418,7 @@ def _interrupt(argv, stream_name, marker, cwd):
 
 
 def test_ctrl_c_while_planning_exits_130_in_one_line(tmp_path, small_instance):
-    code, seen, rest, err = _interrupt(
+    code, seen, rest, _ = _interrupt(
         ["-v", "plan", str(small_instance), "-a", "swarm", "--time-limit", "600", "-o", "p.json"],
         "err",
         "planning swarm",

@@ -423,9 +423,7 @@ def test_experiment_top_runs_with_o_and_draws_no_bar_off_a_terminal(tmp_path, ca
         assert all(r["feasible"] == "True" for r in rows)
 
 
-def test_experiment_top_default_folder_does_not_depend_on_the_current_folder(
-    tmp_path, monkeypatch
-):
+def test_experiment_top_default_folder_does_not_depend_on_the_current_folder(tmp_path, monkeypatch):
     from swarmsearch.experiments import top
 
     monkeypatch.delenv(top.ENV_DIR, raising=False)

@@ -1,0 +1,83 @@
+"""Where the benchmark scripts write their results.
+
+By default a script writes into a new temporary folder (or the folder given with
+``--out``) and prints where; only ``--write`` replaces the committed results in
+``benchmarks/results/``, and only after a complete run: a script that skipped a part
+(``--no-paper``, ``--skip-scale``, ...) refuses ``--write``, so a quick look never
+truncates a committed table. Hand-written notes below :data:`NOTES` in a committed report
+are kept when it is regenerated.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import os
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+
+#: The committed results.
+RESULTS = Path(__file__).resolve().parent / "results"
+#: A report's lines from this marker on are notes written by hand: regeneration keeps them.
+NOTES = "<!-- notes: written by hand, kept when the benchmark regenerates this file -->"
+
+
+def add_options(parser: argparse.ArgumentParser) -> None:
+    """Add ``--write`` and ``--out DIR``."""
+    where = parser.add_mutually_exclusive_group()
+    where.add_argument(
+        "--write",
+        action="store_true",
+        help=f"replace the committed results in {RESULTS} (a complete run only)",
+    )
+    where.add_argument(
+        "--out", type=Path, metavar="DIR", help="folder to write to (default: a new temp folder)"
+    )
+
+
+def output_dir(
+    parser: argparse.ArgumentParser, args: argparse.Namespace, skipped: Sequence[str] = ()
+) -> Path:
+    """The folder this run writes to (created); refuses ``--write`` if parts were skipped.
+
+    ``skipped`` names the options that left a part of the committed results out.
+    """
+    if args.write:
+        if skipped:
+            parser.error(
+                f"--write replaces the committed results, but {', '.join(skipped)} leaves a "
+                "part out: run everything, or write elsewhere with --out"
+            )
+        RESULTS.mkdir(parents=True, exist_ok=True)
+        return RESULTS
+    if args.out is not None:
+        if args.out.resolve() == RESULTS:
+            parser.error(f"--out {args.out}: that is the committed results folder; use --write")
+        args.out.mkdir(parents=True, exist_ok=True)
+        return args.out
+    return Path(tempfile.mkdtemp(prefix="swarmsearch-bench-"))
+
+
+def write_text(folder: Path, name: str, text: str) -> Path:
+    """Write ``folder/name`` atomically, keeping the notes of the file it replaces."""
+    path = folder / name
+    if path.exists():
+        old = path.read_text(encoding="utf-8")
+        if NOTES in old:
+            text = text.rstrip("\n") + "\n\n" + old[old.index(NOTES) :]
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(text, encoding="utf-8")
+    os.replace(tmp, path)
+    print(f"wrote {path}")
+    return path
+
+
+def write_csv(folder: Path, name: str, rows: list[dict]) -> Path:
+    """Write ``rows`` as CSV (header from the first row), atomically."""
+    buffer = io.StringIO(newline="")
+    writer = csv.DictWriter(buffer, fieldnames=list(rows[0]))
+    writer.writeheader()
+    writer.writerows(rows)
+    return write_text(folder, name, buffer.getvalue())
