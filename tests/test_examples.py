@@ -40,7 +40,9 @@ def test_the_readme_walkthrough_runs_on_the_examples(tmp_path, monkeypatch, caps
 
     plan = Plan.load("area-plan.json")
     assert plan.is_feasible() and plan.instance.n > 100
-    zone = shape(json.loads(Path("examples/exclusions.geojson").read_text())["features"][0]["geometry"])
+    zones = json.loads(Path("examples/exclusions.geojson").read_text())
+    zone = shape(zones["features"][0]["geometry"])
+    assert shapely.area(zone) > 0
     flying = [k for k, tour in enumerate(plan.tours) if len(set(tour)) > 1]
     files = sorted(p.name for p in Path("missions").iterdir())
     assert files == [f"area-plan-uav{k + 1}.plan" for k in flying]  # numbered from 1
@@ -51,4 +53,3 @@ def test_the_readme_walkthrough_runs_on_the_examples(tmp_path, monkeypatch, caps
         assert points, name
         # checked against the zone file itself, not through swarmsearch.geo
         assert not any(zone.contains(Point(lon, lat)) for lat, lon in points), name
-    assert shapely.area(zone) > 0
