@@ -432,3 +432,41 @@ def test_experiment_top_default_folder_does_not_depend_on_the_current_folder(tmp
     assert top.benchmark_dir(None) == expected
     monkeypatch.setenv(top.ENV_DIR, str(tmp_path))
     assert top.benchmark_dir(None) == tmp_path
+
+
+# -- the report states every divergence from the paper it measures -----------------------------
+DOCS = Path(__file__).resolve().parents[1] / "docs" / "paper-experiment"
+
+
+def test_the_report_states_that_fig7_low_battery_is_not_reproduced():
+    from swarmsearch.experiments.report import _comparison_section, divergences
+    from swarmsearch.experiments.scenario import paper_experiment
+
+    summary = pd.read_csv(DOCS / "summary.csv")
+    exp = paper_experiment(runs=100)
+    text = "\n".join(divergences(summary, exp))
+    assert "Fig. 7c/7d, low battery: NOT reproduced" in text
+    assert "grid, 5 UAVs, 30 %: GB 2307 m, DP 2510 m (DP/GB 1.09)" in text
+    assert "Fig. 6, random, cv-opt, 5 UAVs: not reproduced" in text
+    assert "Fig. 6, grid, gb" not in text  # -1.5 pp: under the 2 pp threshold
+    section = "\n".join(_comparison_section(summary, exp))
+    assert "<!--" not in section  # no placeholder left for a person to fill in
+    # the committed report carries the same generated list
+    assert text in (DOCS / "report.md").read_text()
+
+
+def test_a_reproduced_low_battery_finding_is_called_reproduced():
+    from swarmsearch.experiments.report import low_battery_comparison
+
+    rows = []
+    for alg, d30, d25 in (("gb", 2000.0, 1800.0), ("dp", 1000.0, 950.0)):
+        cell = {"network": "grid", "uavs": 5, "algorithm": alg, "runs": 10}
+        rows.append({**cell, "battery30_distance_mean_m": d30, "battery25_distance_mean_m": d25})
+    found = low_battery_comparison(pd.DataFrame(rows))
+    assert [(b["threshold"], round(b["ratio"], 3), b["reproduced"]) for b in found] == [
+        (30, 0.5, True),
+        (25, 0.528, True),
+    ]
+    rows[1]["battery30_distance_mean_m"] = 2100.0
+    found = low_battery_comparison(pd.DataFrame(rows))
+    assert [b["reproduced"] for b in found] == [False, True]

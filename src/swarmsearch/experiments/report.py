@@ -34,6 +34,14 @@ PAPER_COVERAGE: dict[str, dict[str, float]] = {
 }
 PAPER_FLEET = 5
 
+#: The paper's Fig. 7c/7d finding: the point where DP's battery drops below 30 % (25 %)
+#: lies about half as far from s as GB's. We count it reproduced where our ratio
+#: DP / GB is within :data:`LOW_BATTERY_TOLERANCE` of :data:`LOW_BATTERY_RATIO`.
+LOW_BATTERY_RATIO = 0.5
+LOW_BATTERY_TOLERANCE = 0.1
+#: Gaps in coverage (percentage points / 100) listed as divergences.
+COVERAGE_GAP = 0.02
+
 #: Summary statistics: (output column, raw column, statistic).
 _STATS = (
     ("coverage_mean", "coverage", "mean"),
@@ -140,7 +148,123 @@ def paper_comparison(summary: pd.DataFrame) -> list[dict[str, Any]]:
     return out
 
 
-def _comparison_section(summary: pd.DataFrame) -> list[str]:
+def _cell(summary: pd.DataFrame, net: str, k: int, alg: str, column: str) -> float:
+    sel = summary[
+        (summary["network"] == net) & (summary["uavs"] == k) & (summary["algorithm"] == alg)
+    ]
+    if sel.empty or not sel["runs"].iloc[0]:
+        return math.nan
+    return float(sel[column].iloc[0])
+
+
+def low_battery_comparison(summary: pd.DataFrame) -> list[dict[str, Any]]:
+    """Our DP / GB ratio of the low-battery distances (Fig. 7c, 7d) beside the paper's ~0.5.
+
+    One row per (network, fleet size, threshold) where both GB and DP reached it.
+    """
+    out = []
+    nets = list(dict.fromkeys(summary["network"]))
+    fleets = sorted(set(int(k) for k in summary["uavs"]))
+    for q in ("30", "25"):
+        for net in nets:
+            for k in fleets:
+                column = f"battery{q}_distance_mean_m"
+                gb, dp = (_cell(summary, net, k, alg, column) for alg in ("gb", "dp"))
+                if not (math.isfinite(gb) and math.isfinite(dp) and gb > 0):
+                    continue
+                ratio = dp / gb
+                out.append(
+                    {
+                        "threshold": int(q),
+                        "network": net,
+                        "uavs": k,
+                        "gb": gb,
+                        "dp": dp,
+                        "ratio": ratio,
+                        "reproduced": abs(ratio - LOW_BATTERY_RATIO) <= LOW_BATTERY_TOLERANCE,
+                    }
+                )
+    return out
+
+
+def divergences(summary: pd.DataFrame, exp: Experiment) -> list[str]:
+    """Every divergence from the paper that this experiment measures, as Markdown bullets.
+
+    Written from the numbers: Fig. 6 coverage gaps of :data:`COVERAGE_GAP` or more, each
+    set against the standard error of our mean and against the source's share of the
+    coverage; the Fig. 7c/7d low-battery finding; and which panels have nothing published
+    to compare with.
+    """
+    lines = []
+    sizes = {n.name: n.size for n in exp.networks}
+    for c in paper_comparison(summary):
+        gap = c["ours"] - c["paper"]
+        if abs(gap) < COVERAGE_GAP:
+            continue
+        runs = _cell(summary, c["network"], PAPER_FLEET, c["algorithm"], "runs")
+        sem = c["std"] / math.sqrt(runs) if runs > 1 and math.isfinite(c["std"]) else math.nan
+        noise = (
+            f"{abs(gap) / sem:.0f} standard errors of our mean ({100 * sem:.2f} pp)"
+            if math.isfinite(sem) and sem > 0
+            else "our draws do not vary (sd 0)"
+        )
+        source = 1.0 / sizes[c["network"]] if sizes.get(c["network"]) else math.nan
+        lines.append(
+            f"- **Fig. 6, {c['network']}, {c['algorithm']}, {PAPER_FLEET} UAVs: not "
+            f"reproduced.** Ours {c['ours']:.1%}, the paper {c['paper']:.0%} "
+            f"({100 * gap:+.1f} pp, {'above' if gap > 0 else 'below'} it): {noise}, so not "
+            f"sampling noise; counting the source as visited adds only "
+            f"{100 * source:.2f} pp."
+        )
+    for net in PAPER_COVERAGE:
+        ours = [c for c in paper_comparison(summary) if c["network"] == net]
+        mine = [c["algorithm"] for c in sorted(ours, key=lambda c: -c["ours"])]
+        theirs = [a for a, _ in sorted(PAPER_COVERAGE[net].items(), key=lambda kv: -kv[1])]
+        theirs = [a for a in theirs if a in mine]
+        if mine and mine != theirs:
+            lines.append(
+                f"- **Fig. 6, {net}: a different ranking.** Ours by mean coverage: "
+                + " > ".join(f"{c['algorithm']} ({c['ours']:.1%})" for c in
+                             sorted(ours, key=lambda c: -c["ours"]))
+                + "; the paper's: "
+                + " > ".join(f"{a} ({PAPER_COVERAGE[net][a]:.0%})" for a in theirs)
+                + " (equal values in the paper's order)."
+            )  # fmt: skip
+    battery = low_battery_comparison(summary)
+    if battery:
+        held = [b for b in battery if b["reproduced"]]
+        low, high = (
+            LOW_BATTERY_RATIO - LOW_BATTERY_TOLERANCE,
+            LOW_BATTERY_RATIO + LOW_BATTERY_TOLERANCE,
+        )
+        verdict = "reproduced" if len(held) == len(battery) else "NOT reproduced"
+        where = [b for b in battery if b["uavs"] == PAPER_FLEET] or battery
+        cells = "; ".join(
+            f"{b['network']}, {b['uavs']} UAVs, {b['threshold']} %: GB {b['gb']:.0f} m, "
+            f"DP {b['dp']:.0f} m (DP/GB {b['ratio']:.2f})"
+            for b in where
+        )
+        lines.append(
+            f"- **Fig. 7c/7d, low battery: {verdict}.** The paper finds the point where "
+            f"DP's battery drops below 30 % (25 %) about half as far from s as GB's. Ours: "
+            f"{cells}. DP/GB is within {low:.1f}–{high:.1f} in {len(held)} of the "
+            f"{len(battery)} (network, fleet, threshold) cells measured"
+            + (
+                f"; DP's point is nearer s than GB's in "
+                f"{sum(b['ratio'] < 1 for b in battery)} of them."
+                if len(held) < len(battery)
+                else "."
+            )
+        )
+    lines.append(
+        "- **Fig. 7a (run time) and 7b (mean distance of the tours' nodes):** measured "
+        "(tables below) but not compared: this report holds no published number or "
+        "finding of the paper for them."
+    )
+    return lines
+
+
+def _comparison_section(summary: pd.DataFrame, exp: Experiment) -> list[str]:
     comparison = paper_comparison(summary)
     rows = [
         [
@@ -153,31 +277,17 @@ def _comparison_section(summary: pd.DataFrame) -> list[str]:
         for c in comparison
     ]
     header = ["network", "algorithm", "ours (mean ± sd)", "paper", "difference"]
-    gaps = [c for c in comparison if abs(c["ours"] - c["paper"]) >= 0.02]
-    facts = [
-        f"- {c['network']}, {c['algorithm']}: {100 * (c['ours'] - c['paper']):+.1f} pp "
-        f"({'above' if c['ours'] > c['paper'] else 'below'} the paper)"
-        for c in gaps
-    ]
-    for net in PAPER_COVERAGE:
-        ours = sorted((c for c in comparison if c["network"] == net), key=lambda c: -c["ours"])
-        if ours:
-            facts.append(
-                f"- {net}: our ranking by mean coverage is "
-                + " > ".join(f"{c['algorithm']} ({c['ours']:.1%})" for c in ours)
-            )
     return [
         f"## Coverage with {PAPER_FLEET} UAVs against the paper",
         "",
         _table(header, rows),
         "",
-        "## Differences",
+        "## Differences from the paper",
         "",
-        "Gaps of 2 percentage points or more (computed):",
+        "Every divergence this experiment measures, written from the numbers (coverage gaps "
+        f"of {100 * COVERAGE_GAP:g} pp or more, rankings, the Fig. 7 low-battery finding):",
         "",
-        *(facts or ["- none"]),
-        "",
-        "<!-- explanations supported by the results go here -->",
+        *(divergences(summary, exp) or ["- none"]),
         "",
     ]
 
@@ -267,7 +377,7 @@ def write_report(
         "",
     ]
     if is_paper_setup(exp):
-        lines += _comparison_section(summary)
+        lines += _comparison_section(summary, exp)
     for title, column, fmt, scale, note in _SECTIONS:
         lines += [f"## {title}", ""] + ([note, ""] if note else [])
         lines += [_pivot(summary, exp, column, fmt, scale), ""]
