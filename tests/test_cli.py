@@ -417,9 +417,14 @@ def _interrupt(argv, stream_name, marker, cwd):
     return proc.returncode, "".join(seen), err if stream_name == "err" else out, err
 
 
-def test_ctrl_c_while_planning_exits_130_in_one_line(tmp_path, small_instance):
+def test_ctrl_c_while_planning_exits_130_in_one_line(tmp_path):
+    # budgets far too short to cover the grid: swarm runs until its time limit (10 min)
+    # unless interrupted, so the signal cannot arrive after the plan is done
+    inst = tmp_path / "i.json"
+    args = ["--uavs", "2", "--budget-min", "3", "--budget-max", "3", "-o", str(inst)]
+    assert main(["generate", "grid", *args]) == 0
     code, seen, rest, _ = _interrupt(
-        ["-v", "plan", str(small_instance), "-a", "swarm", "--time-limit", "600", "-o", "p.json"],
+        ["-v", "plan", str(inst), "-a", "swarm", "--time-limit", "600", "-o", "p.json"],
         "err",
         "planning swarm",
         tmp_path,

@@ -283,3 +283,50 @@ def test_reserve_keeps_part_of_each_budget(method):
     assert plan.is_feasible() and plan.info["reserve"] == 0.3
     assert all(t <= 0.7 * b * (1 + 1e-9) for t, b in zip(plan.tour_times, inst.budgets))
     assert plan.coverage <= swarmsearch.plan(inst, method).coverage
+
+
+# -- the namespace and the lazy registry (issue 17) ----------------------------------------------
+def test_planners_is_the_subpackage_and_plan_the_front_door():
+    import swarmsearch.planners as package
+    from swarmsearch.planners import registry
+
+    assert package.register is registry.register and package.get_planner is registry.get_planner
+    assert swarmsearch.plan is registry.plan
+    assert swarmsearch.available_planners is registry.available_planners
+    for name in swarmsearch.__all__:
+        assert getattr(swarmsearch, name) is not None, name
+    assert list(swarmsearch.available_planners()) == [
+        "cv-opt", "cv-ax", "gb", "dp", "swarm", "pyvrp", "ortools", "p1", "p2", "p3",
+    ]  # fmt: skip
+    with pytest.warns(DeprecationWarning, match="available_planners"):
+        assert swarmsearch.planners() == swarmsearch.available_planners()
+
+
+def test_a_registered_planner_comes_after_the_built_in_ones(monkeypatch):
+    from swarmsearch.planners import Output, registry
+
+    monkeypatch.setattr(registry, "_REGISTRY", dict(registry._REGISTRY))
+
+    @swarmsearch.planners.register("test-idle", "every UAV stays home")
+    def idle(instance, **_):
+        return Output([[start, instance.source] for start in instance.starts])
+
+    assert registry.planner_names()[-1] == "test-idle"
+    assert list(swarmsearch.available_planners())[-1] == "test-idle"
+    inst = swarmsearch.generators.grid(3, 3, 200, 200, rng=0)
+    assert swarmsearch.plan(inst, "test-idle").coverage == 1 / inst.n
+
+
+def test_importing_swarmsearch_loads_no_planner():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, swarmsearch\n"
+        "print(sorted(m for m in sys.modules if m.startswith(('swarmsearch.planners.',"
+        " 'swarmsearch.milp', 'numba', 'highspy', 'rustworkx', 'scipy'))))\n"
+        "swarmsearch.get = swarmsearch.planners.get_planner('p3')\n"
+        "print('swarmsearch.milp.planners' in sys.modules)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.splitlines() == ["['swarmsearch.planners.registry']", "True"]

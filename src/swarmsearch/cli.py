@@ -16,7 +16,9 @@ from __future__ import annotations
 import argparse
 import logging
 import os
+import signal
 import sys
+import threading
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NoReturn
@@ -415,6 +417,31 @@ def _fail(message: object, code: int = 2) -> int:
     return code
 
 
+class _CtrlC:
+    """Notes every SIGINT while a command runs, so that a library which catches the
+    resulting :class:`KeyboardInterrupt` itself (uvicorn does, after its graceful
+    shutdown) still ends the command with exit code 130."""
+
+    def __init__(self) -> None:
+        self.seen = False
+        self._previous: Any = None
+
+    def _handler(self, signum: int, frame: Any) -> None:
+        self.seen = True
+        raise KeyboardInterrupt
+
+    def __enter__(self) -> _CtrlC:
+        if threading.current_thread() is threading.main_thread():
+            self._previous = signal.signal(signal.SIGINT, self._handler)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
+        if self.seen and exc[0] is None:
+            raise KeyboardInterrupt
+
+
 def _run(argv: Sequence[str] | None) -> int:
     os.environ.setdefault("MPLBACKEND", "Agg")
     args = build_parser().parse_args(argv)
@@ -423,10 +450,11 @@ def _run(argv: Sequence[str] | None) -> int:
         format="swarmsearch: %(levelname)s: %(message)s",
     )
     try:
-        preflight = getattr(args, "preflight", None)
-        if preflight is not None:
-            preflight(args)
-        return int(args.func(args))
+        with _CtrlC():
+            preflight = getattr(args, "preflight", None)
+            if preflight is not None:
+                preflight(args)
+            return int(args.func(args))
     except SwarmSearchError as err:
         return _fail(err)
     except OSError as err:  # a file or device the user named: missing, a folder, no access
@@ -450,8 +478,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     """
     try:
         return _run(argv)
-    except KeyboardInterrupt:
-        print("swarmsearch: interrupted", file=sys.stderr)
+    except KeyboardInterrupt as stop:
+        detail = one_line(stop) if str(stop) else ""
+        print("swarmsearch: interrupted" + (f": {detail}" if detail else ""), file=sys.stderr)
         return 130
 
 

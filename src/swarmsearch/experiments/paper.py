@@ -9,7 +9,6 @@ resumes; see ``docs/experiments.md``.
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -125,13 +124,11 @@ def _execute(exp: Experiment, args: argparse.Namespace) -> int:
             scheduler=args.scheduler,
             progress=False if args.no_progress else None,
         )
-    except Interrupted as stop:
-        print(
-            f"stopped: {stop.done} of {stop.total} plans are kept in {outdir / RAW}; "
-            "run the same command again to resume",
-            file=sys.stderr,
-        )
-        raise
+    except Interrupted as stop:  # the CLI prints it as its one line, exit code 130
+        raise KeyboardInterrupt(
+            f"{stop.done} of {stop.total} plans are kept in {outdir / RAW}; "
+            "run the same command again to resume"
+        ) from None
     if made < exp.n_plans:
         print(f"resumed: {exp.n_plans - made} plans were already done, {made} new")
     out = write_outputs(outdir, exp)
