@@ -207,8 +207,8 @@ def test_version_and_help(capsys):
 
 
 #: Modules that `swarmsearch --help` / `--version` (and `import swarmsearch`) must not load.
-HEAVY = ("numba", "highspy", "rustworkx", "scipy", "matplotlib", "dask", "pandas", "fastapi",
-         "sqlalchemy", "shapely", "pyproj", "networkx", "uvicorn", "tqdm")  # fmt: skip
+HEAVY = ("numpy", "numba", "highspy", "rustworkx", "scipy", "matplotlib", "dask", "pandas",
+         "fastapi", "sqlalchemy", "shapely", "pyproj", "networkx", "uvicorn", "tqdm")  # fmt: skip
 
 
 @pytest.mark.parametrize("argv", [[], ["--help"], ["--version"], ["plan", "--help"]])

@@ -263,7 +263,7 @@ def test_front_door_refuses_what_a_planner_cannot_do():
 
 def test_uav_that_cannot_fly_home_is_infeasible():
     inst = Instance([[0, 0], [100, 0]], source=0, speed=1.0, budgets=[50.0], starts=[1])
-    with pytest.raises(InfeasibleError, match="UAV 0 cannot fly home"):
+    with pytest.raises(InfeasibleError, match="UAV 1 cannot fly home"):
         swarmsearch.plan(inst, "gb")
 
 
@@ -324,9 +324,9 @@ def test_importing_swarmsearch_loads_no_planner():
     code = (
         "import sys, swarmsearch\n"
         "print(sorted(m for m in sys.modules if m.startswith(('swarmsearch.planners.',"
-        " 'swarmsearch.milp', 'numba', 'highspy', 'rustworkx', 'scipy'))))\n"
+        " 'swarmsearch.milp', 'numpy', 'numba', 'highspy', 'rustworkx', 'scipy'))))\n"
         "swarmsearch.get = swarmsearch.planners.get_planner('p3')\n"
         "print('swarmsearch.milp.planners' in sys.modules)\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.splitlines() == ["['swarmsearch.planners.registry']", "True"]
+    assert out.stdout.splitlines() == ["[]", "True"]

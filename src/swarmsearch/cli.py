@@ -23,7 +23,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NoReturn
 
-from swarmsearch import __version__, generators
+from swarmsearch import __version__
 from swarmsearch.argtypes import nonneg_float, positive_float, positive_int
 from swarmsearch.errors import SwarmSearchError
 from swarmsearch.planners.registry import planner_names
@@ -80,6 +80,8 @@ def check_output(path: str, suffixes: Sequence[str], what: str = "") -> Path:
 
 # -- generate ---------------------------------------------------------------------------------
 def _cmd_generate(args: argparse.Namespace) -> int:
+    from swarmsearch import generators
+
     out = check_output(args.output, (".json",))
     common = dict(
         n_uavs=args.uavs,
@@ -239,6 +241,7 @@ DEMO_ALGORITHMS = ("cv-opt", "cv-ax", "gb", "dp")
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
+    from swarmsearch import generators
     from swarmsearch.planners import plan
     from swarmsearch.plotting import save_plan_figure
 

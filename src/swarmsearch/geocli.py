@@ -9,7 +9,6 @@ from typing import TYPE_CHECKING
 
 from swarmsearch.argtypes import nonneg_float, positive_float, positive_int
 from swarmsearch.errors import SwarmSearchError
-from swarmsearch.generators import draw_budgets
 
 if TYPE_CHECKING:
     from swarmsearch.plan import Plan
@@ -33,6 +32,8 @@ def _budgets(args: argparse.Namespace) -> list[float]:
         return [m * 60.0 for m in minutes]
     if args.uavs is None:
         raise SwarmSearchError("give --uavs K (and --budget-min/--budget-max), or --budgets")
+    from swarmsearch.generators import draw_budgets
+
     return draw_budgets(args.uavs, args.budget_min, args.budget_max, args.seed)
 
 

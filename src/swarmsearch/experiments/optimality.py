@@ -21,15 +21,18 @@ import csv
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import numpy as np
-
-from swarmsearch import generators
 from swarmsearch.argtypes import positive_float, positive_int
 from swarmsearch.errors import SwarmSearchError
-from swarmsearch.instance import Instance
-from swarmsearch.planners import plan
+
+if TYPE_CHECKING:
+    import numpy as np
+
+    from swarmsearch.instance import Instance
+
+# numpy, the generators and the planners are imported inside the functions: this module's
+# parser is built at every start of the command line.
 
 #: The heuristics compared with P3's optimum.
 HEURISTICS = ("gb", "dp", "cv-opt", "cv-ax")
@@ -54,6 +57,8 @@ COLUMNS = (
 
 def nearest_neighbour_time(instance: Instance) -> float:
     """Flight time of the closed nearest-neighbour tour from the source through all nodes."""
+    import numpy as np
+
     c = instance.cost_matrix()
     left = np.ones(instance.n, dtype=bool)
     here = instance.source
@@ -72,6 +77,10 @@ def scaled_instance(
     nodes: int, uavs: int, rng: np.random.Generator, budget_fraction: float = 0.5
 ) -> Instance:
     """A random instance whose mean budget is ``budget_fraction`` of the NN tour time."""
+    import numpy as np
+
+    from swarmsearch import generators
+
     inst = generators.random(nodes, 2000.0, 3000.0, n_uavs=uavs, rng=rng)
     drawn = np.asarray(inst.budgets)
     scale = budget_fraction * nearest_neighbour_time(inst) / drawn.mean()
@@ -96,6 +105,10 @@ def optimality_rows(
     included), ``gap_pct`` the same in % of the optimum. ``p3_status`` says whether
     P3 was proven optimal within ``time_limit``.
     """
+    import numpy as np
+
+    from swarmsearch.planners import plan
+
     rows = []
     for r, child in enumerate(np.random.SeedSequence(seed).spawn(runs)):
         inst = scaled_instance(nodes, uavs, np.random.default_rng(child), budget_fraction)
@@ -128,6 +141,8 @@ def optimality_rows(
 
 def summarise(rows: Sequence[dict[str, Any]]) -> dict[str, dict[str, float]]:
     """Per heuristic: mean and worst gap, in nodes and in %."""
+    import numpy as np
+
     out: dict[str, dict[str, float]] = {}
     for name in dict.fromkeys(row["heuristic"] for row in rows):
         mine = [row for row in rows if row["heuristic"] == name]

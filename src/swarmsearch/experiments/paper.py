@@ -13,22 +13,14 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from swarmsearch.argtypes import nonneg_int, positive_float, positive_int
-from swarmsearch.experiments.report import (
-    PAPER_COVERAGE,
-    PAPER_FLEET,
-    paper_comparison,
-    write_outputs,
-)
-from swarmsearch.experiments.runner import RAW, Interrupted, run_experiment
-from swarmsearch.experiments.scenario import (
-    Experiment,
-    is_paper_setup,
-    load_experiment,
-    paper_experiment,
-)
 
 if TYPE_CHECKING:
     import pandas as pd
+
+    from swarmsearch.experiments.scenario import Experiment
+
+# The experiment machinery (numpy, pandas, Dask) is imported inside the commands: this
+# module's parser is built at every start of the command line.
 
 
 def _names(text: str) -> list[str]:
@@ -100,6 +92,8 @@ def add_parser(group: argparse._SubParsersAction) -> None:
 
 
 def _cmd_paper(args: argparse.Namespace) -> int:
+    from swarmsearch.experiments.scenario import paper_experiment
+
     exp = paper_experiment(
         runs=args.runs, seed=args.seed, algorithms=args.algorithms, time_limit=args.time_limit
     )
@@ -107,10 +101,16 @@ def _cmd_paper(args: argparse.Namespace) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    from swarmsearch.experiments.scenario import load_experiment
+
     return _execute(load_experiment(args.config), args)
 
 
 def _execute(exp: Experiment, args: argparse.Namespace) -> int:
+    from swarmsearch.experiments.report import write_outputs
+    from swarmsearch.experiments.runner import RAW, Interrupted, run_experiment
+    from swarmsearch.experiments.scenario import is_paper_setup
+
     outdir = Path(args.output)
     print(
         f"{exp.name}: {len(exp.networks)} networks x {len(exp.fleets)} fleet sizes x "
@@ -145,6 +145,8 @@ def _execute(exp: Experiment, args: argparse.Namespace) -> int:
 
 
 def _print_comparison(summary: pd.DataFrame) -> None:
+    from swarmsearch.experiments.report import PAPER_COVERAGE, PAPER_FLEET, paper_comparison
+
     rows = paper_comparison(summary)
     if not rows:
         return

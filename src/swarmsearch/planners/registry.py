@@ -19,17 +19,22 @@ import importlib
 import logging
 import time
 from collections.abc import Callable, Mapping
-from typing import Any, NamedTuple, Protocol
-
-import numpy as np
+from typing import TYPE_CHECKING, Any, NamedTuple, Protocol
 
 from swarmsearch.errors import InfeasibleError, TooLargeError, UnsupportedError
-from swarmsearch.instance import Instance
-from swarmsearch.plan import Plan
+
+if TYPE_CHECKING:
+    import numpy as np
+
+    from swarmsearch.instance import Instance
+    from swarmsearch.plan import Plan
+
+    Seed = int | np.random.Generator | None
+
+# numpy and the plan are imported in plan(): listing the planners (the CLI's parser)
+# needs neither.
 
 logger = logging.getLogger("swarmsearch")
-
-Seed = int | np.random.Generator | None
 
 
 class Output(NamedTuple):
@@ -209,6 +214,10 @@ def plan(
     >>> p.is_feasible()
     True
     """
+    import numpy as np
+
+    from swarmsearch.plan import Plan
+
     spec = get_planner(method)
     if not 0.0 <= reserve < 1.0:
         raise UnsupportedError(f"reserve: must be in [0, 1), got {reserve}")
