@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from swarmsearch.argtypes import positive_float, positive_int
+from swarmsearch.atomic import write_text_atomic
 from swarmsearch.errors import SwarmSearchError
 
 if TYPE_CHECKING:
@@ -178,14 +179,13 @@ def format_summary(rows: Sequence[dict[str, Any]]) -> str:
 
 def write_csv(rows: Sequence[dict[str, Any]], path: str | Path) -> None:
     """Write the table (one row per instance and heuristic)."""
-    path = Path(path)
-    try:
-        with path.open("w", newline="", encoding="utf-8") as f:
-            writer = csv.DictWriter(f, fieldnames=COLUMNS)
-            writer.writeheader()
-            writer.writerows(rows)
-    except OSError as err:
-        raise SwarmSearchError(f"{path}: cannot write: {err}") from None
+    import io
+
+    buffer = io.StringIO(newline="")
+    writer = csv.DictWriter(buffer, fieldnames=COLUMNS)
+    writer.writeheader()
+    writer.writerows(rows)
+    write_text_atomic(path, buffer.getvalue())
 
 
 # -- command line -------------------------------------------------------------------------------
@@ -200,6 +200,8 @@ def handler(args: argparse.Namespace) -> int:
     out = Path(args.output)
     if out.suffix.lower() != ".csv":
         raise SwarmSearchError(f"{out}: the file name must end in .csv")
+    if out.is_dir():
+        raise SwarmSearchError(f"-o {out}: is a folder; give a file name ending in .csv")
     if args.nodes < 3:
         raise SwarmSearchError(f"--nodes: need at least 3 nodes, got {args.nodes}")
     if args.nodes > 40:

@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from swarmsearch.atomic import write_text_atomic
 from swarmsearch.experiments.runner import RAW, TIMING_COLUMNS
 from swarmsearch.experiments.scenario import (
     Experiment,
@@ -395,9 +396,7 @@ def write_report(
         "reproducible" + _timed_note(exp) + ".",
         "",
     ]
-    path = outdir / REPORT
-    path.write_text("\n".join(lines), encoding="utf-8")
-    return path
+    return write_text_atomic(outdir / REPORT, "\n".join(lines))
 
 
 def save_tour_examples(outdir: Path, exp: Experiment, draw: int = 0) -> list[Path]:
@@ -430,7 +429,7 @@ def write_outputs(outdir: Path, exp: Experiment, *, tours: bool = True) -> dict[
 
     raw = load_raw(outdir)
     summary = summarise(raw, exp)
-    summary.to_csv(outdir / SUMMARY, index=False)
+    write_text_atomic(outdir / SUMMARY, summary.to_csv(index=False))
     figures = save_experiment_figures(raw, outdir, algorithms=exp.algorithms)
     examples = save_tour_examples(outdir, exp) if tours else []
     report = write_report(outdir, exp, summary, raw, figures, examples)

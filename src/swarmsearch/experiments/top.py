@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from swarmsearch.argtypes import positive_float, positive_int
+from swarmsearch.atomic import write_text_atomic
 from swarmsearch.errors import SwarmSearchError
 from swarmsearch.planners.registry import planner_names
 
@@ -207,8 +208,8 @@ def handler(args: argparse.Namespace) -> int:
         for future in progress:
             rows.append(future.result())
     rows.sort(key=lambda r: _natural(r["instance"]))
-    _write_atomic(args.output / "results.csv", _csv_text(rows))
-    _write_atomic(args.output / "summary.md", summarise(rows))
+    write_text_atomic(args.output / "results.csv", _csv_text(rows))
+    write_text_atomic(args.output / "summary.md", summarise(rows))
     for row in rows:
         if row["note"] == ABOVE:
             logger.warning(
@@ -226,18 +227,6 @@ def _csv_text(rows: list[dict[str, Any]]) -> str:
     writer.writeheader()
     writer.writerows(rows)
     return buffer.getvalue()
-
-
-def _write_atomic(path: Path, text: str) -> None:
-    """Write ``text`` next to ``path`` and rename it into place (no half file)."""
-    tmp = path.with_name(f".{path.name}.tmp")
-    try:
-        with open(tmp, "w", newline="", encoding="utf-8") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except OSError as err:
-        tmp.unlink(missing_ok=True)
-        raise SwarmSearchError(f"{path}: cannot write: {err.strerror or err}") from None
 
 
 def _quiet_dask() -> None:
