@@ -80,6 +80,9 @@ def test_non_loopback_bind_needs_a_token(monkeypatch, tmp_path, capsys):
 
     seen: dict[str, Any] = {}
     monkeypatch.setattr(uvicorn, "run", lambda app, **kw: seen.update(app=app, **kw))
+    # nothing listens (uvicorn is not started), so the CLI's port check is not run either:
+    # 192.0.2.10 is no address of this machine
+    monkeypatch.setattr("swarmsearch.cli.check_port_free", lambda host, port: None)
     db = str(tmp_path / "x.db")
     assert main(["serve", "--host", "192.0.2.10", "--db", db, "--sim", "0"]) == 0
     out = capsys.readouterr().out
