@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -37,7 +38,7 @@ def reference_tour(inst, k, tour):
         return 0.0
     legs = sum(
         reference_leg(inst.coords[i], inst.coords[j], inst.speeds[k], inst.wind)
-        for i, j in zip(tour[:-1], tour[1:])
+        for i, j in itertools.pairwise(tour)
     )
     arrivals = sum(
         1 for p in range(1, len(tour)) if tour[p] != inst.source and tour[p] != tour[p - 1]
@@ -89,7 +90,7 @@ def test_every_time_matches_the_reference(wind, speeds, takeoff, landing, waypoi
         expected = reference_tour(inst, k, tour)
         assert inst.tour_time(k, tour) == pytest.approx(expected, rel=1e-12)
         # the planner's arc costs plus take-off and landing are the tour time
-        arcs = sum(c[a, b] for a, b in zip(tour[:-1], tour[1:]))
+        arcs = sum(c[a, b] for a, b in itertools.pairwise(tour))
         assert arcs + takeoff + inst.landing_time[k] == pytest.approx(expected, rel=1e-12)
 
 

@@ -217,14 +217,14 @@ def test_cv_quick_bound_does_not_change_decisions(monkeypatch, method, maker):
 
 # -- every planner: feasible and deterministic -------------------------------------------------
 def registered():
-    return list(swarmsearch.planners())
+    return list(swarmsearch.available_planners())
 
 
 @pytest.mark.parametrize("method", registered())
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(inst=instances(max_nodes=7, max_uavs=2))
 def test_every_planner_is_feasible_and_deterministic(method, inst):
-    spec = swarmsearch.planners()[method]
+    spec = swarmsearch.available_planners()[method]
     if not spec.starts and any(s != inst.source for s in inst.starts):
         with pytest.raises(UnsupportedError):
             swarmsearch.plan(inst, method)
@@ -333,3 +333,50 @@ def test_two_nodes_out_of_reach_stay_unvisited(method):
     plan = swarmsearch.plan(inst, method)
     assert independent_violations(inst, plan.tours) == []
     assert plan.tours == ((0, 0),)
+
+
+# -- the namespace and the lazy registry (issue 17) ----------------------------------------------
+def test_planners_is_the_subpackage_and_plan_the_front_door():
+    import swarmsearch.planners as package
+    from swarmsearch.planners import registry
+
+    assert package.register is registry.register and package.get_planner is registry.get_planner
+    assert swarmsearch.plan is registry.plan
+    assert swarmsearch.available_planners is registry.available_planners
+    for name in swarmsearch.__all__:
+        assert getattr(swarmsearch, name) is not None, name
+    assert list(swarmsearch.available_planners()) == [
+        "cv-opt", "cv-ax", "gb", "dp", "swarm", "pyvrp", "ortools", "p1", "p2", "p3",
+    ]  # fmt: skip
+    with pytest.warns(DeprecationWarning, match="available_planners"):
+        assert swarmsearch.planners() == swarmsearch.available_planners()
+
+
+def test_a_registered_planner_comes_after_the_built_in_ones(monkeypatch):
+    from swarmsearch.planners import Output, registry
+
+    monkeypatch.setattr(registry, "_REGISTRY", dict(registry._REGISTRY))
+
+    @swarmsearch.planners.register("test-idle", "every UAV stays home")
+    def idle(instance, **_):
+        return Output([[start, instance.source] for start in instance.starts])
+
+    assert registry.planner_names()[-1] == "test-idle"
+    assert list(swarmsearch.available_planners())[-1] == "test-idle"
+    inst = swarmsearch.generators.grid(3, 3, 200, 200, rng=0)
+    assert swarmsearch.plan(inst, "test-idle").coverage == 1 / inst.n
+
+
+def test_importing_swarmsearch_loads_no_planner():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, swarmsearch\n"
+        "print(sorted(m for m in sys.modules if m.startswith(('swarmsearch.planners.',"
+        " 'swarmsearch.milp', 'numpy', 'numba', 'highspy', 'rustworkx', 'scipy'))))\n"
+        "swarmsearch.get = swarmsearch.planners.get_planner('p3')\n"
+        "print('swarmsearch.milp.planners' in sys.modules)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.splitlines() == ["[]", "True"]

@@ -9,27 +9,18 @@ resumes; see ``docs/experiments.md``.
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from swarmsearch.argtypes import nonneg_int, positive_float, positive_int
-from swarmsearch.experiments.report import (
-    PAPER_COVERAGE,
-    PAPER_FLEET,
-    paper_comparison,
-    write_outputs,
-)
-from swarmsearch.experiments.runner import RAW, Interrupted, run_experiment
-from swarmsearch.experiments.scenario import (
-    Experiment,
-    is_paper_setup,
-    load_experiment,
-    paper_experiment,
-)
 
 if TYPE_CHECKING:
     import pandas as pd
+
+    from swarmsearch.experiments.scenario import Experiment
+
+# The experiment machinery (numpy, pandas, Dask) is imported inside the commands: this
+# module's parser is built at every start of the command line.
 
 
 def _names(text: str) -> list[str]:
@@ -101,6 +92,8 @@ def add_parser(group: argparse._SubParsersAction) -> None:
 
 
 def _cmd_paper(args: argparse.Namespace) -> int:
+    from swarmsearch.experiments.scenario import paper_experiment
+
     exp = paper_experiment(
         runs=args.runs, seed=args.seed, algorithms=args.algorithms, time_limit=args.time_limit
     )
@@ -108,10 +101,16 @@ def _cmd_paper(args: argparse.Namespace) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    from swarmsearch.experiments.scenario import load_experiment
+
     return _execute(load_experiment(args.config), args)
 
 
 def _execute(exp: Experiment, args: argparse.Namespace) -> int:
+    from swarmsearch.experiments.report import write_outputs
+    from swarmsearch.experiments.runner import RAW, Interrupted, run_experiment
+    from swarmsearch.experiments.scenario import is_paper_setup
+
     outdir = Path(args.output)
     print(
         f"{exp.name}: {len(exp.networks)} networks x {len(exp.fleets)} fleet sizes x "
@@ -125,13 +124,11 @@ def _execute(exp: Experiment, args: argparse.Namespace) -> int:
             scheduler=args.scheduler,
             progress=False if args.no_progress else None,
         )
-    except Interrupted as stop:
-        print(
-            f"stopped: {stop.done} of {stop.total} plans are kept in {outdir / RAW}; "
-            "run the same command again to resume",
-            file=sys.stderr,
-        )
-        raise
+    except Interrupted as stop:  # the CLI prints it as its one line, exit code 130
+        raise KeyboardInterrupt(
+            f"{stop.done} of {stop.total} plans are kept in {outdir / RAW}; "
+            "run the same command again to resume"
+        ) from None
     if made < exp.n_plans:
         print(f"resumed: {exp.n_plans - made} plans were already done, {made} new")
     out = write_outputs(outdir, exp)
@@ -148,6 +145,8 @@ def _execute(exp: Experiment, args: argparse.Namespace) -> int:
 
 
 def _print_comparison(summary: pd.DataFrame) -> None:
+    from swarmsearch.experiments.report import PAPER_COVERAGE, PAPER_FLEET, paper_comparison
+
     rows = paper_comparison(summary)
     if not rows:
         return
