@@ -165,9 +165,10 @@ def test_upload_telemetry_hold_rtl_and_restore(autopilots):
         route = [3, 1, 4, 2, inst.source]
         fleet.upload(0, route)
         assert ap.uploaded.wait(8.0)
-        # (2) exactly the expected items: takeoff over the launch point, waypoints, RTL
-        takeoff, *waypoints, rtl = ap.items
-        assert [it.seq for it in ap.items] == list(range(len(route) + 1))
+        # (2) exactly the expected items: takeoff over the launch point, speed, waypoints, RTL
+        takeoff, speed, *waypoints, rtl = ap.items
+        assert [it.seq for it in ap.items] == list(range(len(route) + 2))
+        assert (speed.command, speed.param1, speed.param2) == (178, 0, inst.speeds[0])
         assert (takeoff.command, takeoff.frame, takeoff.current) == (22, 3, 1)
         assert (takeoff.x, takeoff.y, takeoff.z) == (
             round(frame.lat * 1e7),
@@ -184,10 +185,10 @@ def test_upload_telemetry_hold_rtl_and_restore(autopilots):
         # the mission is started: the vehicle is armed and switched to mission mode
         wait_for(lambda: "MISSION" in ap.modes and ap.arms == [True])
 
-        # (3) the vehicle reached the second waypoint: items 0..2 done, flying to item 3
+        # (3) the vehicle reached the second waypoint: items 0..3 done, flying to item 4
         lon, lat = lonlat_of(inst, route[1])
         ap.publish(lat, lon, 0.70)
-        for _ in range(3):
+        for _ in range(4):
             ap.mission.set_current_item_complete()
         tel = collect(
             fleet, lambda t, reached: len(reached) >= 2 and t.battery < 0.99 and t.mode == "mission"
@@ -248,15 +249,15 @@ def test_a_reupload_in_flight_starts_the_new_mission_at_its_first_node(autopilot
         lon, lat = lonlat_of(inst, 1)
         ap.landed(tls.LandedState.IN_AIR)
         ap.publish(lat, lon, 0.7)
-        for _ in range(3):
+        for _ in range(4):  # takeoff, speed, two waypoints
             ap.mission.set_current_item_complete()
         collect(fleet, lambda t, reached: len(reached) >= 2)
         ap.uploaded.clear()
         fleet.upload(0, [2, 4, inst.source])
         assert ap.uploaded.wait(8.0)
-        assert [it.command for it in ap.items] == [16, 16, 20]  # no takeoff in flight
+        assert [it.command for it in ap.items] == [178, 16, 16, 20]  # no takeoff in flight
         wait_for(lambda: ap.set_current)
-        assert ap.set_current == [(0, 2)]  # the first waypoint, after the new upload
+        assert ap.set_current == [(1, 2)]  # the first waypoint, after the new upload
     finally:
         fleet.close()
 
@@ -273,13 +274,14 @@ def test_engine_flies_a_plan_on_two_vehicles(autopilots):
         for k, ap in enumerate(aps):
             if routes[k] and routes[k] != [inst.source]:
                 assert ap.uploaded.wait(8.0)
-                assert len(ap.items) == len(routes[k]) + 1  # takeoff + waypoints + RTL
+                assert len(ap.items) == len(routes[k]) + 2  # takeoff, speed, waypoints, RTL
         k = next(k for k in range(2) if len(routes[k]) > 1)
         first = routes[k][0]
         lon, lat = lonlat_of(inst, first)
         aps[k].publish(lat, lon, 1.0)  # a full battery: no "battery below model" replan
         wait_for(lambda: "MISSION" in aps[k].modes)
         aps[k].mission.set_current_item_complete()  # takeoff done
+        aps[k].mission.set_current_item_complete()  # speed set
         aps[k].mission.set_current_item_complete()  # first waypoint done
 
         def visited() -> bool:

@@ -80,10 +80,17 @@ def test_wpl_read_by_pymavlink(plan, exported, k):
     assert lines[0] == "QGC WPL 110" and all(len(ln.split("\t")) == 12 for ln in lines[1:])
     loader = mavwp.MAVWPLoader()
     nodes = mission_nodes(plan, k)
-    assert loader.load(str(path)) == len(nodes) + 3
+    assert loader.load(str(path)) == len(nodes) + 4
     items = [loader.wp(i) for i in range(loader.count())]
     assert [it.seq for it in items] == list(range(len(items)))
-    home, takeoff, *waypoints, rtl = items
+    home, takeoff, speed, *waypoints, rtl = items
+    # DO_CHANGE_SPEED, speed type 0 (airspeed), the UAV's planned speed, throttle unchanged
+    assert (speed.command, speed.param1, speed.param2, speed.param3) == (
+        178,
+        0,
+        plan.instance.speeds[k],
+        -1,
+    )
     frame = geo.frame_of(plan.instance)
     assert (home.frame, home.command) == (0, 16)
     assert (home.x, home.y) == pytest.approx((frame.lat, frame.lon), abs=1e-9)
@@ -126,12 +133,14 @@ def test_qgc_plan_read_by_mavsdk(plan, exported, mission_raw, k):
     doc = json.loads(text)
     assert (doc["fileType"], doc["version"], doc["mission"]["version"]) == ("Plan", 1, 2)
     assert doc["rallyPoints"]["points"] == [] and doc["geoFence"]["circles"] == []
-    assert doc["mission"]["cruiseSpeed"] == plan.instance.speed
+    assert doc["mission"]["cruiseSpeed"] == plan.instance.speeds[k]
+    assert doc["mission"]["hoverSpeed"] == plan.instance.speeds[k]
     imported = mission_raw.import_qgroundcontrol_mission_from_string(text)
     items = imported.mission_items
     nodes = mission_nodes(plan, k)
-    assert len(items) == len(nodes) + 2 and [it.seq for it in items] == list(range(len(items)))
-    takeoff, *waypoints, rtl = items
+    assert len(items) == len(nodes) + 3 and [it.seq for it in items] == list(range(len(items)))
+    takeoff, speed, *waypoints, rtl = items
+    assert (speed.command, speed.param1, speed.param2) == (178, 0, plan.instance.speeds[k])
     altitude = geo.frame_of(plan.instance).altitude
     assert (takeoff.command, takeoff.frame, takeoff.z) == (22, 3, altitude)
     assert rtl.command == 20

@@ -46,7 +46,7 @@ def plan_file(tmp_path_factory: pytest.TempPathFactory) -> tuple[Plan, str]:
 
 
 def check_items(plan: Plan, k: int, items: list[Any], home: bool) -> None:
-    """The received items are UAV k's mission: [home,] takeoff, waypoints, RTL."""
+    """The received items are UAV k's mission: [home,] takeoff, speed, waypoints, RTL."""
     frame = geo.frame_of(plan.instance)
     nodes = mission_nodes(plan, k)
     assert [it.seq for it in items] == list(range(len(items)))
@@ -54,8 +54,10 @@ def check_items(plan: Plan, k: int, items: list[Any], home: bool) -> None:
         first, *items = items
         assert (first.command, first.frame) == (16, 0)
         assert (first.x, first.y) == (round(frame.lat * 1e7), round(frame.lon * 1e7))
-    takeoff, *waypoints, rtl = items
+    takeoff, speed, *waypoints, rtl = items
     assert (takeoff.command, takeoff.frame, takeoff.z) == (22, 3, frame.altitude)
+    # DO_CHANGE_SPEED before the first waypoint: airspeed (0), the UAV's planned speed
+    assert (speed.command, speed.param1, speed.param2) == (178, 0, plan.instance.speeds[k])
     assert rtl.command == 20 and len(waypoints) == len(nodes)
     assert {(w.command, w.frame, w.z, w.mission_type) for w in waypoints} == {
         (16, 3, frame.altitude, 0)
@@ -181,7 +183,7 @@ def test_upload_to_ardupilot_puts_home_first(plan_file, ardupilot, capsys):
     assert code == 0, err
     assert ardupilot.accepted.is_set()
     items = [ardupilot.items[s] for s in sorted(ardupilot.items)]
-    assert len(items) == ardupilot.count == len(mission_nodes(plan, 1)) + 3
+    assert len(items) == ardupilot.count == len(mission_nodes(plan, 1)) + 4
     check_items(plan, 1, items, home=True)
 
 

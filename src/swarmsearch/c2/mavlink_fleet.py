@@ -144,7 +144,7 @@ def route_mission(
     """
     from swarmsearch.geo import frame_of
     from swarmsearch.plan import Plan
-    from swarmsearch.vehicles.mission import uav_mission, with_home
+    from swarmsearch.vehicles.mission import MAV_CMD_NAV_WAYPOINT, uav_mission, with_home
 
     s = instance.source
     tours = [[s, s] for _ in range(instance.n_uavs)]
@@ -156,8 +156,8 @@ def route_mission(
         ]
     if ardupilot:
         items = with_home(items, frame_of(instance))
-    first = (1 if takeoff else 0) + (1 if ardupilot else 0)
-    return items, [first + j for j in range(len(nodes))]
+    waypoints = [it.seq for it in items if it.command == MAV_CMD_NAV_WAYPOINT]
+    return items, waypoints[len(waypoints) - len(nodes) :]
 
 
 class _Link:

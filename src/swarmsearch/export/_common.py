@@ -6,6 +6,7 @@ import os
 import tempfile
 from collections.abc import Mapping
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import shapely
@@ -14,6 +15,14 @@ from shapely.geometry import LineString, Polygon
 from swarmsearch.errors import SwarmSearchError
 from swarmsearch.geo import Area, GeoFrame, frame_of
 from swarmsearch.plan import Plan
+
+if TYPE_CHECKING:
+    from swarmsearch.vehicles.mission import MissionItem
+
+#: ``MAV_CMD_DO_CHANGE_SPEED`` and its speed types (param1).
+MAV_CMD_DO_CHANGE_SPEED = 178
+SPEED_TYPE_AIRSPEED = 0
+SPEED_TYPE_GROUND_SPEED = 1
 
 #: Line colours per UAV as RGB hex (matplotlib's tab10).
 COLOURS = (
@@ -47,6 +56,38 @@ def tour_lonlat(plan: Plan, k: int) -> np.ndarray:
     """UAV ``k``'s whole tour (start and return included) in lon/lat, shape ``(m, 2)``."""
     frame = geo_frame(plan)
     return frame.to_lonlat(plan.instance.coords[np.asarray(plan.tours[k], dtype=np.intp)])
+
+
+def uav_speed(plan: Plan, k: int) -> float:
+    """Cruise airspeed in m/s that UAV ``k`` was planned at (the instance's ``speeds[k]``)."""
+    return float(plan.instance.speeds[k])
+
+
+def speed_item(plan: Plan, k: int, seq: int) -> MissionItem:
+    """``MAV_CMD_DO_CHANGE_SPEED`` setting UAV ``k``'s planned cruise speed, as *airspeed*.
+
+    The plan's leg times assume the UAV holds its airspeed ``speeds[k]`` and crabs into
+    the instance's wind, so the item states speed type 0 (airspeed, param1) and the speed
+    in m/s (param2); throttle -1 (param3: unchanged) and param4 0 (an absolute speed).
+    Every MAVLink mission (QGC ``.plan``, ``QGC WPL 110``, ``upload`` and the C2's MAVLink
+    fleet) puts it right after the takeoff, before the first waypoint.
+
+    Fixed-wing autopilots hold the airspeed, so they fly the planned leg times. Multicopter
+    firmware (ArduCopter, PX4) takes the value as its horizontal cruise speed and holds it
+    over the ground: in wind such a vehicle flies every leg at the still-air time, and a
+    closed tour then takes no longer than planned (wind lengthens every closed tour).
+    """
+    from swarmsearch.vehicles.mission import MAV_FRAME_MISSION, MissionItem
+
+    return MissionItem(
+        seq=seq,
+        command=MAV_CMD_DO_CHANGE_SPEED,
+        frame=MAV_FRAME_MISSION,
+        param1=float(SPEED_TYPE_AIRSPEED),
+        param2=uav_speed(plan, k),
+        param3=-1.0,
+        param4=0.0,
+    )
 
 
 def uav_name(stem: str, k: int, suffix: str) -> str:

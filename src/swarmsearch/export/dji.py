@@ -6,6 +6,15 @@ extension namespace. Heights are relative to the take-off point; after the last
 waypoint the aircraft goes home (``finishAction goHome``), and on a lost RC link it
 goes back too. The aircraft model is :data:`DRONE` (Mavic 3 Enterprise); DJI Pilot 2
 asks to convert a mission made for another model.
+
+Each UAV flies at its planned speed (``speeds[k]``: ``autoFlightSpeed``,
+``globalTransitionalSpeed`` and every ``waypointSpeed``); a speed outside the model's
+waypoint range (1-15 m/s for the M3E family) is refused rather than clipped, since the
+plan's times would no longer hold. Turns pass through the waypoints on a continuous
+curve (``toPointAndPassWithContinuityCurvature``, legs kept as straight as possible with
+``useStraightLine`` 1), as DJI Pilot 2 writes them: the aircraft does not stop at each
+waypoint, which no tour time counts. It stops only at the first and the last waypoint
+(``toPointAndStopWithContinuityCurvature``), where its route starts and ends.
 """
 
 from __future__ import annotations
@@ -17,7 +26,8 @@ import zipfile
 
 import numpy as np
 
-from swarmsearch.export._common import geo_frame, uav_name
+from swarmsearch.errors import SwarmSearchError
+from swarmsearch.export._common import geo_frame, uav_name, uav_speed
 from swarmsearch.plan import Plan
 from swarmsearch.vehicles.mission import flying_uavs, mission_nodes
 
@@ -27,7 +37,34 @@ WPML_NS = "http://www.dji.com/wpmz/1.0.2"
 DRONE = (77, 0)
 #: Height in metres the aircraft climbs to before flying to the first waypoint.
 TAKEOFF_SECURITY_HEIGHT = 20.0
-TURN_MODE = "toPointAndStopWithDiscontinuityCurvature"
+#: Waypoint speed range of the aircraft model in m/s (WPML ``autoFlightSpeed``: 1-15).
+SPEED_RANGE = (1.0, 15.0)
+#: Turn mode of the waypoints between the first and the last: fly through on a curve.
+TURN_MODE = "toPointAndPassWithContinuityCurvature"
+#: Turn mode of the first and the last waypoint: the route starts and ends there.
+END_TURN_MODE = "toPointAndStopWithContinuityCurvature"
+
+
+def dji_speed(plan: Plan, k: int) -> float:
+    """UAV ``k``'s planned speed, refused when the aircraft model cannot fly it.
+
+    Raises
+    ------
+    SwarmSearchError
+        If the speed is outside :data:`SPEED_RANGE`.
+    """
+    speed = uav_speed(plan, k)
+    lo, hi = SPEED_RANGE
+    if not lo <= speed <= hi:
+        raise SwarmSearchError(
+            f"UAV {k + 1}: planned speed {speed:g} m/s is outside the DJI Mavic 3 Enterprise's "
+            f"waypoint speed range {lo:g}-{hi:g} m/s; plan it with a speed in that range"
+        )
+    return speed
+
+
+def _turn_mode(i: int, count: int) -> str:
+    return END_TURN_MODE if i in (0, count - 1) else TURN_MODE
 
 
 def _k(parent: ET.Element, tag: str, text: str | None = None) -> ET.Element:
@@ -81,7 +118,7 @@ def _point(parent: ET.Element, lon: float, lat: float, index: int) -> ET.Element
 def template_kml(plan: Plan, k: int) -> ET.Element:
     """The ``template.kml`` of UAV ``k``."""
     frame = geo_frame(plan)
-    speed, h = plan.instance.speed, frame.altitude
+    speed, h = dji_speed(plan, k), frame.altitude
     root, doc = _document(author=True)
     _mission_config(doc, speed)
     folder = _k(doc, "Folder")
@@ -98,24 +135,26 @@ def template_kml(plan: Plan, k: int) -> ET.Element:
     _w(heading, "waypointHeadingMode", "followWayline")
     _w(folder, "globalWaypointTurnMode", TURN_MODE)
     _w(folder, "globalUseStraightLine", 1)
-    for i, (lon, lat) in enumerate(_lonlat(plan, k)):
+    points = _lonlat(plan, k)
+    for i, (lon, lat) in enumerate(points):
         mark = _point(folder, lon, lat, i)
         _w(mark, "height", _num(h))
-        for flag in (
-            "useGlobalHeight",
-            "useGlobalSpeed",
-            "useGlobalHeadingParam",
-            "useGlobalTurnParam",
-            "useStraightLine",
-        ):
+        for flag in ("useGlobalHeight", "useGlobalSpeed", "useGlobalHeadingParam"):
             _w(mark, flag, 1)
+        ends = _turn_mode(i, len(points)) != TURN_MODE
+        _w(mark, "useGlobalTurnParam", 0 if ends else 1)
+        if ends:
+            turn = _w(mark, "waypointTurnParam")
+            _w(turn, "waypointTurnMode", END_TURN_MODE)
+            _w(turn, "waypointTurnDampingDist", 0)
+        _w(mark, "useStraightLine", 1)
     return root
 
 
 def waylines_wpml(plan: Plan, k: int) -> ET.Element:
     """The ``waylines.wpml`` of UAV ``k``."""
     frame = geo_frame(plan)
-    speed, h = plan.instance.speed, frame.altitude
+    speed, h = dji_speed(plan, k), frame.altitude
     nodes = mission_nodes(plan, k)
     root, doc = _document(author=False)
     _mission_config(doc, speed)
@@ -123,18 +162,21 @@ def waylines_wpml(plan: Plan, k: int) -> ET.Element:
     _w(folder, "templateId", 0)
     _w(folder, "executeHeightMode", "relativeToStartPoint")
     _w(folder, "waylineId", 0)
-    distance = plan.instance.path_time(nodes) * speed
+    xy = plan.instance.coords[np.asarray(nodes, dtype=np.intp)]
+    distance = float(np.hypot(*np.diff(xy, axis=0).T).sum()) if len(xy) > 1 else 0.0
     _w(folder, "distance", _num(distance))
-    _w(folder, "duration", _num(distance / speed))
+    # seconds along the waypoints at the UAV's speed in the instance's wind (no overheads)
+    _w(folder, "duration", _num(plan.instance.path_time(nodes, k)))
     _w(folder, "autoFlightSpeed", _num(speed))
-    for i, (lon, lat) in enumerate(_lonlat(plan, k)):
+    points = _lonlat(plan, k)
+    for i, (lon, lat) in enumerate(points):
         mark = _point(folder, lon, lat, i)
         _w(mark, "executeHeight", _num(h))
         _w(mark, "waypointSpeed", _num(speed))
         heading = _w(mark, "waypointHeadingParam")
         _w(heading, "waypointHeadingMode", "followWayline")
         turn = _w(mark, "waypointTurnParam")
-        _w(turn, "waypointTurnMode", TURN_MODE)
+        _w(turn, "waypointTurnMode", _turn_mode(i, len(points)))
         _w(turn, "waypointTurnDampingDist", 0)
         _w(mark, "useStraightLine", 1)
     return root

@@ -1,9 +1,10 @@
 """QGroundControl ``.plan`` files: one per flying UAV.
 
-The mission is :func:`~swarmsearch.vehicles.mission.uav_mission` (takeoff, one
-``NAV_WAYPOINT`` per node at the frame's altitude relative to launch, RTL) written as
-``SimpleItem``s; the geofence is one inclusion polygon (see
-:func:`swarmsearch.export._common.fence`); there are no rally points.
+The mission is :func:`~swarmsearch.vehicles.mission.uav_mission` (takeoff, the UAV's
+planned airspeed as ``DO_CHANGE_SPEED``, one ``NAV_WAYPOINT`` per node at the frame's
+altitude relative to launch, RTL) written as ``SimpleItem``s; the mission's
+``cruiseSpeed`` and ``hoverSpeed`` are that airspeed too. The geofence is one inclusion
+polygon (see :func:`swarmsearch.export._common.fence`); there are no rally points.
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ import json
 import math
 from typing import Any
 
-from swarmsearch.export._common import fence, geo_frame, uav_name
+from swarmsearch.export._common import fence, geo_frame, uav_name, uav_speed
 from swarmsearch.plan import Plan
 from swarmsearch.vehicles.mission import MissionItem, flying_uavs, uav_mission
 
@@ -55,7 +56,7 @@ def simple_item(item: MissionItem) -> dict[str, Any]:
 def plan_document(plan: Plan, k: int) -> dict[str, Any]:
     """The ``.plan`` JSON document of UAV ``k``."""
     frame = geo_frame(plan)
-    speed = plan.instance.speed
+    speed = uav_speed(plan, k)  # the same as the mission's DO_CHANGE_SPEED item
     return {
         "fileType": "Plan",
         "version": 1,

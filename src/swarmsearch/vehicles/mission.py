@@ -79,7 +79,8 @@ def home_item(frame: GeoFrame, seq: int = 0) -> MissionItem:
 
 
 def uav_mission(plan: Plan, k: int) -> list[MissionItem]:
-    """UAV ``k``'s mission: takeoff over the launch point, one waypoint per node, RTL.
+    """UAV ``k``'s mission: takeoff over the launch point, its planned speed
+    (:func:`swarmsearch.export._common.speed_item`), one waypoint per node, RTL.
 
     Altitudes are relative to the launch point (``MAV_FRAME_GLOBAL_RELATIVE_ALT``).
 
@@ -105,6 +106,9 @@ def uav_mission(plan: Plan, k: int) -> list[MissionItem]:
             alt=h,
         )
     ]
+    from swarmsearch.export._common import speed_item  # here: export imports this module
+
+    items.append(speed_item(plan, k, seq=len(items)))
     for lon, lat in lonlat:
         items.append(
             MissionItem(
