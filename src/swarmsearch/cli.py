@@ -19,6 +19,7 @@ import numpy as np
 from swarmsearch import generators
 from swarmsearch.argtypes import nonneg_float, positive_float, positive_int
 from swarmsearch.errors import SwarmSearchError
+from swarmsearch.flightcli import add_flight_options, describe, with_flight_options
 from swarmsearch.instance import Instance
 from swarmsearch.plan import Plan
 from swarmsearch.planners import plan as make_plan
@@ -50,33 +51,56 @@ def _cmd_generate(args: argparse.Namespace) -> int:
         inst = generators.grid(args.rows, args.cols, args.width, args.height, **common)
     else:
         inst = generators.random(args.nodes, args.width, args.height, **common)
+    inst = with_flight_options(inst, args)
     inst.save(args.output)
     print(
         f"wrote {args.output}: {inst.n} nodes, {inst.n_uavs} UAVs, budgets "
         + ", ".join(f"{b / 60:.1f}" for b in inst.budgets)
         + " min"
+        + (f"; {describe(inst)}" if inst.has_flight_model else "")
     )
     return 0
 
 
 # -- plan -------------------------------------------------------------------------------------
 def format_plan_table(plan: Plan) -> str:
-    """Per-UAV flight time against budget and nodes, then coverage and run time."""
+    """Per-UAV flight time against budget, nodes, airspeed (and, in wind, the time the
+    wind costs), then coverage and run time."""
     inst = plan.instance
-    lines = [f"{'UAV':>4} {'flight (min)':>13} {'budget (min)':>13} {'used':>6} {'nodes':>6}"]
+    lines = [
+        f"{'UAV':>4} {'flight (min)':>13} {'budget (min)':>13} {'used':>6} {'nodes':>6}"
+        + _flight_header(inst)
+    ]
     for k, tour in enumerate(plan.tours):
         t, b = plan.tour_times[k], inst.budgets[k]
         used = f"{t / b:.0%}" if b > 0 else "-"
-        lines.append(f"{k + 1:>4} {t / 60:>13.2f} {b / 60:>13.2f} {used:>6} {len(set(tour)):>6}")
+        lines.append(
+            f"{k + 1:>4} {t / 60:>13.2f} {b / 60:>13.2f} {used:>6} {len(set(tour)):>6}"
+            + _flight_cells(inst, k, tour)
+        )
     runtime = f"{plan.runtime * 1000:.1f} ms" if plan.runtime is not None else "n/a"
     lines.append(
         f"{plan.algorithm}: coverage {plan.coverage:.1%} ({len(plan.visited)}/{inst.n} nodes)"
         + (f", score {plan.score:g}/{inst.total_score:g}" if np.ptp(inst.scores) > 0 else "")
         + f", run time {runtime}, feasible: {'yes' if plan.is_feasible() else 'NO'}"
     )
+    if inst.has_flight_model:
+        lines.append(describe(inst))
     for v in plan.violations():
         lines.append(f"  violation: {v}")
     return "\n".join(lines)
+
+
+def _flight_header(inst: Instance) -> str:
+    return f" {'speed (m/s)':>11}" + (f" {'wind (min)':>10}" if not inst.calm else "")
+
+
+def _flight_cells(inst: Instance, k: int, tour: Sequence[int]) -> str:
+    """Airspeed of UAV ``k`` and, in wind, the minutes the wind adds to its legs."""
+    cells = f" {inst.speeds[k]:>11.1f}"
+    if not inst.calm:
+        cells += f" {inst.tour_breakdown(k, tour)['wind'] / 60:>+10.2f}"
+    return cells
 
 
 def _cmd_plan(args: argparse.Namespace) -> int:
@@ -167,6 +191,7 @@ def build_parser() -> argparse.ArgumentParser:
     gen.add_argument("--speed", type=positive_float, default=10.0, help="m/s (default 10)")
     gen.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     gen.add_argument("-o", "--output", required=True, help="INSTANCE.json to write")
+    add_flight_options(gen, geographic=False)
     gen.set_defaults(func=_cmd_generate)
 
     names = list(planners())

@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING
 
 from swarmsearch.argtypes import nonneg_float, positive_float, positive_int
 from swarmsearch.errors import SwarmSearchError
+from swarmsearch.flightcli import add_flight_options, describe, with_flight_options
 from swarmsearch.generators import draw_budgets
 
 if TYPE_CHECKING:
@@ -70,12 +71,14 @@ def _cmd_area(args: argparse.Namespace) -> int:
         name=Path(args.area).stem,
         meta={"generator": "area", "area_file": Path(args.area).name, "seed": args.seed},
     )
+    inst = with_flight_options(inst, args)
     inst.save(out)
     print(
         f"wrote {out}: {inst.n - 1} waypoints {spacing:.1f} m apart + launch point, "
         f"{inst.n_uavs} UAVs, budgets "
         + ", ".join(f"{b / 60:.1f}" for b in inst.budgets)
         + f" min, altitude {args.altitude:g} m"
+        + (f"; {describe(inst)}" if inst.has_flight_model else "")
     )
     return 0
 
@@ -159,6 +162,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     )
     ar.add_argument("--seed", type=int, default=0, help="seed for drawn budgets (default 0)")
     ar.add_argument("-o", "--output", required=True, help="INSTANCE.json to write")
+    add_flight_options(ar, geographic=True)
     ar.set_defaults(func=_cmd_area)
 
     from swarmsearch.export import FORMATS
