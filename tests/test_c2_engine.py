@@ -50,8 +50,14 @@ def test_sim_flies_at_speed_and_drains_per_bias():
     assert tel.mode == "landed" and tel.battery == pytest.approx(0.8)
     windy = SimFleet(inst, variability=0.0, noise=0.0, wind=(-5.0, 0.0))
     windy.upload(0, [1, 0])
-    (tel,) = windy.advance(10.0)  # 10 m/s over ground into a 5 m/s headwind: 15 m/s air
-    assert tel.battery == pytest.approx(1 - 15.0 / 100.0)
+    (tel,) = windy.advance(10.0)  # 10 m/s of air into a 5 m/s headwind: 5 m/s over ground
+    assert (tel.x, tel.y) == pytest.approx((50.0, 0.0)) and tel.battery == pytest.approx(0.9)
+    assert tel.velocity == pytest.approx((5.0, 0.0))
+    assert (tel.airspeed, tel.heading) == pytest.approx((10.0, 90.0))
+    (tel,) = windy.advance(10.0)  # and 15 m/s over ground on the way back
+    assert tel.reached == [1] and tel.x == pytest.approx(100.0)
+    (tel,) = windy.advance(100.0 / 15.0)
+    assert tel.mode == "landed" and tel.battery == pytest.approx(1 - (20 + 100 / 15) / 100)
 
 
 def test_sim_runs_out_of_battery_on_the_way():

@@ -41,6 +41,12 @@ class Telemetry:
         One of :data:`MODES`.
     reached
         Nodes of the uploaded route reached since the last report, in order.
+    velocity
+        Ground velocity ``(vx, vy)`` in m/s in the instance's frame, if reported.
+    airspeed, heading
+        Airspeed in m/s and heading in degrees true (where the nose points, i.e. the
+        direction of the air velocity), if reported; with ``velocity`` they give the
+        wind directly (:mod:`swarmsearch.c2.wind`).
     """
 
     uav: int
@@ -50,6 +56,9 @@ class Telemetry:
     capacity: float
     mode: str
     reached: list[int] = dataclasses.field(default_factory=list)
+    velocity: tuple[float, float] | None = None
+    airspeed: float | None = None
+    heading: float | None = None
 
 
 class Fleet(Protocol):

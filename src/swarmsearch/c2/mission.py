@@ -15,6 +15,12 @@ reads no wall clock; :meth:`MissionEngine.step` moves mission time on by ``dt``:
 Battery is modelled per UAV as a consumption rate (battery seconds per second of
 flight), estimated from telemetry with a prior of 1 (the model); a UAV's remaining
 flight time per the model is its battery divided by that rate.
+
+The wind is estimated from telemetry too (:mod:`swarmsearch.c2.wind`: air data where
+the vehicle reports it, else ground speeds along straight legs). When the estimate
+moves more than :data:`WIND_CHANGE` m/s away from the mission instance's wind, the
+instance takes the estimate (so margins and home times use it) and the mission
+replans with it: a wind change is a replanning event.
 """
 
 from __future__ import annotations
@@ -30,7 +36,9 @@ import numpy as np
 import swarmsearch
 from swarmsearch import geo
 from swarmsearch.c2.fleet import Fleet, Telemetry
+from swarmsearch.c2.wind import WindEstimator
 from swarmsearch.errors import SwarmSearchError
+from swarmsearch.flight import wind_report
 from swarmsearch.instance import Instance
 from swarmsearch.replan import residual_instance
 
@@ -50,6 +58,14 @@ _MODE_STATUS = {
 RATE_PRIOR = 20.0
 #: Least mission time between two replans caused by a shrinking margin.
 MARGIN_COOLDOWN = 5.0
+#: Change of the estimated wind (m/s, vector difference) that makes the mission replan.
+WIND_CHANGE = 1.0
+#: Mission seconds between two looks at the wind estimate.
+WIND_CHECK_EVERY = 10.0
+#: Largest share of the slowest airspeed a wind estimate may reach to be planned with.
+WIND_LIMIT = 0.95
+#: Relative change of ground speed between two reports that still counts as steady flight.
+STEADY = 0.02
 
 
 class _QuietScores(logging.Filter):
@@ -153,6 +169,8 @@ class MissionEngine:
     replan_time_limit
         Time limit in seconds of a replan by a planner that takes one (the fleet is
         flying meanwhile; the first plan uses the planner's default).
+    estimate_wind
+        Whether to estimate the wind from telemetry and replan when it changes.
     """
 
     def __init__(
@@ -168,6 +186,7 @@ class MissionEngine:
         telemetry_every: float = 1.0,
         replan_time_limit: float = 2.0,
         name: str = "",
+        estimate_wind: bool = True,
     ) -> None:
         if planner not in swarmsearch.planners():
             names = ", ".join(swarmsearch.planners())
@@ -201,6 +220,10 @@ class MissionEngine:
             for k, b in enumerate(instance.budgets)
         ]
         self.outbox = Outbox()
+        self.estimate_wind = bool(estimate_wind)
+        self.winds = WindEstimator()
+        self.last_wind_check = 0.0
+        self._steady: dict[int, tuple[int, float]] = {}
         #: Local metres to (lon, lat), set by the service for geographic instances.
         self.lonlat: Callable[[float, float], tuple[float, float]] | None = None
 
@@ -312,6 +335,7 @@ class MissionEngine:
                     self._event("lost", t.uav, f"UAV {t.uav} lost: silent for {self.lost_after} s")
                     reasons.append(f"UAV {t.uav} lost")
         if self.state == "running":
+            reasons.extend(self._wind_change())
             reasons.extend(self._margins())
             if not reasons and self.clock - self.last_plan >= self.replan_every:
                 reasons.append("periodic")
@@ -327,6 +351,8 @@ class MissionEngine:
     def _absorb(self, t: Track, tel: Telemetry, dt: float) -> list[str]:
         reasons = []
         before, battery_before = t.status, t.battery_s
+        if self.estimate_wind:
+            self._observe_wind(t, tel, dt)
         t.x, t.y, t.battery, t.last_seen = tel.x, tel.y, tel.battery, self.clock
         for node in tel.reached:
             self._visit(node, t.uav)
@@ -365,11 +391,72 @@ class MissionEngine:
                 reasons.append(f"UAV {t.uav} battery below model")
         return reasons
 
+    def _observe_wind(self, t: Track, tel: Telemetry, dt: float) -> None:
+        """Feed the wind estimator: air data if reported, else steady flight along a leg."""
+        if tel.velocity is not None and tel.airspeed is not None and tel.heading is not None:
+            if _MODE_STATUS.get(tel.mode) in AIRBORNE:
+                self.winds.add_air(self.clock, tel.velocity, tel.airspeed, tel.heading)
+            return
+        steady = self._steady.pop(t.uav, None)
+        if t.status != "flying" or tel.mode != "mission" or tel.reached or not t.route:
+            return
+        dx, dy = tel.x - t.x, tel.y - t.y
+        moved = math.hypot(dx, dy)
+        tx, ty = _xy(self.instance, t.route[0])
+        ahead = math.hypot(tx - t.x, ty - t.y)
+        if moved == 0 or ahead == 0 or dt <= 0:
+            return
+        if (dx * (tx - t.x) + dy * (ty - t.y)) / (moved * ahead) < 0.999:
+            return  # not on the straight leg to its next waypoint
+        ground = moved / dt
+        self._steady[t.uav] = (t.route[0], ground)
+        if steady is not None and steady[0] == t.route[0]:
+            if abs(ground - steady[1]) <= STEADY * steady[1]:
+                airspeed = self.instance.speeds[t.uav]
+                self.winds.add_track(self.clock, (dx / moved, dy / moved), ground, airspeed)
+
+    def _wind_change(self) -> list[str]:
+        """Replan with the estimated wind when it differs from the one planned with."""
+        if not self.estimate_wind or self.clock - self.last_wind_check < WIND_CHECK_EVERY:
+            return []
+        self.last_wind_check = self.clock
+        estimate = self.winds.estimate()
+        inst = self.instance
+        if estimate is None:
+            return []
+        change = math.hypot(estimate[0] - inst.wind[0], estimate[1] - inst.wind[1])
+        if change <= WIND_CHANGE:
+            return []
+        speed, origin = wind_report(estimate)
+        if speed >= WIND_LIMIT * min(inst.speeds):
+            self._event(
+                "wind_strong",
+                None,
+                f"estimated wind {speed:.1f} m/s from {origin:.0f} deg is too close to the "
+                f"slowest airspeed ({min(inst.speeds):g} m/s): still planning with the old wind",
+            )
+            return []
+        was, was_from = wind_report(inst.wind)
+        self.instance = inst.replace(wind=estimate)
+        self._event(
+            "wind",
+            None,
+            f"wind estimated at {speed:.1f} m/s from {origin:.0f} deg "
+            f"(planned with {was:.1f} m/s from {was_from:.0f} deg)",
+        )
+        return ["wind changed"]
+
     def _join(self, tel: Telemetry) -> str:
         k = len(self.tracks)
         inst = self.instance
+        # a UAV that joins flies at the default speed and takes the longest take-off and
+        # landing of the fleet (as the simulator does; a real one may report better)
         self.instance = inst.replace(
-            budgets=[*inst.budgets, tel.capacity], starts=[*inst.starts, inst.source]
+            budgets=[*inst.budgets, tel.capacity],
+            starts=[*inst.starts, inst.source],
+            speeds=[*inst.speeds, inst.speed],
+            takeoff_time=[*inst.takeoff_time, max(inst.takeoff_time)],
+            landing_time=[*inst.landing_time, max(inst.landing_time)],
         )
         sx, sy = _xy(inst, inst.source)
         self.tracks.append(Track(k, tel.capacity, sx, sy, last_seen=self.clock))
@@ -413,7 +500,12 @@ class MissionEngine:
         if any(p is not None for p in positions):
             airborne = [t.status != "idle" for t in self.tracks]
             res = residual_instance(
-                self.instance, self.visited, positions, remaining, airborne=airborne
+                self.instance,
+                self.visited,
+                positions,
+                remaining,
+                airborne=airborne,
+                wind=self.instance.wind,  # the estimated wind, once telemetry has told it
             )
             logger.addFilter(_QUIET)
             try:

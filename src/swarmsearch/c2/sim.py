@@ -1,12 +1,22 @@
-"""A simulated fleet: flies uploaded routes at speed v and drains batteries imperfectly.
+"""A simulated fleet: flies uploaded routes by the instance's flight model, drains
+batteries imperfectly.
+
+Each UAV flies the same model the planner used (:mod:`swarmsearch.flight`, called
+here rather than re-derived): it climbs for its take-off time, holds its airspeed
+``speeds[k]`` on every leg and crabs into the wind so its track stays on the leg (the
+ground speed of the wind triangle), hovers ``waypoint_time`` at each waypoint it
+reaches, and descends for its landing time back at the source. The wind is the
+instance's unless the ``wind`` option sets the true one (which the planner may not
+know), and optional gusts add a seeded random wind on top at every step.
 
 Battery energy is counted in seconds of flight per the model (a full battery holds
-the UAV's budget ``B(k)``). The actual drain differs from the model: each UAV has a
-seeded consumption bias drawn from ``U[1 - variability, 1 + variability]``, every
-step adds a little seeded noise, and an optional wind makes headwind legs dearer
-(the UAV holds its ground speed v, so it needs airspeed ``|v d - w|``). Faults are
-injected on command. Nothing here reads the wall clock: :meth:`SimFleet.advance`
-moves time on by exactly ``dt``, so tests step it deterministically.
+the UAV's budget ``B(k)``): one second in the air costs one second of battery, times
+a seeded per-UAV consumption bias drawn from ``U[1 - variability, 1 + variability]``
+and a little seeded noise per step. Faults are injected on command. Nothing here
+reads the wall clock: :meth:`SimFleet.advance` moves time on by exactly ``dt``, so
+tests step it deterministically. Telemetry reports the ground velocity, airspeed and
+heading, as MAVLink vehicles do (``VFR_HUD``, ``GLOBAL_POSITION_INT``), unless the
+``air_data`` option is off.
 """
 
 from __future__ import annotations
@@ -18,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from swarmsearch import flight
 from swarmsearch.c2.fleet import Telemetry
 from swarmsearch.errors import SwarmSearchError
 from swarmsearch.instance import Instance
@@ -39,6 +50,14 @@ class SimVehicle:
     targets: list[int] = dataclasses.field(default_factory=list)
     silent: bool = False
     reached: list[int] = dataclasses.field(default_factory=list)
+    speed: float = 0.0  # cruise airspeed, m/s (0 in a snapshot from before speeds: the default)
+    takeoff_time: float = 0.0
+    landing_time: float = 0.0
+    airborne: bool = False
+    climb: float = 0.0  # seconds of take-off left
+    dwell: float = 0.0  # seconds of waypoint overhead left
+    descent: float = 0.0  # seconds of landing left
+    velocity: tuple[float, float] = (0.0, 0.0)  # ground velocity at the end of the last step
 
 
 class SimFleet:
@@ -54,9 +73,15 @@ class SimFleet:
     noise
         Half-width of the per-step multiplicative noise on the drain.
     wind
-        Wind vector ``(wx, wy)`` in m/s (blowing towards).
+        The true wind vector ``(wx, wy)`` in m/s (blowing towards); default the
+        instance's.
+    gust
+        Standard deviation in m/s of a random wind added to each component at every
+        step (default 0); the total is kept below 95 % of the slowest airspeed.
+    air_data
+        Whether telemetry reports ground velocity, airspeed and heading.
     seed
-        Seed of the biases and the noise.
+        Seed of the biases, the noise and the gusts.
     """
 
     kind = "sim"
@@ -66,50 +91,74 @@ class SimFleet:
         instance: Instance,
         variability: float = 0.15,
         noise: float = 0.03,
-        wind: Sequence[float] = (0.0, 0.0),
+        wind: Sequence[float] | None = None,
         seed: int = 0,
+        gust: float = 0.0,
+        air_data: bool = True,
     ) -> None:
         if not 0 <= variability < 1 or not 0 <= noise < 1:
             raise SwarmSearchError("sim: variability and noise must be in [0, 1)")
+        if wind is None:
+            wind = instance.wind
         if len(wind) != 2 or not all(math.isfinite(float(w)) for w in wind):
             raise SwarmSearchError("sim: wind must be a pair [wx, wy] of m/s")
+        if not (math.isfinite(gust) and 0 <= gust <= flight_limit(instance)):
+            raise SwarmSearchError("sim: gust must be a number of m/s in [0, the slowest airspeed)")
         self.coords = np.asarray(instance.coords, dtype=np.float64)
         self.source = instance.source
         self.speed = float(instance.speed)
+        self.defaults = (
+            float(instance.speed),
+            max(instance.takeoff_time),
+            max(instance.landing_time),
+        )
+        self.waypoint_time = float(instance.waypoint_time)
         self.variability = float(variability)
         self.noise = float(noise)
         self.wind = (float(wind[0]), float(wind[1]))
-        if math.hypot(*self.wind) >= self.speed:
-            raise SwarmSearchError("sim: the wind must be slower than the UAVs' speed")
+        self.gust = float(gust)
+        self.air_data = bool(air_data)
+        if math.hypot(*self.wind) >= min(instance.speeds):
+            raise SwarmSearchError("sim: the wind must be slower than every UAV's airspeed")
         self.seed = int(seed)
         self.rng = np.random.default_rng(seed)
         self.vehicles: list[SimVehicle] = []
         for k, budget in enumerate(instance.budgets):
             x, y = self.coords[instance.starts[k]]
-            self._add(float(x), float(y), float(budget))
+            v = self._add(float(x), float(y), float(budget))
+            v.speed = float(instance.speeds[k])
+            v.takeoff_time = float(instance.takeoff_time[k])
+            v.landing_time = float(instance.landing_time[k])
+            v.airborne = instance.starts[k] != instance.source
 
     @classmethod
     def from_options(cls, instance: Instance, options: Mapping[str, Any]) -> SimFleet:
         """Build from the ``sim`` object of a mission request."""
-        known = {"variability", "noise", "wind", "seed"}
+        known = {"variability", "noise", "wind", "seed", "gust", "air_data"}
         unknown = sorted(set(options) - known)
         if unknown:
             raise SwarmSearchError(f"sim: unknown option {unknown[0]!r} (known: {sorted(known)})")
+        wind = options.get("wind")
         try:
             return cls(
                 instance,
                 variability=float(options.get("variability", 0.15)),
                 noise=float(options.get("noise", 0.03)),
-                wind=[float(w) for w in options.get("wind", (0.0, 0.0))],
+                wind=None if wind is None else [float(w) for w in wind],
                 seed=int(options.get("seed", 0)),
+                gust=float(options.get("gust", 0.0)),
+                air_data=bool(options.get("air_data", True)),
             )
         except (TypeError, ValueError) as err:
             raise SwarmSearchError(f"sim: bad option: {err}") from None
 
     def _add(self, x: float, y: float, capacity: float) -> SimVehicle:
+        """A new vehicle with the fleet's default speed and take-off/landing times."""
         lo, hi = 1.0 - self.variability, 1.0 + self.variability
         bias = float(self.rng.uniform(lo, hi)) if hi > lo else 1.0
-        v = SimVehicle(len(self.vehicles), x, y, capacity, capacity, bias)
+        speed, takeoff, landing = self.defaults
+        v = SimVehicle(len(self.vehicles), x, y, capacity, capacity, bias, speed=speed)
+        v.takeoff_time, v.landing_time = takeoff, landing
         self.vehicles.append(v)
         return v
 
@@ -125,6 +174,8 @@ class SimFleet:
             return
         v.targets = [int(r) for r in route] or [self.source]
         v.mode = "mission"
+        v.descent = 0.0  # a UAV landing at the source stays up and flies the new route
+        self._take_off(v)
 
     def hold(self, uav: int) -> None:
         v = self._vehicle(uav)
@@ -136,6 +187,11 @@ class SimFleet:
         if v.mode in ("mission", "hold", "rtl") and not v.silent:
             v.targets = [self.source]
             v.mode = "rtl"
+            v.dwell = 0.0
+
+    def _take_off(self, v: SimVehicle) -> None:
+        if not v.airborne:
+            v.airborne, v.climb = True, v.takeoff_time
 
     def inject(self, fault: Mapping[str, Any]) -> dict[str, Any]:
         """Inject a fault: ``{"kind": ..., "uav": k, ...}``.
@@ -175,63 +231,103 @@ class SimFleet:
     # -- time ----------------------------------------------------------------------------------
     def advance(self, dt: float) -> list[Telemetry]:
         """Move every vehicle on by ``dt`` seconds; report from those that answer."""
+        wind = self._wind_now()
         out = []
         for v in self.vehicles:
             if v.silent:
                 continue  # a lost UAV neither flies on in the model nor answers
             jitter = 1.0 + float(self.rng.uniform(-self.noise, self.noise)) if self.noise else 1.0
-            self._fly(v, dt, v.bias * jitter)
+            v.velocity = (0.0, 0.0)
+            self._fly(v, dt, v.bias * jitter, wind)
             if v.energy <= 0 and v.mode not in ("landed", "idle"):
                 v.mode, v.energy = "depleted", 0.0
-            out.append(
-                Telemetry(
-                    v.uav, v.x, v.y, max(v.energy, 0.0) / v.capacity, v.capacity, v.mode, v.reached
-                )
+            tel = Telemetry(
+                v.uav, v.x, v.y, max(v.energy, 0.0) / v.capacity, v.capacity, v.mode, v.reached
             )
+            if self.air_data and v.airborne and v.mode != "depleted":
+                tel.velocity = v.velocity
+                tel.airspeed, tel.heading = _air(v.velocity, wind)
+            out.append(tel)
             v.reached = []
         return out
 
-    def _wind_factor(self, dx: float, dy: float) -> float:
-        norm = math.hypot(dx, dy)
-        if norm == 0 or self.wind == (0.0, 0.0):
-            return 1.0
-        ax = self.speed * dx / norm - self.wind[0]
-        ay = self.speed * dy / norm - self.wind[1]
-        return math.hypot(ax, ay) / self.speed
+    def _wind_now(self) -> tuple[float, float]:
+        """The wind of this step: the steady wind plus a seeded gust (kept flyable)."""
+        if not self.gust:
+            return self.wind
+        gx, gy = self.rng.normal(0.0, self.gust, size=2)
+        wx, wy = self.wind[0] + float(gx), self.wind[1] + float(gy)
+        slowest = min((v.speed for v in self.vehicles), default=self.speed)
+        strength, cap = math.hypot(wx, wy), 0.95 * slowest
+        if strength > cap:
+            wx, wy = wx * cap / strength, wy * cap / strength
+        return wx, wy
 
-    def _fly(self, v: SimVehicle, dt: float, rate: float) -> None:
+    def _burn(self, v: SimVehicle, seconds: float, rate: float) -> float:
+        """Spend up to ``seconds`` of flight; returns the seconds the battery allowed."""
+        need = rate * seconds
+        if v.energy >= need:
+            v.energy -= need
+            return seconds
+        done = max(v.energy, 0.0) / rate if rate > 0 else seconds
+        v.energy, v.mode = 0.0, "depleted"
+        return done
+
+    def _fly(self, v: SimVehicle, dt: float, rate: float, wind: tuple[float, float]) -> None:
         if v.mode in ("idle", "landed", "depleted"):
             return
         if v.mode == "hold":
-            v.energy -= rate * dt
+            self._burn(v, dt, rate)
             return
         left = dt
-        while left > 0 and v.targets:
-            tx, ty = self.coords[v.targets[0]]
-            dx, dy = float(tx) - v.x, float(ty) - v.y
-            leg = math.hypot(dx, dy) / self.speed
-            burn = rate * self._wind_factor(dx, dy)
-            step = min(leg, left)
-            if v.energy < burn * step:  # the battery runs out on this leg
-                frac = max(v.energy, 0.0) / burn / leg if leg > 0 else 0.0
-                v.x, v.y, v.energy = v.x + dx * frac, v.y + dy * frac, 0.0
-                v.mode = "depleted"
-                return
-            v.energy -= burn * step
-            left -= step
-            if step >= leg:
-                v.x, v.y = float(tx), float(ty)
-                node = v.targets.pop(0)
-                if v.mode == "mission":
-                    v.reached.append(node)
+        while left > 0 and v.mode != "depleted":
+            for phase in ("climb", "dwell", "descent"):
+                wait = getattr(v, phase)
+                if wait > 0:
+                    step = self._burn(v, min(wait, left), rate)
+                    setattr(v, phase, wait - step if step < wait else 0.0)
+                    left -= step
+                    if phase == "descent" and v.descent == 0.0 and v.mode != "depleted":
+                        v.mode, v.airborne = "landed", False
+                    break
             else:
-                v.x, v.y = v.x + dx * step / leg, v.y + dy * step / leg
-        if not v.targets:
+                if not v.targets:
+                    break
+                left = self._leg(v, left, rate, wind)
+            if v.mode in ("landed", "depleted"):
+                return
+        if not v.targets and v.mode in ("mission", "rtl") and v.descent == 0.0:
             home = self.coords[self.source]
             at_home = math.hypot(v.x - float(home[0]), v.y - float(home[1])) < 1e-6
-            v.mode = "landed" if at_home else "hold"
-            if v.mode == "hold" and left > 0:
-                v.energy -= rate * left
+            if not at_home:
+                v.mode = "hold"
+                if left > 0:
+                    self._burn(v, left, rate)
+
+    def _leg(self, v: SimVehicle, left: float, rate: float, wind: tuple[float, float]) -> float:
+        """Fly towards the next target for at most ``left`` seconds; returns the time left."""
+        target = self.coords[v.targets[0]]
+        here = np.array([v.x, v.y])
+        leg = float(flight.leg_times(here[None, :], target[None, :], v.speed, wind)[0])
+        step = self._burn(v, min(leg, left), rate)
+        if leg > 0:
+            frac = step / leg
+            dx, dy = float(target[0]) - v.x, float(target[1]) - v.y
+            v.velocity = (dx / leg, dy / leg)
+            v.x, v.y = v.x + dx * frac, v.y + dy * frac
+        if v.mode == "depleted" or step < leg:
+            return left - step
+        v.x, v.y = float(target[0]), float(target[1])
+        node = v.targets.pop(0)
+        if node != self.source:
+            if v.mode == "mission":
+                v.reached.append(node)
+            v.dwell = self.waypoint_time
+        elif not v.targets:
+            v.descent = v.landing_time
+            if v.descent == 0.0:
+                v.mode, v.airborne = "landed", False
+        return left - step
 
     # -- persistence ---------------------------------------------------------------------------
     def snapshot(self) -> dict[str, Any]:
@@ -239,6 +335,8 @@ class SimFleet:
             "variability": self.variability,
             "noise": self.noise,
             "wind": list(self.wind),
+            "gust": self.gust,
+            "air_data": self.air_data,
             "seed": self.seed,
             "rng": self.rng.bit_generator.state,
             "vehicles": [dataclasses.asdict(v) for v in self.vehicles],
@@ -247,13 +345,22 @@ class SimFleet:
     @classmethod
     def restore(cls, instance: Instance, state: Mapping[str, Any]) -> SimFleet:
         fleet = cls(
-            instance.replace(budgets=instance.budgets[:1], starts=instance.starts[:1]),
+            instance,
             variability=state["variability"],
             noise=state["noise"],
             wind=state["wind"],
             seed=state["seed"],
+            gust=state.get("gust", 0.0),
+            air_data=state.get("air_data", True),
         )
-        fleet.vehicles = [SimVehicle(**v) for v in state["vehicles"]]
+        vehicles = []
+        for saved in state["vehicles"]:
+            v = SimVehicle(**{**saved, "velocity": tuple(saved.get("velocity", (0.0, 0.0)))})
+            if not v.speed:  # saved before the flight model: the instance's speed
+                v.speed = fleet.speed
+                v.airborne = v.mode not in ("idle", "landed")
+            vehicles.append(v)
+        fleet.vehicles = vehicles
         fleet.rng.bit_generator.state = state["rng"]
         return fleet
 
@@ -261,3 +368,14 @@ class SimFleet:
     def depleted(self) -> list[int]:
         """UAVs whose battery ran out away from the source (what must never happen)."""
         return [v.uav for v in self.vehicles if v.mode == "depleted"]
+
+
+def flight_limit(instance: Instance) -> float:
+    """The slowest airspeed of the fleet (a wind must stay below it)."""
+    return float(min(instance.speeds))
+
+
+def _air(velocity: tuple[float, float], wind: tuple[float, float]) -> tuple[float, float]:
+    """Airspeed (m/s) and heading (degrees true) of a UAV with ``velocity`` over the ground."""
+    ax, ay = velocity[0] - wind[0], velocity[1] - wind[1]
+    return math.hypot(ax, ay), math.degrees(math.atan2(ax, ay)) % 360.0
