@@ -237,3 +237,27 @@ def test_a_uav_joining_a_mixed_fleet():
     while engine.active:
         engine.step(1.0)
     assert not fleet.depleted
+
+
+@pytest.mark.parametrize("seed", [1, 2, 5])
+def test_missions_with_landing_time_finish_with_everyone_home(seed):
+    """A UAV descending over the source still needs its landing time (it used to be 0,
+    and a replan then found no UAV able to fly and failed)."""
+    gen = np.random.default_rng(seed)
+    inst = generators.grid(6, 6, 600, 600, n_uavs=3, budget_min=3, budget_max=5, rng=seed)
+    inst = inst.replace(
+        speeds=np.round(gen.uniform(9, 14, 3), 1).tolist(),
+        wind=[float(gen.uniform(-5, 5)), float(gen.uniform(-5, 5))],
+        takeoff_time=13.3,
+        landing_time=20.0,
+        waypoint_time=1.0,
+    )
+    fleet = SimFleet(inst, seed=seed, gust=0.5)
+    engine = MissionEngine("l", inst, fleet, planner="dp")
+    engine.initial_plan()
+    engine.start()
+    while engine.active:
+        engine.step(1.0)
+        assert engine.clock < 5000
+    assert engine.state == "completed" and not fleet.depleted
+    assert all(t.status in ("home", "idle") for t in engine.tracks)

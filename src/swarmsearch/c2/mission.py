@@ -493,6 +493,9 @@ class MissionEngine:
             if plannable and t.available * (1 - self.reserve) < self.home_time(t):
                 home_now.append(t.uav)
                 plannable = False
+            if plannable and t.status == "idle" and self.home_time(t) == 0:
+                sortie = self.instance.takeoff_time[t.uav] + self.instance.landing_time[t.uav]
+                plannable = t.available * (1 - self.reserve) >= sortie  # else it stays down
             positions.append((t.x, t.y) if plannable else None)
             remaining.append(t.available if plannable else 0.0)
         routes: dict[int, list[int]] = {}
@@ -581,7 +584,9 @@ class MissionEngine:
         included (0 for a UAV on the ground at the source), from the instance's model."""
         inst = self.instance
         legs = inst.time_between((t.x, t.y), inst.coords[inst.source], t.uav)
-        return legs + inst.landing_time[t.uav] if legs > 0 else 0.0
+        if legs > 0 or t.status in AIRBORNE:  # airborne over the source: it must still land
+            return legs + inst.landing_time[t.uav]
+        return 0.0
 
     def route_time(self, t: Track) -> float:
         """Flight time in seconds from the UAV's position along its route to the source:
