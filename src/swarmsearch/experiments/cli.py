@@ -10,6 +10,7 @@ import argparse
 import importlib
 
 _MODULES = (
+    "swarmsearch.experiments.flights",
     "swarmsearch.experiments.optimality",
     "swarmsearch.experiments.paper",
     "swarmsearch.experiments.top",
