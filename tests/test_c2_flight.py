@@ -261,3 +261,21 @@ def test_missions_with_landing_time_finish_with_everyone_home(seed):
         assert engine.clock < 5000
     assert engine.state == "completed" and not fleet.depleted
     assert all(t.status in ("home", "idle") for t in engine.tracks)
+
+
+def test_operator_sets_the_wind_and_the_mission_replans():
+    inst = windy_instance(wind=(0.0, 0.0))
+    fleet = SimFleet(inst, variability=0.0, noise=0.0)
+    engine = MissionEngine("o", inst, fleet, planner="gb", estimate_wind=False)
+    engine.initial_plan()
+    engine.start()
+    engine.step(1.0)
+    engine.set_wind([3.0, 1.0])
+    assert engine.instance.wind == (3.0, 1.0)
+    out = engine.take_outbox()
+    assert out.plans[-1]["reason"] == "wind set by the operator"
+    assert any(e["kind"] == "wind" and "from 252 deg" in e["message"] for e in out.events)
+    for bad in ([8.0, 0.0], [1.0], ["a", 1], [math.nan, 0.0], "3,1", [True, 0]):
+        with pytest.raises(SwarmSearchError):
+            engine.set_wind(bad)
+    assert engine.instance.wind == (3.0, 1.0)

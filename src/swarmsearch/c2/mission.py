@@ -302,6 +302,41 @@ class MissionEngine:
         self._event("fault", done.get("uav"), f"fault injected: {done}")
         return done
 
+    def set_wind(self, wind: Any, who: str = "operator") -> None:
+        """Plan with ``wind`` (``[wx, wy]`` m/s towards east/north) from now on.
+
+        For the operator (API and page) and forecasts; a running mission replans at once.
+        Telemetry may correct it later (a change beyond :data:`WIND_CHANGE` replans again).
+
+        Raises
+        ------
+        SwarmSearchError
+            If ``wind`` is not a pair of finite numbers or is too close to the slowest
+            airspeed (:data:`WIND_LIMIT`).
+        """
+        if self.state in ("completed", "aborted"):
+            raise MissionStateError(f"mission {self.id} is {self.state}: no wind to set")
+        if (
+            isinstance(wind, (str, bytes))
+            or not isinstance(wind, (list, tuple))
+            or len(wind) != 2
+            or not all(
+                isinstance(w, (int, float)) and not isinstance(w, bool) and math.isfinite(w)
+                for w in wind
+            )
+        ):
+            raise SwarmSearchError(f"wind: must be a pair [wx, wy] of finite m/s, got {wind!r}")
+        slowest = min(self.instance.speeds)
+        speed, origin = wind_report((float(wind[0]), float(wind[1])))
+        if speed >= WIND_LIMIT * slowest:
+            raise SwarmSearchError(
+                f"wind: {speed:g} m/s is too close to the slowest airspeed ({slowest:g} m/s)"
+            )
+        self.instance = self.instance.replace(wind=[float(wind[0]), float(wind[1])])
+        self._event("wind", None, f"wind set by the {who}: {speed:.1f} m/s from {origin:.0f} deg")
+        if self.state == "running":
+            self.replan(f"wind set by the {who}")
+
     def track(self, uav: int) -> Track:
         """The track of UAV ``uav`` or a clear :class:`UnknownUavError`."""
         if not 0 <= uav < len(self.tracks):
