@@ -37,7 +37,7 @@ if TYPE_CHECKING:
     from swarmsearch.plan import Plan
     from swarmsearch.planners import _CallablePackage, available_planners, plan
 
-    # the subpackage, still callable as the deprecated ``swarmsearch.planners()`` (which
+    # the subpackage, still callable as the deprecated ``swarmsearch.available_planners()`` (which
     # the C2 server calls until it moves to ``available_planners()``)
     planners: _CallablePackage
 

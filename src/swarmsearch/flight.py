@@ -24,8 +24,10 @@ so instances without wind give the same numbers as before the model existed.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
-import numpy as np
+if TYPE_CHECKING:
+    import numpy as np
 
 
 def leg_times(
@@ -59,6 +61,8 @@ def leg_times(
     >>> float(leg_times(b, a, 10.0, (5.0, 0.0))[0])  # head wind: 5 m/s over ground
     20.0
     """
+    import numpy as np  # here, so that the CLI can import this module without numpy
+
     d = np.asarray(b, dtype=np.float64) - np.asarray(a, dtype=np.float64)
     length = np.hypot(d[..., 0], d[..., 1])
     wx, wy = float(wind[0]), float(wind[1])

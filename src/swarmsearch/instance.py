@@ -39,6 +39,7 @@ import numpy as np
 
 from swarmsearch import flight
 from swarmsearch.errors import InvalidInstanceError, SwarmSearchError, TooLargeError
+from swarmsearch.limits import MAX_SECONDS, MAX_SPEED
 
 #: Largest instance for which :meth:`Instance.cost_matrix` builds a dense n x n matrix
 #: (8 bytes per entry: 10,000 nodes is 800 MB).
@@ -64,11 +65,6 @@ _FIELDS = (
     "frame",
     "meta",
 )
-
-#: Largest speed (m/s) and time (s) the loader accepts: far above any UAV, far below
-#: anything that would overflow a sum.
-MAX_SPEED = 1000.0
-MAX_SECONDS = 1e7
 
 
 @dataclasses.dataclass(frozen=True, eq=False, init=False)

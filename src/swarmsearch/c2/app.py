@@ -166,7 +166,7 @@ def _add_routes(api: APIRouter, service: C2Service) -> None:
         """The registered planners (any name can plan a mission)."""
         return [
             {"name": s.name, "summary": s.summary, "exact": s.exact, "max_nodes": s.max_nodes}
-            for s in swarmsearch.planners().values()
+            for s in swarmsearch.available_planners().values()
         ]
 
     @api.get("/missions", tags=["missions"])

@@ -37,7 +37,7 @@ __all__ = [
 
 
 class _CallablePackage(types.ModuleType):
-    """This package, also callable as the former function ``swarmsearch.planners()``.
+    """This package, also callable as the former function ``swarmsearch.available_planners()``.
 
     ``swarmsearch.planners`` used to be a function that shadowed this package; callers
     written against it keep working (with a :class:`DeprecationWarning`) until they move
@@ -46,7 +46,7 @@ class _CallablePackage(types.ModuleType):
 
     def __call__(self) -> Mapping[str, PlannerSpec]:
         warnings.warn(
-            "swarmsearch.planners() is deprecated: use swarmsearch.available_planners()",
+            "swarmsearch.available_planners() is deprecated: use swarmsearch.available_planners()",
             DeprecationWarning,
             stacklevel=2,
         )
