@@ -349,7 +349,7 @@ def test_planners_is_the_subpackage_and_plan_the_front_door():
         "cv-opt", "cv-ax", "gb", "dp", "swarm", "pyvrp", "ortools", "p1", "p2", "p3",
     ]  # fmt: skip
     with pytest.warns(DeprecationWarning, match="available_planners"):
-        assert swarmsearch.available_planners() == swarmsearch.available_planners()
+        assert swarmsearch.planners() == swarmsearch.available_planners()
 
 
 def test_a_registered_planner_comes_after_the_built_in_ones(monkeypatch):
