@@ -235,7 +235,7 @@ def plan(
     elif spec.time_limit:
         time_limit = spec.default_time_limit
     if spec.max_nodes is not None and instance.n > spec.max_nodes:
-        hint = " — use " + " or ".join(_fitting(instance.n, exclude=spec.name))
+        hint = " — use a heuristic: " + " or ".join(_fitting(instance.n, exclude=spec.name))
         raise TooLargeError(
             f"{spec.name} is limited to {spec.max_nodes} nodes, the instance has {instance.n}{hint}"
         )
