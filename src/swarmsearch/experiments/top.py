@@ -188,15 +188,16 @@ def _check(args: argparse.Namespace) -> tuple[list[Path], dict[str, float]]:
 def handler(args: argparse.Namespace) -> int:
     """Run the experiment; returns the exit code (1 if any plan is infeasible)."""
     files, refs = _check(args)
-    from dask.distributed import Client, LocalCluster, as_completed
+    from dask.distributed import as_completed
     from tqdm import tqdm
 
+    from swarmsearch.experiments.runner import dask_client
+
     args.output.mkdir(parents=True, exist_ok=True)
-    _quiet_dask()
     rows = []
-    with LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True,
-                      silence_logs=logging.WARNING) as cluster, \
-            Client(cluster) as client:  # fmt: skip
+    # the paper experiment's client: workers that ignore Ctrl-C (the main process stops
+    # them), Dask's start-up chatter kept out of the log
+    with dask_client(workers=args.workers) as client:
         client.run(warm_up, args.algorithm)  # keep numba's cache load out of the timings
         futures = client.map(
             run_one, [str(p) for p in files], [refs[p.name] for p in files],
@@ -227,19 +228,6 @@ def _csv_text(rows: list[dict[str, Any]]) -> str:
     writer.writeheader()
     writer.writerows(rows)
     return buffer.getvalue()
-
-
-def _quiet_dask() -> None:
-    """Keep Dask's INFO chatter (cluster start-up, worker registration) out of the log."""
-    for name in (
-        "distributed",
-        "distributed.scheduler",
-        "distributed.nanny",
-        "distributed.worker",
-        "distributed.core",
-        "distributed.http.proxy",
-    ):
-        logging.getLogger(name).setLevel(logging.WARNING)
 
 
 def _natural(name: str) -> tuple[str, ...]:
