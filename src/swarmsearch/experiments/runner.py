@@ -234,33 +234,47 @@ def default_workers() -> int:
 
 @contextlib.contextmanager
 def _quiet_dask() -> Iterator[None]:
-    """Keep Dask's own INFO messages off the terminal unless swarmsearch logs at DEBUG."""
+    """Keep Dask's own INFO messages off the terminal unless swarmsearch logs at DEBUG.
+
+    The level is restored on a normal exit only: after an interrupt or an error, the
+    cluster may finish closing later (at interpreter exit), and its chatter would follow
+    the command's one line.
+    """
     dask_logger = logging.getLogger("distributed")
     old = dask_logger.level
     if not logger.isEnabledFor(logging.DEBUG):
         dask_logger.setLevel(logging.ERROR)
-    try:
-        yield
-    finally:
-        dask_logger.setLevel(old)
+    yield
+    dask_logger.setLevel(old)
 
 
 @contextlib.contextmanager
-def _children_ignore_sigint() -> Iterator[None]:
-    """Ignore SIGINT while the local workers are spawned, so that they inherit it.
+def _sigint_blocked() -> Iterator[Callable[[], None]]:
+    """Block SIGINT while the local workers are spawned; yields ``release()``.
 
     Ctrl-C reaches every process of the terminal's process group; the workers should
     not die mid-task with tracebacks but be shut down by the scheduler after the main
-    process has caught the interrupt. (Ctrl-C during these seconds of start-up is lost.)
+    process has caught the interrupt. The signal mask is inherited by the threads and
+    processes started meanwhile, so the workers never see SIGINT. In this process a
+    Ctrl-C pressed during these seconds of start-up stays pending and is raised (as
+    :class:`KeyboardInterrupt`) by ``release()`` (or on leaving the block): not lost.
     """
     if threading.current_thread() is not threading.main_thread():
-        yield
+        yield lambda: None
         return
-    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    released = False
+
+    def release() -> None:
+        nonlocal released
+        if not released:
+            released = True
+            signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
     try:
-        yield
+        yield release
     finally:
-        signal.signal(signal.SIGINT, old)
+        release()
 
 
 @contextlib.contextmanager
@@ -274,7 +288,7 @@ def dask_client(workers: int | None = None, scheduler: str | None = None) -> Ite
 
     with _quiet_dask():
         if scheduler is None:
-            with _children_ignore_sigint():
+            with _sigint_blocked() as release:
                 cluster = LocalCluster(
                     n_workers=workers or default_workers(),
                     threads_per_worker=1,
@@ -282,6 +296,9 @@ def dask_client(workers: int | None = None, scheduler: str | None = None) -> Ite
                     dashboard_address=":0",  # any free port: never collide with a running cluster
                     silence_logs=logging.ERROR,
                 )
+                if signal.SIGINT in signal.sigpending():  # Ctrl-C during the start-up:
+                    cluster.close()  # close it while quiet, then raise the interrupt
+                release()
             with cluster, Client(cluster) as client:
                 yield client
             return
