@@ -470,3 +470,21 @@ def test_a_reproduced_low_battery_finding_is_called_reproduced():
     rows[1]["battery30_distance_mean_m"] = 2100.0
     found = low_battery_comparison(pd.DataFrame(rows))
     assert [b["reproduced"] for b in found] == [False, True]
+
+
+def test_ctrl_c_as_the_experiment_starts_ends_in_one_line_and_130(tmp_path):
+    import signal
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "swarmsearch", "experiment", "paper", "--runs", "50",
+         "--workers", "1", "--algorithms", "gb,dp", "-o", str(tmp_path / "out")],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    assert "plans ->" in proc.stdout.readline()  # started: Dask is being imported or started
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 130, err
+    # "swarmsearch: interrupted", with what was kept if the first plans were done
+    assert err.count("\n") == 1 and err.startswith("swarmsearch: interrupted"), err
