@@ -73,7 +73,7 @@ def wind_from_tracks(
     --------
     >>> u = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0]])
     >>> wx, wy = wind_from_tracks(u, np.array([13.0, 7.0, 9.539392]), np.full(3, 10.0))
-    >>> round(wx, 3), round(wy, 3)
+    >>> round(wx, 3) + 0.0, round(wy, 3) + 0.0
     (3.0, 0.0)
     """
     u = np.asarray(directions, dtype=np.float64).reshape(-1, 2)
