@@ -35,7 +35,9 @@ from fastapi.staticfiles import StaticFiles
 import swarmsearch
 from swarmsearch.c2.mission import MissionStateError, UnknownUavError
 from swarmsearch.c2.service import C2Service, NotAvailableError, UnknownMissionError
+from swarmsearch.c2.sightings import incident_routes
 from swarmsearch.c2.store import Store
+from swarmsearch.c2.tiles import MBTiles, basemap_routes, check_template, tile_routes
 from swarmsearch.errors import SwarmSearchError
 
 STATIC = Path(__file__).parent / "static"
@@ -78,6 +80,8 @@ def create_app(
     tick: float = 0.1,
     demo_uavs: int = 0,
     run_engine: bool = True,
+    basemap: str | None = None,
+    tiles: str | None = None,
 ) -> FastAPI:
     """The C2 app.
 
@@ -96,7 +100,12 @@ def create_app(
         mission with that many simulated UAVs.
     run_engine
         Run the ticker; tests pass ``False`` and call ``app.state.service.tick(dt)``.
+    basemap, tiles
+        An offline MBTiles file and an online tile URL template for the page
+        (:mod:`swarmsearch.c2.tiles`).
     """
+    offline = MBTiles(basemap) if basemap else None
+    online = check_template(tiles) if tiles else None
     service = C2Service(Store(db), speedup=speedup, tick=tick)
     if demo_uavs > 0 and not service.missions:
         service.create(demo_request(demo_uavs))
@@ -151,6 +160,9 @@ def create_app(
     api = APIRouter(prefix="/api", dependencies=[Depends(authorize)])
     _add_routes(api, service)
     app.include_router(api)
+    app.include_router(tile_routes(offline))
+    for extra in (basemap_routes(offline, online), incident_routes(service)):
+        app.include_router(extra, dependencies=[Depends(authorize)])
     _add_stream(app, service, token)
     return app
 

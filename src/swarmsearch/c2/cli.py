@@ -49,6 +49,16 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--token", help="bearer token for the API (generated if binding a non-loopback address)"
     )
+    p.add_argument(
+        "--basemap",
+        metavar="FILE",
+        help="offline base map for the page: a raster MBTiles file (served at /tiles/{z}/{x}/{y})",
+    )
+    p.add_argument(
+        "--tiles",
+        metavar="URL",
+        help="online base map for the page: an XYZ tile URL template with {z}, {x}, {y}",
+    )
     p.set_defaults(func=_cmd_serve)
 
 
@@ -68,7 +78,14 @@ def _cmd_serve(args: argparse.Namespace) -> int:
     if token is None and not is_loopback(args.host):
         token = secrets.token_urlsafe(24)
         print(f"swarmsearch C2: {args.host} is not loopback, API token: {token}", flush=True)
-    app = create_app(args.db, token=token, speedup=args.speedup, demo_uavs=args.sim)
+    app = create_app(
+        args.db,
+        token=token,
+        speedup=args.speedup,
+        demo_uavs=args.sim,
+        basemap=args.basemap,
+        tiles=args.tiles,
+    )
     service = app.state.service
     print(
         f"swarmsearch C2 on http://{args.host}:{args.port}/ "
