@@ -209,3 +209,56 @@ def test_alert_ack_records_who_and_when(geo_client: Any) -> None:
     for bad in ({"key": "lost:2", "who": ""}, {"key": "", "who": "x"}, {"key": "k", "who": "   "}):
         assert c.post(f"/api/missions/{mid}/alerts/ack", json=bad).status_code == 422
     assert len(c.get(f"/api/missions/{mid}/alerts/acks").json()) == 1
+
+
+def test_loiter_sends_one_uav_and_the_others_replan_without_it(geo_client: Any) -> None:
+    """The UAV flies to the waypoint nearest the point, holds there, and no replan takes it."""
+    c, mid = geo_client, geo_client.mid
+    app_service = c.app.state.service
+    assert c.post(f"/api/missions/{mid}/loiter-missing").status_code in (404, 405)
+    r = c.post(f"/api/missions/{mid}/uavs/0/loiter", json={"x": 300.0, "y": 300.0})
+    assert r.status_code == 409  # not started yet
+    assert c.post(f"/api/missions/{mid}/start").status_code == 200
+    app_service.tick(5.0)
+    inst = c.get(f"/api/missions/{mid}/instance").json()
+    xy = inst["nodes"]
+    want = min(range(len(xy)), key=lambda i: (xy[i][0] - 300) ** 2 + (xy[i][1] - 300) ** 2)
+    r = c.post(f"/api/missions/{mid}/uavs/0/loiter", json={"x": 300.0, "y": 300.0})
+    assert r.status_code == 200, r.text
+    st = r.json()
+    assert st["uavs"][0]["loiter"] == want
+    assert st["uavs"][0]["route_left"] == 1
+    plans = c.get(f"/api/missions/{mid}/plans").json()
+    assert plans[-1]["reason"] == "UAV 0 sent to the target"
+    assert "0" not in plans[-1]["routes"]  # the others were replanned without it
+    for _ in range(120):
+        app_service.tick(5.0)
+        u0 = c.get(f"/api/missions/{mid}").json()["uavs"][0]
+        if u0["status"] != "flying":
+            break
+    assert u0["status"] in ("holding", "rtl")
+    if u0["status"] == "holding":
+        assert (u0["x"], u0["y"]) == pytest.approx(tuple(xy[want]), abs=0.01)
+    later = c.get(f"/api/missions/{mid}/plans").json()
+    assert all("0" not in p["routes"] for p in later[len(plans) - 1 :])
+    events = c.get(f"/api/missions/{mid}/events").json()
+    assert any(e["kind"] == "loiter" for e in events)
+    bad = c.post(
+        f"/api/missions/{mid}/uavs/0/loiter",
+        content=b'{"x": NaN, "y": 0}',
+        headers={"content-type": "application/json"},
+    )
+    assert bad.status_code == 422
+
+
+def test_non_finite_numbers_are_a_clear_422(geo_client: Any) -> None:
+    c, mid = geo_client, geo_client.mid
+    for body in (b'{"x": NaN, "y": 0}', b'{"lat": Infinity, "lon": 8.5}'):
+        r = c.post(
+            f"/api/missions/{mid}/sightings",
+            content=body,
+            headers={"content-type": "application/json"},
+        )
+        assert r.status_code == 422
+        assert "finite" in r.json()["detail"]
+    assert c.get(f"/api/missions/{mid}/sightings").json() == []

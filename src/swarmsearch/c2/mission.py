@@ -97,6 +97,8 @@ class Track:
     anchor_airtime: float = 0.0
     anchor_rate: float = 1.0
     commanded_rtl: bool = False
+    #: Waypoint it holds over (sent to a sighting): out of every replan until sent home.
+    loiter: int | None = None
 
     @property
     def battery_s(self) -> float:
@@ -266,6 +268,28 @@ class MissionEngine:
         if self.state == "running":
             self.replan(f"UAV {uav} returning to launch")
 
+    def loiter(self, uav: int, x: float, y: float) -> int:
+        """Send one UAV to hold over the waypoint nearest ``(x, y)`` (a sighting).
+
+        The others replan to cover its waypoints; it stays out of every replan until it
+        is sent home (by the operator, or when its battery needs the flight home).
+        Returns the waypoint.
+        """
+        if self.state not in ("running", "paused"):
+            raise MissionStateError(f"loiter needs a running or paused mission, it is {self.state}")
+        t = self.track(uav)
+        if t.status not in ("flying", "holding"):
+            raise MissionStateError(f"UAV {uav} is {t.status}, not flying: it cannot be sent")
+        xy = np.asarray(self.instance.coords, dtype=float)
+        node = int(np.argmin(np.hypot(xy[:, 0] - x, xy[:, 1] - y)))
+        t.loiter, t.route = node, [node]
+        self.fleet.upload(uav, [node])
+        t.status = "flying"
+        self._event("loiter", uav, f"UAV {uav} sent to hold over the sighting (waypoint {node})")
+        if self.state == "running":
+            self.replan(f"UAV {uav} sent to the target")
+        return node
+
     def inject(self, fault: Mapping[str, Any]) -> dict[str, Any]:
         """Pass a fault to the fleet (a simulator); the engine finds out from telemetry."""
         if self.state in ("completed", "aborted"):
@@ -312,6 +336,7 @@ class MissionEngine:
                     self._event("lost", t.uav, f"UAV {t.uav} lost: silent for {self.lost_after} s")
                     reasons.append(f"UAV {t.uav} lost")
         if self.state == "running":
+            self._loiter_watchdog()
             reasons.extend(self._margins())
             if not reasons and self.clock - self.last_plan >= self.replan_every:
                 reasons.append("periodic")
@@ -390,6 +415,12 @@ class MissionEngine:
             return ["battery margin"]
         return []
 
+    def _loiter_watchdog(self) -> None:
+        for t in self.tracks:
+            if t.loiter is not None and t.status in ("flying", "holding"):
+                if t.available * (1 - self.reserve) < self.home_time(t):
+                    self._send_home(t, "battery low: leaves the target")
+
     def _paused_watchdog(self) -> None:
         for t in self.tracks:
             if t.status == "holding" and t.available * (1 - self.reserve) < self.home_time(t):
@@ -402,7 +433,7 @@ class MissionEngine:
         remaining: list[float] = []
         home_now: list[int] = []
         for t in self.tracks:
-            plannable = t.status in ("flying", "holding", "idle")
+            plannable = t.status in ("flying", "holding", "idle") and t.loiter is None
             if plannable and t.available * (1 - self.reserve) < self.home_time(t):
                 home_now.append(t.uav)
                 plannable = False
@@ -452,7 +483,7 @@ class MissionEngine:
         return t.status == "idle" and t.route == [self.instance.source] and self.home_time(t) == 0
 
     def _send_home(self, t: Track, why: str) -> None:
-        t.commanded_rtl, t.route = True, []
+        t.commanded_rtl, t.route, t.loiter = True, [], None
         if t.status in AIRBORNE:
             t.status = "rtl"
             self.fleet.rtl(t.uav)
@@ -542,6 +573,8 @@ class MissionEngine:
             "next": t.route[0] if t.route else None,
             "route_left": len(t.route),
         }
+        if t.loiter is not None:
+            out["loiter"] = t.loiter
         if self.lonlat is not None:
             out["lon"], out["lat"] = self.lonlat(t.x, t.y)
         return out

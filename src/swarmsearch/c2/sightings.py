@@ -11,6 +11,8 @@ Endpoints (all under ``/api``, with the API's token):
   ``photo`` (a reference: file name or URL), ``by``; answers the saved sighting.
 * ``GET /api/missions/{id}/sightings``: every sighting, oldest first.
 * ``GET /api/missions/{id}/sightings/export?format=geojson|kml``: a file of them.
+* ``POST /api/missions/{id}/uavs/{uav}/loiter`` ``{x, y}``: send one UAV to hold over
+  the waypoint nearest a point (a sighting); the others replan without it.
 * ``POST /api/missions/{id}/alerts/ack`` ``{key, who, title}``: who acknowledged which
   alert when (the page's alert keys, e.g. ``lost:2``); ``GET .../alerts/acks`` lists them.
 """
@@ -24,8 +26,10 @@ from typing import Annotated, Any
 from xml.sax.saxutils import escape
 
 import numpy as np
-from fastapi import APIRouter, Query
-from fastapi.responses import Response
+from fastapi import APIRouter, Query, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse, Response
+from fastapi.routing import APIRoute
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 from sqlalchemy import Float, Integer, String, Text, select
 from sqlalchemy.orm import DeclarativeBase, Mapped, Session, mapped_column
@@ -99,6 +103,15 @@ class SightingIn(BaseModel):
         return self
 
 
+class LoiterIn(BaseModel):
+    """Where to hold: metres east/north of launch (the page sends a sighting's x, y)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    x: Annotated[float, Field(ge=-MAX_OFFSET, le=MAX_OFFSET, allow_inf_nan=False)]
+    y: Annotated[float, Field(ge=-MAX_OFFSET, le=MAX_OFFSET, allow_inf_nan=False)]
+
+
 class AckIn(BaseModel):
     """An acknowledgement: which alert (the page's key), who, and its title."""
 
@@ -107,6 +120,29 @@ class AckIn(BaseModel):
     key: Annotated[str, Field(min_length=1, max_length=200)]
     who: Annotated[str, Field(min_length=1, max_length=100)]
     title: Annotated[str, Field(max_length=300)] = ""
+
+
+class _OneLineErrors(APIRoute):
+    """422 with one line naming the field, never echoing the input.
+
+    FastAPI's own 422 echoes the input, which fails to encode for NaN or infinity
+    (a 500 instead of a 422).
+    """
+
+    def get_route_handler(self) -> Any:
+        handler = super().get_route_handler()
+
+        async def route(request: Request) -> Response:
+            try:
+                return await handler(request)
+            except RequestValidationError as err:
+                parts = []
+                for e in err.errors():
+                    loc = ".".join(str(p) for p in e.get("loc", ()) if p != "body")
+                    parts.append(f"{loc}: {e.get('msg', 'invalid')}" if loc else e.get("msg", ""))
+                return JSONResponse({"detail": "; ".join(parts)}, status_code=422)
+
+        return route
 
 
 def _row(row: _Base) -> dict[str, Any]:
@@ -191,7 +227,7 @@ def incident_routes(service: C2Service) -> APIRouter:
     """The sighting and alert-acknowledgement endpoints (mount under the API's auth)."""
     _Base.metadata.create_all(service.store.engine)
     db = service.store.engine
-    router = APIRouter(prefix="/api/missions/{mid}")
+    router = APIRouter(prefix="/api/missions/{mid}", route_class=_OneLineErrors)
 
     def _list(mid: str) -> list[dict[str, Any]]:
         with Session(db) as s:
@@ -252,6 +288,17 @@ def incident_routes(service: C2Service) -> APIRouter:
             media_type=media,
             headers={"Content-Disposition": f'attachment; filename="{name}"'},
         )
+
+    @router.post("/uavs/{uav}/loiter", tags=["commands"])
+    def loiter(mid: str, uav: int, body: LoiterIn) -> dict[str, Any]:
+        """Send one UAV to hold over the waypoint nearest ``(x, y)``; the others replan.
+
+        ``uav`` counts as the other mission commands do. 409 unless the mission runs
+        (or is paused) and the UAV flies.
+        """
+        with service.changing(mid) as engine:
+            engine.loiter(uav, body.x, body.y)
+            return engine.state_message()
 
     @router.post("/alerts/ack", status_code=201, tags=["alerts"])
     def acknowledge(mid: str, body: AckIn) -> dict[str, Any]:
