@@ -44,6 +44,8 @@ DOCS = Path(__file__).resolve().parents[1] / "docs"
 #: Screenshots go to docs/ with C2_WEB_SCREENSHOTS=1, else to a temporary directory.
 SAVE_DOCS = os.environ.get("C2_WEB_SCREENSHOTS") == "1"
 SPEEDUP = "20"
+#: How the server's own messages count UAVs (this server: from 0; the page always from 1).
+SERVER_UAV_BASE = 0
 TOKEN = "web-token-456"
 LAUNCH = "47.3688, 8.5388"
 # what the page knows, for failure messages (app.js exposes its state as window.__c2)
@@ -217,7 +219,7 @@ def test_fault_from_page_triggers_a_visible_replan(page: Page, shots: Path) -> N
     pg.click("#btn-fault")
     wait_for(lambda: _value(pg, "#m-replans") > replans, 15, "the replan count to rise")
     wait_for(
-        lambda: f"UAV {k} battery drop" in pg.inner_text("#m-reason"),
+        lambda: f"UAV {k - 1 + SERVER_UAV_BASE} battery drop" in pg.inner_text("#m-reason"),
         10,
         "the replan reason",
         lambda: (

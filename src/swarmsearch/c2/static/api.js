@@ -1,4 +1,6 @@
 // REST and WebSocket access to the C2 server, with the bearer token kept in sessionStorage.
+// Everything the page sends to or reads from the server goes through this module, so a
+// change of authentication, CSRF header, stream handshake or UAV numbering lands here only.
 
 const TOKEN_KEY = "swarmsearch-c2-token";
 
@@ -44,7 +46,8 @@ function detailText(body, status, statusText) {
  * On 401 asks the unauthorized handler for a token once and retries.
  */
 export async function api(path, { method = "GET", body, raw = false, retry = true } = {}) {
-  const headers = {};
+  // the same-origin proof mutating requests need on servers that check it (harmless elsewhere)
+  const headers = { "X-Swarmsearch-CSRF": "1" };
   const token = getToken();
   if (token) headers.Authorization = `Bearer ${token}`;
   if (body !== undefined) headers["Content-Type"] = "application/json";
@@ -68,10 +71,63 @@ export async function api(path, { method = "GET", body, raw = false, retry = tru
   return resp.json();
 }
 
-/** The WebSocket URL of a mission's stream (token as ?token=). */
+/** The WebSocket URL of a mission's stream (token as ?token=, what this server reads;
+ * servers that take it in the first message get it from streamHello). */
 export function streamUrl(mid) {
   const proto = location.protocol === "https:" ? "wss" : "ws";
   const token = getToken();
   const q = token ? `?token=${encodeURIComponent(token)}` : "";
   return `${proto}://${location.host}/api/missions/${encodeURIComponent(mid)}/stream${q}`;
+}
+
+/**
+ * UAV numbering of the mission API (0: the API counts UAVs from 0, 1: from 1). The page
+ * keeps UAVs as 0-based indexes internally and shows them to people from 1.
+ * The sightings endpoints always count from 1 (they are read by people).
+ */
+export const API_UAV_BASE = 0;
+export const toApiUav = (k) => k + API_UAV_BASE;
+export const fromApiUav = (k) => (k === null || k === undefined ? k : k - API_UAV_BASE);
+
+/** Normalise a state message's UAV ids to 0-based indexes (in place). */
+export function normaliseState(st) {
+  if (API_UAV_BASE && st && Array.isArray(st.uavs)) st.uavs.forEach((u) => { u.uav = fromApiUav(u.uav); });
+  return st;
+}
+
+/** Every event of a mission, oldest first, paging through the whole history. */
+export async function allEvents(mid, after = 0, page = 1000) {
+  const out = [];
+  for (;;) {
+    const got = await api(`/api/missions/${encodeURIComponent(mid)}/events?after=${after}&limit=${page}`);
+    got.forEach((e) => { e.uav = fromApiUav(e.uav); });
+    out.push(...got);
+    if (got.length < page) return out;
+    after = got[got.length - 1].id;
+  }
+}
+
+/** Save a response as a file download (name from Content-Disposition). */
+export async function download(path, fallbackName) {
+  const resp = await api(path, { raw: true });
+  const blob = await resp.blob();
+  const cd = resp.headers.get("Content-Disposition") || "";
+  const m = /filename="([^"]+)"/.exec(cd);
+  saveBlob(blob, m ? m[1] : fallbackName);
+}
+
+export function saveBlob(blob, name) {
+  const a = document.createElement("a");
+  a.href = URL.createObjectURL(blob);
+  a.download = name;
+  document.body.append(a);
+  a.click();
+  a.remove();
+  setTimeout(() => URL.revokeObjectURL(a.href), 10000);
+}
+
+/** Called once the stream is open: sends the token as the first message when there is one. */
+export function streamHello(ws) {
+  const token = getToken();
+  if (token) ws.send(JSON.stringify({ type: "auth", token }));
 }

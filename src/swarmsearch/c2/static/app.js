@@ -1,27 +1,53 @@
-// The swarmsearch C2 page: map, fleet panel, charts and controls of one mission.
+// The swarmsearch C2 page: map, fleet panel, alerts, sightings, charts and controls of one
+// mission, and planning a new one on the map.
 //
-// Data: REST once per mission (instance, plans, visits, telemetry, events), then the
-// WebSocket stream (state at 10 Hz and events); plans and visits are fetched again when a
-// state message says they changed (plan_version, visited).
+// Data: REST once per mission (instance, plans, visits, telemetry, the whole event history,
+// sightings, alert acknowledgements), then the WebSocket stream (state at 10 Hz and events).
+// Plans and visits are fetched again when a state message says they changed. When the
+// stream is down or silent the page says so (banner, grey markers, commands disabled) and
+// on reconnect it resyncs: the snapshot, the events after the last one it has, the plans,
+// visits and sightings.
+//
+// UAVs are 0-based indexes inside the page (as in the state messages of this API, see
+// api.js) and shown to people from 1.
 
-import { api, ApiError, getToken, setToken, setUnauthorizedHandler, streamUrl } from "./api.js";
+import {
+  allEvents, api, ApiError, download, fromApiUav, getToken, normaliseState, saveBlob, setToken,
+  setUnauthorizedHandler, streamHello, streamUrl, toApiUav,
+} from "./api.js";
+import { ago, Alerts, utc } from "./alerts.js";
 import { LineChart } from "./charts.js";
-import { geometryRings, makeFrame } from "./geo.js";
-import { MapView, STATUS_LABEL } from "./map.js";
+import { makeFrame } from "./geo.js";
+import { fmtLatLon, MapView, mgrsOf, STATUS_LABEL } from "./map.js";
+import { PlanTool } from "./plan.js";
 
 // matplotlib tab10, the colours of the exported KML/GeoJSON tours
 const COLOURS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22", "#17becf"];
-const AIRBORNE = new Set(["flying", "holding", "rtl"]);
+const AIRBORNE = new Set(["flying", "holding", "rtl", "loiter"]);
 const TRAIL_POINTS = 400;
 const $ = (id) => document.getElementById(id);
+const name1 = (k) => `UAV ${k + 1}`;
+
+// -- settings (kept in the browser) -----------------------------------------------------------
+const SETTINGS_KEY = "swarmsearch-c2-settings";
+const DEFAULTS = {
+  staleAfter: 3, // s without a state message on an active mission: the link is down
+  uavGreyAfter: 5, // s without news from an airborne UAV: its marker and row go grey
+  batteryWarn: 30, // % below which an airborne UAV raises a warning
+  marginS: 60, // s over the time home below which the flight left is critical
+  sound: false,
+  operator: "",
+};
+const CFG = { ...DEFAULTS, ...JSON.parse(localStorage.getItem(SETTINGS_KEY) || "{}") };
+function saveSettings() {
+  localStorage.setItem(SETTINGS_KEY, JSON.stringify(CFG));
+}
 
 const S = {
   mid: null,
   missions: [],
   inst: null,
   proj: null,
-  area: null,
-  exclusions: null,
   spacing: 50,
   plans: new Map(), // version -> {reason, clock, routes}
   planVersion: 0,
@@ -30,26 +56,34 @@ const S = {
   trails: new Map(),
   headings: new Map(),
   battery: new Map(), // uav -> [[t, %]]
-  coverage: [], // [[t, %]]
+  seen: new Map(), // uav -> {key, at}: when its telemetry last changed (ms, this browser)
+  sightings: [],
   ws: null,
+  wsOpen: false,
   wsTimer: null,
   wsGen: 0,
+  lastMsgAt: 0,
+  lastStateAt: 0,
+  stale: false,
+  outage: null, // {since, key}
+  outages: 0,
   fetchingVisits: false,
   fetchingPlans: false,
   lastEventId: 0,
+  eventTimer: null,
 };
 
 const map = new MapView($("map"));
 const covChart = new LineChart($("chart-coverage"));
 const batChart = new LineChart($("chart-battery"));
+const alerts = new Alerts($("alerts"), acknowledge);
+let plan = null;
 
 // -- messages ---------------------------------------------------------------------------------
 function showMessage(text, kind = "error") {
   const box = $("messages");
   for (const el of box.children) {
-    if (el.dataset.text === text) {
-      box.removeChild(el);
-    }
+    if (el.dataset.text === text) box.removeChild(el);
   }
   const div = document.createElement("div");
   div.className = `msg ${kind}`;
@@ -63,7 +97,7 @@ function showMessage(text, kind = "error") {
   close.addEventListener("click", () => div.remove());
   div.append(span, close);
   box.prepend(div);
-  while (box.children.length > 4) box.lastChild.remove();
+  while (box.children.length > 3) box.lastChild.remove();
   if (kind === "info") setTimeout(() => div.remove(), 6000);
 }
 
@@ -145,6 +179,11 @@ function fmtDist(x, y) {
   return `${Math.abs(e)} m ${e >= 0 ? "E" : "W"}, ${Math.abs(n)} m ${n >= 0 ? "N" : "S"}`;
 }
 
+function fmtAge(ms) {
+  return ms < 10000 ? `${(ms / 1000).toFixed(1)} s` : ago(ms);
+}
+
+
 // -- mission list -----------------------------------------------------------------------------
 async function loadMissions(select) {
   const list = await api("/api/missions");
@@ -204,41 +243,46 @@ async function refreshMissionList() {
 async function openMission(mid) {
   closeStream();
   Object.assign(S, {
-    mid, inst: null, proj: null, area: null, exclusions: null, state: null,
+    mid, inst: null, proj: null, state: null, sightings: [],
     plans: new Map(), planVersion: 0, visits: new Map(), lastEventId: 0,
+    trails: new Map(), headings: new Map(), battery: new Map(), seen: new Map(),
   });
-  S.trails = new Map();
-  S.headings = new Map();
-  S.battery = new Map();
-  S.coverage = [];
   $("events").textContent = "";
+  alerts.reset();
   if (!mid) {
     map.setScene(null);
     renderAll();
     return;
   }
   history.replaceState(null, "", `#m=${mid}`);
-  const [inst, plans, visits, tel, events, state] = await Promise.all([
+  const [inst, plans, visits, tel, events, state, sightings, acks] = await Promise.all([
     api(`/api/missions/${mid}/instance`),
     api(`/api/missions/${mid}/plans`),
     api(`/api/missions/${mid}/visits`),
     api(`/api/missions/${mid}/telemetry?limit=100000`),
-    api(`/api/missions/${mid}/events?limit=200&after=0`),
+    allEvents(mid),
     api(`/api/missions/${mid}`),
+    api(`/api/missions/${mid}/sightings`),
+    api(`/api/missions/${mid}/alerts/acks`),
   ]);
   if (S.mid !== mid) return; // the operator switched meanwhile
   setInstance(inst);
   plans.forEach(addPlan);
-  visits.forEach((v) => S.visits.set(v.node, { uav: v.uav, clock: v.clock }));
+  visits.forEach((v) => S.visits.set(v.node, { uav: fromApiUav(v.uav), clock: v.clock }));
   tel.forEach((r) => {
-    if (!S.battery.has(r.uav)) S.battery.set(r.uav, []);
-    S.battery.get(r.uav).push([r.clock, r.battery * 100]);
-    if (!S.trails.has(r.uav)) S.trails.set(r.uav, []);
-    S.trails.get(r.uav).push([r.x, r.y]);
+    const k = fromApiUav(r.uav);
+    if (!S.battery.has(k)) S.battery.set(k, []);
+    S.battery.get(k).push([r.clock, r.battery * 100]);
+    if (!S.trails.has(k)) S.trails.set(k, []);
+    S.trails.get(k).push([r.x, r.y]);
   });
   S.trails.forEach((t, k) => S.trails.set(k, t.slice(-TRAIL_POINTS)));
-  events.forEach(addEvent);
-  onState(state);
+  S.sightings = sightings;
+  events.forEach((e) => addEvent(e, false));
+  acks.forEach(applyAck);
+  renderSightings();
+  map.userMoved = false;
+  onState(normaliseState(state));
   openStream(mid);
 }
 
@@ -247,8 +291,7 @@ function setInstance(inst) {
   const n = inst.nodes.length;
   S.inst.starts = inst.starts || inst.budgets.map(() => inst.source);
   S.proj = inst.frame ? makeFrame(inst.frame) : null;
-  S.area = S.proj && inst.frame.area ? geometryRings(inst.frame.area, S.proj) : null;
-  S.exclusions = S.proj && inst.frame.exclusions ? geometryRings(inst.frame.exclusions, S.proj) : null;
+  if (!plan || !plan.active) map.ensureGeo(!!S.proj);
   if (inst.frame && inst.frame.spacing) S.spacing = inst.frame.spacing;
   else {
     const xs = inst.nodes.map((p) => p[0]);
@@ -261,21 +304,91 @@ function setInstance(inst) {
 }
 
 function addPlan(p) {
-  const routes = new Map(Object.entries(p.routes || {}).map(([k, r]) => [Number(k), r]));
+  const routes = new Map(Object.entries(p.routes || {}).map(([k, r]) => [fromApiUav(Number(k)), r]));
   S.plans.set(p.version, { version: p.version, reason: p.reason, clock: p.clock, routes, home: p.home || [] });
   S.planVersion = Math.max(S.planVersion, p.version);
 }
 
-function addEvent(e) {
-  if (e.id) S.lastEventId = Math.max(S.lastEventId, e.id);
+// -- events and the alerts they raise -----------------------------------------------------------
+const CRITICAL_EVENTS = {
+  lost: (e) => `${name1(e.uav)} lost`,
+  depleted: (e) => `${name1(e.uav)} battery empty away from launch`,
+  zone_crossing: () => "Route crosses a no-fly zone",
+  planner_fallback: () => "Planning step failed",
+  step_failed: () => "Mission step failed",
+  sighting: () => "TARGET FOUND",
+};
+const WARNING_EVENTS = {
+  battery_drop: (e) => `${name1(e.uav)} battery dropped`,
+  battery_low: (e) => `${name1(e.uav)} battery below the model`,
+  return_early: (e) => `${name1(e.uav)} returning on its own`,
+  wind: () => "Wind changed",
+};
+
+function eventKey(e) {
+  const u = e.uav === null || e.uav === undefined ? "-" : e.uav + 1;
+  return `${e.kind}:${u}:${Number(e.clock).toFixed(1)}`;
+}
+
+/** Add an event to the log (REST events have an id; streamed ones are replaced on sync). */
+function addEvent(e, live) {
+  const ol = $("events");
+  if (e.id) {
+    if (e.id <= S.lastEventId) return;
+    S.lastEventId = e.id;
+    const pending = [...ol.querySelectorAll("li[data-pending]")].find((li) => li.dataset.key === eventKey(e));
+    if (pending) pending.remove();
+  }
   const li = document.createElement("li");
+  li.dataset.key = eventKey(e);
+  li.dataset.kind = e.kind;
+  if (!e.id) li.dataset.pending = "yes";
   const k = document.createElement("span");
   k.className = "ek";
-  k.textContent = `${fmtClock(e.clock)} ${e.kind}`;
+  const when = e.created_at ? ` ${utc(e.created_at * 1000)}Z` : "";
+  k.textContent = `${fmtClock(e.clock)}${when} ${e.kind}`;
   li.append(k, document.createTextNode(` ${e.message}`));
-  const ol = $("events");
   ol.prepend(li);
-  while (ol.children.length > 200) ol.lastChild.remove();
+  const at = e.created_at ? e.created_at * 1000 : Date.now();
+  if (CRITICAL_EVENTS[e.kind]) {
+    alerts.raise({ key: eventKey(e), severity: "critical", title: CRITICAL_EVENTS[e.kind](e), detail: e.message, at });
+  } else if (live && WARNING_EVENTS[e.kind]) {
+    const key = eventKey(e);
+    alerts.raise({ key, severity: "warning", title: WARNING_EVENTS[e.kind](e), detail: e.message, at });
+    setTimeout(() => alerts.clear(key), 120000);
+  }
+  $("events-count").textContent = String(ol.children.length);
+}
+
+/** The events after the last one this page has (and the acknowledgements if one came). */
+async function syncEvents() {
+  const mid = S.mid;
+  if (!mid) return;
+  const got = await allEvents(mid, S.lastEventId);
+  if (mid !== S.mid) return;
+  got.forEach((e) => addEvent(e, true));
+  if (got.some((e) => e.kind === "alert_ack")) (await api(`/api/missions/${mid}/alerts/acks`)).forEach(applyAck);
+  if (got.some((e) => e.kind === "sighting")) await refreshSightings();
+}
+
+function applyAck(a) {
+  alerts.acknowledged(a.key, a);
+}
+
+async function acknowledge(alert) {
+  const who = $("operator").value.trim();
+  if (!who) {
+    showMessage("Acknowledge: type your name in the Operator field first (it is recorded with the acknowledgement)");
+    $("operator").focus();
+    return false;
+  }
+  const ack = await guarded(
+    () => api(`/api/missions/${S.mid}/alerts/ack`, { method: "POST", body: { key: alert.key, who, title: alert.title } }),
+    "Acknowledge",
+  );
+  if (!ack) return false;
+  applyAck(ack);
+  return true;
 }
 
 // -- stream -----------------------------------------------------------------------------------
@@ -295,6 +408,7 @@ function closeStream() {
     try { S.ws.close(); } catch { /* already closed */ }
   }
   S.ws = null;
+  S.wsOpen = false;
   setConn("offline");
 }
 
@@ -304,33 +418,95 @@ function openStream(mid, delay = 0) {
   const ws = new WebSocket(streamUrl(mid));
   S.ws = ws;
   let got = false;
+  ws.onopen = () => streamHello(ws);
   ws.onmessage = (ev) => {
     if (gen !== S.wsGen) return;
-    if (!got) setConn("live");
-    got = true;
+    S.lastMsgAt = Date.now();
     let msg;
     try { msg = JSON.parse(ev.data); } catch { return; }
-    if (msg.type === "state") onState(msg);
-    else if (msg.type === "event") {
-      addEvent(msg);
-      if (["lost", "planner_fallback", "down", "zone_crossing"].includes(msg.kind)) showMessage(msg.message, "info");
+    if (!got) {
+      got = true;
+      S.wsOpen = true;
+      setConn("live");
+      if (S.outage) resync(mid); // back after an outage: catch up on what was missed
     }
+    if (msg.type === "state") {
+      S.lastStateAt = Date.now();
+      onState(normaliseState(msg));
+    } else if (msg.type === "event") {
+      msg.uav = fromApiUav(msg.uav);
+      addEvent(msg, true);
+      clearTimeout(S.eventTimer);
+      S.eventTimer = setTimeout(() => guarded(syncEvents, "Events"), 400);
+    }
+    freshness();
   };
   ws.onerror = () => {}; // the close handler explains
   ws.onclose = async () => {
     if (gen !== S.wsGen) return;
+    S.wsOpen = false;
     setConn("offline", "reconnecting...");
-    if (!got) {
+    freshness();
+    if (!got && !S.outage) {
       // refused before a message: find out why over REST (401 asks for the token)
       const ok = await guarded(() => api(`/api/missions/${mid}`), "Live stream");
       if (ok === undefined && gen === S.wsGen) setConn("offline", "stream refused");
     }
     if (gen !== S.wsGen) return;
-    const wait = got ? 500 : Math.min(10000, Math.max(1000, delay * 2));
+    const wait = got ? 500 : Math.min(5000, Math.max(1000, delay * 2));
     S.wsTimer = setTimeout(() => {
       if (gen === S.wsGen) openStream(mid, wait);
     }, wait);
   };
+}
+
+/** After a reconnect: snapshot, events since the last one, plans, visits, sightings. */
+async function resync(mid) {
+  await guarded(async () => {
+    const st = await api(`/api/missions/${mid}`);
+    if (mid !== S.mid) return;
+    onState(normaliseState(st));
+    await syncEvents();
+    await refreshPlans(st.plan_version);
+    await refreshVisits();
+    await refreshSightings();
+    document.body.dataset.resyncs = String(Number(document.body.dataset.resyncs || 0) + 1);
+  }, "Resync");
+}
+
+function missionActive() {
+  const st = S.state;
+  if (!st) return false;
+  if (st.state === "running" || st.state === "paused") return true;
+  return st.state === "aborted" && st.uavs.some((u) => AIRBORNE.has(u.status));
+}
+
+/** Is what the page shows live? Banner, disabled commands and grey markers when not. */
+function freshness() {
+  if (!S.mid) return;
+  const now = Date.now();
+  const quiet = missionActive() ? now - S.lastStateAt > CFG.staleAfter * 1000 : now - S.lastMsgAt > 20000 + CFG.staleAfter * 1000;
+  const stale = !S.wsOpen || quiet;
+  if (stale && !S.outage) {
+    S.outages += 1;
+    const since = S.lastMsgAt || now;
+    S.outage = { since, key: `link:${S.mid}:${S.outages}` };
+    alerts.raise({ key: S.outage.key, severity: "critical", title: "Link to the C2 server down", detail: "no live data; commands disabled", at: now });
+  } else if (!stale && S.outage) {
+    alerts.clear(S.outage.key);
+    S.outage = null;
+  }
+  if (stale !== S.stale) {
+    S.stale = stale;
+    document.body.dataset.stale = stale ? "yes" : "no";
+    $("stale-banner").hidden = !stale;
+    alerts.setCanAck(!stale);
+    renderAll();
+  }
+  if (stale) {
+    const since = S.outage.since;
+    $("stale-text").textContent = `NO LIVE DATA since ${utc(since)} UTC (${ago(now - since)}): positions and states shown are old. Commands are disabled. Reconnecting...`;
+  }
 }
 
 // -- state ------------------------------------------------------------------------------------
@@ -338,10 +514,14 @@ function onState(st) {
   if (!S.inst || st.mission !== S.mid) return;
   const prev = S.state;
   S.state = st;
+  const now = Date.now();
   if (st.uavs.length > S.inst.budgets.length) refreshInstance();
   if (st.plan_version > S.planVersion) refreshPlans(st.plan_version);
   if (st.visited > S.visits.size + 1) refreshVisits();
   st.uavs.forEach((u) => {
+    const key = `${u.x},${u.y},${u.battery},${u.status}`;
+    const seen = S.seen.get(u.uav);
+    if (!seen || seen.key !== key) S.seen.set(u.uav, { key, at: now });
     if (!S.trails.has(u.uav)) S.trails.set(u.uav, []);
     const trail = S.trails.get(u.uav);
     const last = trail[trail.length - 1];
@@ -358,8 +538,32 @@ function onState(st) {
       if (b.length > 4000) S.battery.set(u.uav, b.filter((_, i) => i % 2 === 0));
     }
   });
+  stateAlerts(st);
   if (!prev || prev.state !== st.state) updateMissionOption(st);
   renderAll();
+}
+
+/** Battery against the direct time home + margin (critical) and the warning level, per airborne UAV. */
+function stateAlerts(st) {
+  st.uavs.forEach((u) => {
+    const k = u.uav + 1;
+    const airborne = AIRBORNE.has(u.status);
+    // the straight flight home: what it needs if it is recalled now
+    const home = airborne ? directHome(u) : 0;
+    const keyHome = `battery-home:${S.mid}:${k}`;
+    if (airborne && u.flight_left < home + CFG.marginS) {
+      alerts.raise({
+        key: keyHome,
+        severity: "critical",
+        title: `${name1(u.uav)} battery below its time home + margin`,
+        detail: `${(u.flight_left / 60).toFixed(1)} min left, ${(home / 60).toFixed(1)} min home, margin ${CFG.marginS} s`,
+      });
+    } else alerts.clear(keyHome);
+    const keyLow = `battery-low:${S.mid}:${k}`;
+    if (airborne && u.battery * 100 < CFG.batteryWarn) {
+      alerts.raise({ key: keyLow, severity: "warning", title: `${name1(u.uav)} battery low`, detail: `${(u.battery * 100).toFixed(0)} %` });
+    } else alerts.clear(keyLow);
+  });
 }
 
 function updateMissionOption(st) {
@@ -412,7 +616,7 @@ async function refreshVisits() {
   const mid = S.mid;
   try {
     const visits = await api(`/api/missions/${mid}/visits`);
-    if (mid === S.mid) visits.forEach((v) => S.visits.set(v.node, { uav: v.uav, clock: v.clock }));
+    if (mid === S.mid) visits.forEach((v) => S.visits.set(v.node, { uav: fromApiUav(v.uav), clock: v.clock }));
   } catch (err) {
     showMessage(`Visits: ${errorText(err)}`);
   } finally {
@@ -420,6 +624,16 @@ async function refreshVisits() {
   }
   if (mid === S.mid) renderAll();
 }
+
+async function refreshSightings() {
+  const mid = S.mid;
+  const got = await api(`/api/missions/${mid}/sightings`);
+  if (mid !== S.mid) return;
+  S.sightings = got;
+  renderSightings();
+  renderMap();
+}
+
 
 // -- derived figures --------------------------------------------------------------------------
 function currentPlan() {
@@ -459,6 +673,8 @@ function directHome(u) {
   return Math.hypot(u.x - sx, u.y - sy) / S.inst.speed;
 }
 
+
+
 // -- rendering --------------------------------------------------------------------------------
 function renderAll() {
   renderSummary();
@@ -480,31 +696,68 @@ function renderSummary() {
     return;
   }
   set("m-name", `${st.name} · ${st.planner} · ${st.nodes} waypoints`);
-  set("m-state", st.state, st.state);
+  set("m-state", S.stale ? `${st.state}?` : st.state, st.state);
   set("m-clock", fmtClock(st.clock));
   set("m-coverage", `${(st.coverage * 100).toFixed(1)} %`, st.coverage.toFixed(4));
   const replans = Math.max(0, st.plan_version - 1);
   set("m-replans", String(replans), replans);
-  const plan = currentPlan();
+  const cur = currentPlan();
   const recent = [...S.plans.values()].filter((p) => p.version > 1).sort((a, b) => b.version - a.version);
-  if (plan && plan.version > 1) {
-    const older = recent.slice(1, 4).map((p) => `v${p.version} ${p.reason}`).join(" · ");
-    set("m-reason", `v${plan.version} at ${fmtClock(plan.clock)}: ${plan.reason}${older ? `  (before: ${older})` : ""}`);
+  if (cur && cur.version > 1) {
+    const older = recent.slice(1, 3).map((p) => `v${p.version} ${p.reason}`).join(" · ");
+    set("m-reason", `v${cur.version} at ${fmtClock(cur.clock)}: ${cur.reason}${older ? `  (before: ${older})` : ""}`);
   } else {
     set("m-reason", "no replan yet");
   }
 }
 
+/** Ages, once a second and on every message: the state, each UAV's last news, the UTC clock. */
+function renderAges() {
+  const now = Date.now();
+  $("utc-clock").textContent = `${new Date(now).toISOString().slice(11, 19)} UTC`;
+  alerts.tick();
+  if (!S.state) {
+    $("m-age").textContent = "-";
+    return;
+  }
+  const age = now - (S.lastStateAt || now);
+  $("m-age").textContent = S.lastStateAt ? `${fmtAge(age)} ago` : "from REST";
+  $("m-age").dataset.stale = S.stale ? "yes" : "no";
+  let greyChange = false;
+  document.querySelectorAll("#fleet .uav").forEach((row) => {
+    const k = Number(row.dataset.uav) - 1;
+    const seen = S.seen.get(k);
+    const since = seen ? now - seen.at : 0;
+    row.querySelector(".seen").textContent = seen ? `last seen ${fmtAge(since)} ago` : "";
+    const grey = isGrey(k, row.dataset.status, now);
+    if ((row.dataset.stale === "yes") !== grey) greyChange = true;
+  });
+  if (greyChange) {
+    renderFleet();
+    renderMap();
+  }
+}
+
+function isGrey(k, status, now = Date.now()) {
+  if (S.stale || status === "lost") return true;
+  if (!AIRBORNE.has(status)) return false;
+  const seen = S.seen.get(k);
+  return !!seen && now - seen.at > CFG.uavGreyAfter * 1000;
+}
+
 function renderButtons() {
   const st = S.state ? S.state.state : null;
-  $("btn-start").disabled = st !== "created";
-  $("btn-pause").disabled = st !== "running";
-  $("btn-resume").disabled = st !== "paused";
-  $("btn-replan").disabled = st !== "running";
-  $("btn-rtl-all").disabled = !(st === "running" || st === "paused");
-  $("btn-abort").disabled = !st || st === "completed" || st === "aborted";
-  $("btn-fault").disabled = !st || st === "completed" || st === "aborted";
+  const down = S.stale;
+  $("btn-start").disabled = down || st !== "created";
+  $("btn-pause").disabled = down || st !== "running";
+  $("btn-resume").disabled = down || st !== "paused";
+  $("btn-replan").disabled = down || st !== "running";
+  $("btn-rtl-all").disabled = down || !(st === "running" || st === "paused");
+  $("btn-abort").disabled = down || !st || st === "completed" || st === "aborted";
+  $("btn-fault").disabled = down || !st || st === "completed" || st === "aborted";
   $("btn-export").disabled = !S.inst;
+  $("btn-mark").disabled = down || !S.inst;
+  document.querySelectorAll(".sighting .btn[data-act]").forEach((b) => { b.disabled = down || !sightingActionOk(b.dataset.act); });
 }
 
 function renderFleet() {
@@ -522,8 +775,8 @@ function renderFleet() {
     sel.textContent = "";
     st.uavs.forEach((u) => {
       const o = document.createElement("option");
-      o.value = String(u.uav);
-      o.textContent = `UAV ${u.uav}`;
+      o.value = String(u.uav + 1); // as people count
+      o.textContent = name1(u.uav);
       sel.append(o);
     });
     if (keep) sel.value = keep;
@@ -531,15 +784,20 @@ function renderFleet() {
   const done = new Map();
   S.visits.forEach((v) => done.set(v.uav, (done.get(v.uav) || 0) + 1));
   const running = st.state === "running" || st.state === "paused";
+  const alt = S.inst.frame && S.inst.frame.altitude;
   st.uavs.forEach((u, i) => {
     const row = box.children[i];
     row.dataset.status = u.status;
     row.dataset.x = u.x;
     row.dataset.y = u.y;
     row.dataset.battery = u.battery;
+    row.dataset.stale = isGrey(u.uav, u.status) ? "yes" : "no";
     const badge = row.querySelector(".status");
     badge.dataset.s = u.status;
-    badge.textContent = STATUS_LABEL[u.status] || u.status;
+    badge.textContent = u.loiter !== undefined && AIRBORNE.has(u.status) && u.status !== "rtl"
+      ? (u.status === "holding" ? "over target" : "to target")
+      : STATUS_LABEL[u.status] || u.status;
+    row.dataset.loiter = u.loiter !== undefined ? "yes" : "no";
     const pct = Math.max(0, Math.min(100, u.battery * 100));
     const fill = row.querySelector(".fill");
     fill.style.width = `${pct}%`;
@@ -552,32 +810,39 @@ function renderFleet() {
     if (u.status === "home" || u.status === "idle") home = "at home";
     else if (u.status === "lost") home = "no contact";
     else if (u.status === "depleted") home = "down";
-    else if (u.status === "rtl") home = `home in ${fmtClock(directHome(u))} (direct)`;
+    else if (u.status === "rtl" || u.status === "loiter") home = `home in ${fmtClock(directHome(u))} (direct)`;
     else home = `home in ${fmtClock(routeTime(u, remainingRoute(u)))} (direct ${fmtClock(directHome(u))})`;
-    row.querySelector(".line2").textContent = `waypoints ${d}/${d + rem} · ${home} · ${fmtDist(u.x, u.y)}`;
-    row.querySelector(".btn").disabled = !(running && (u.status === "flying" || u.status === "holding"));
+    row.querySelector(".line2").textContent = `waypoints ${d}/${d + rem} · ${home}`;
+    const pos = u.lat !== undefined ? `${fmtLatLon(u.lat, u.lon)}` : fmtDist(u.x, u.y);
+    row.querySelector(".pos").textContent = `${pos}${alt ? ` · alt ${alt} m (planned)` : ""}`;
+    row.querySelector(".btn").disabled = S.stale || !(running && (u.status === "flying" || u.status === "holding"));
   });
 }
 
 function fleetRow(k) {
   const row = document.createElement("div");
   row.className = "uav";
-  row.dataset.uav = String(k);
+  row.dataset.uav = String(k + 1);
   row.style.setProperty("--c", COLOURS[k % COLOURS.length]);
   row.innerHTML = `
-    <span class="id" style="color:${COLOURS[k % COLOURS.length]}">${k}</span>
+    <span class="id">${k + 1}</span>
     <div class="line1">
       <span class="status"></span>
-      <span class="bat"><span class="bar" role="meter" aria-label="battery of UAV ${k}" aria-valuemin="0" aria-valuemax="100"><span class="fill"></span></span><span class="battxt"></span></span>
+      <span class="bat"><span class="bar" role="meter" aria-label="battery of ${name1(k)}" aria-valuemin="0" aria-valuemax="100"><span class="fill"></span></span><span class="battxt"></span></span>
     </div>
     <button type="button" class="btn warn small rtl-one">RTL</button>
-    <div class="line2"></div>`;
-  row.querySelector(".rtl-one").setAttribute("aria-label", `Return UAV ${k} to launch`);
+    <div class="line2"></div>
+    <div class="line3"><span class="pos"></span> · <span class="seen"></span></div>`;
+  row.querySelector(".rtl-one").setAttribute("aria-label", `Return ${name1(k)} to launch`);
   row.querySelector(".rtl-one").addEventListener("click", () => rtlOne(k));
   return row;
 }
 
 function renderMap() {
+  if (plan && plan.active && !S.proj) {
+    map.setScene(null); // planning needs a geographic map; this mission has none
+    return;
+  }
   if (!S.inst) {
     map.setScene(null);
     return;
@@ -587,36 +852,40 @@ function renderMap() {
   const assigned = new Map();
   const visited = new Set(S.visits.keys());
   uavs.forEach((u) => {
-    const r = remainingRoute(u);
+    const r = u.loiter !== undefined ? [u.loiter] : remainingRoute(u);
     routes.set(u.uav, r);
     r.forEach((n) => {
       if (!visited.has(n) && n !== S.inst.source && !assigned.has(n)) assigned.set(n, u.uav);
     });
   });
-  if (!S.state || S.state.state === "created") {
+  let plannedRoutes = null;
+  const notFlying = !S.state || S.state.state === "created";
+  if (notFlying) {
     // not flying yet: the whole plan is assigned
-    const plan = currentPlan();
-    if (plan) {
-      plan.routes.forEach((r, k) => {
-        routes.set(k, r);
-        r.forEach((n) => n !== S.inst.source && assigned.set(n, k));
-      });
+    const cur = currentPlan();
+    if (cur) {
+      plannedRoutes = cur.routes;
+      cur.routes.forEach((r, k) => r.forEach((n) => n !== S.inst.source && assigned.set(n, k)));
     }
   }
+  const now = Date.now();
   map.setScene({
     coords: S.inst.nodes,
     source: S.inst.source,
+    starts: S.inst.starts,
     spacing: S.spacing,
-    area: S.area,
-    exclusions: S.exclusions,
+    areaGeo: S.inst.frame ? S.inst.frame.area : null,
+    exclusionsGeo: S.inst.frame ? S.inst.frame.exclusions : null,
     proj: S.proj,
     visited,
     assigned,
     routes,
-    uavs: S.state && S.state.state === "created" ? [] : uavs,
+    plannedRoutes,
+    uavs: notFlying ? [] : uavs.map((u) => ({ ...u, stale: isGrey(u.uav, u.status, now) })),
     trails: S.trails,
     headings: S.headings,
     colours: COLOURS,
+    sightings: S.sightings,
   });
 }
 
@@ -637,28 +906,246 @@ function renderCharts() {
   pts.push([S.state.clock, S.state.coverage * 100]);
   covChart.setSeries([{ label: "coverage", colour: "#111827", points: pts }]);
   const series = [...S.battery.entries()].sort((a, b) => a[0] - b[0]).map(([k, p]) => ({
-    label: `UAV ${k}`,
+    label: name1(k),
     colour: COLOURS[k % COLOURS.length],
     points: p,
   }));
   batChart.setSeries(series);
 }
 
+// -- sightings --------------------------------------------------------------------------------
+function sightingWhere(t) {
+  if (t.lat !== null && t.lat !== undefined) return `${fmtLatLon(t.lat, t.lon)} · MGRS ${mgrsOf(t.lat, t.lon)}`;
+  return fmtDist(t.x, t.y);
+}
+
+/** The airborne UAV closest to a point (straight line), or null. */
+function nearestUav(x, y) {
+  if (!S.state) return null;
+  let best = null;
+  S.state.uavs.forEach((u) => {
+    if (!(u.status === "flying" || u.status === "holding" || u.status === "loiter")) return;
+    const d = Math.hypot(u.x - x, u.y - y);
+    if (!best || d < best.d) best = { uav: u.uav, d };
+  });
+  return best;
+}
+
+function sightingActionOk(act) {
+  const st = S.state ? S.state.state : null;
+  if (act === "recall") return st === "running" || st === "paused";
+  if (act === "send") return st === "running" || st === "paused";
+  return true;
+}
+
+function renderSightings() {
+  const box = $("sightings");
+  box.textContent = "";
+  $("sightings-count").textContent = String(S.sightings.length);
+  $("sightings-box").dataset.count = String(S.sightings.length);
+  if (!S.sightings.length) {
+    box.innerHTML = '<p class="hint">No sighting yet. Use <b>Mark target</b> on the map when someone spots the target.</p>';
+    return;
+  }
+  [...S.sightings].reverse().forEach((t) => {
+    const i = S.sightings.indexOf(t) + 1;
+    const div = document.createElement("div");
+    div.className = "sighting";
+    div.dataset.id = String(t.id);
+    const h = document.createElement("div");
+    h.className = "sight-title";
+    h.textContent = `TARGET ${i} · ${utc(t.created_at * 1000)} UTC · mission ${fmtClock(t.clock)}`;
+    const p = document.createElement("div");
+    p.className = "sight-body";
+    const by = t.uav ? `UAV ${t.uav}` : t.by || "operator";
+    p.textContent = `${sightingWhere(t)} · seen by ${by}${t.note ? ` · ${t.note}` : ""}${t.photo ? ` · photo ${t.photo}` : ""}`;
+    const acts = document.createElement("div");
+    acts.className = "row";
+    const near = nearestUav(t.x, t.y);
+    const send = document.createElement("button");
+    send.type = "button";
+    send.className = "btn go small";
+    send.dataset.act = "send";
+    send.textContent = near ? `Send ${name1(near.uav)} (nearest, ${near.d.toFixed(0)} m) to loiter` : "Send nearest UAV to loiter";
+    send.addEventListener("click", () => sendToSighting(t));
+    const recall = document.createElement("button");
+    recall.type = "button";
+    recall.className = "btn danger small";
+    recall.dataset.act = "recall";
+    recall.textContent = "End search, recall all";
+    recall.addEventListener("click", endSearch);
+    const show = document.createElement("button");
+    show.type = "button";
+    show.className = "btn small";
+    show.textContent = "Show on map";
+    show.addEventListener("click", () => map.panTo(map.geo && t.lat !== null ? [t.lat, t.lon] : map.toLatLng(t.x, t.y)));
+    acts.append(send, recall, show);
+    div.append(h, p, acts);
+    box.append(div);
+  });
+  renderButtons();
+}
+
+async function sendToSighting(t) {
+  const near = nearestUav(t.x, t.y);
+  if (!near) {
+    showMessage("Send UAV: no UAV is flying");
+    return;
+  }
+  const who = name1(near.uav);
+  if (!(await confirmAction(`Send ${who} to loiter over the target? The others replan to cover its waypoints.`, `Send ${who}`))) return;
+  const st = await guarded(
+    () => api(`/api/missions/${S.mid}/uavs/${toApiUav(near.uav)}/loiter`, { method: "POST", body: { x: t.x, y: t.y } }),
+    `Send ${who}`,
+  );
+  if (st) {
+    if (st.type === "state") onState(normaliseState(st));
+    showMessage(`${who} is on its way to the target.`, "info");
+  }
+}
+
+async function endSearch() {
+  if (!(await confirmAction("End the search? Every UAV returns to launch and the mission ends.", "End search, recall all"))) return;
+  await command("abort", "End search");
+}
+
+function bindSightings() {
+  const dlg = $("sight-dialog");
+  $("btn-mark").addEventListener("click", () => {
+    if (map.clickMode === "target") {
+      setClickMode(null);
+      return;
+    }
+    setClickMode("target");
+  });
+  map.onClick = (ll, xy, mode) => {
+    if (mode === "launch" && plan) {
+      plan.setLaunch(ll);
+      setClickMode(null);
+      return;
+    }
+    if (mode !== "target") return;
+    setClickMode(null);
+    openSighting(ll, xy);
+  };
+  document.addEventListener("keydown", (ev) => {
+    if (ev.key === "Escape" && map.clickMode) setClickMode(null);
+  });
+  $("sight-cancel").addEventListener("click", () => dlg.close());
+  $("sight-form").addEventListener("submit", async (ev) => {
+    ev.preventDefault();
+    const body = {};
+    const pos = $("sight-pos").value.split(",").map((v) => Number(v.trim()));
+    if (pos.length !== 2 || pos.some((v) => !isFinite(v))) {
+      $("sight-error").textContent = S.proj ? "Position: latitude, longitude in degrees, e.g. 47.3725, 8.5440" : "Position: x, y in metres east and north of launch";
+      return;
+    }
+    if (S.proj) [body.lat, body.lon] = pos;
+    else [body.x, body.y] = pos;
+    const u = $("sight-uav").value;
+    if (u) body.uav = Number(u); // 1-based, as people say it
+    body.note = $("sight-note").value.trim();
+    body.photo = $("sight-photo").value.trim();
+    body.by = $("operator").value.trim();
+    try {
+      const saved = await api(`/api/missions/${S.mid}/sightings`, { method: "POST", body });
+      dlg.close();
+      S.sightings.push(saved);
+      renderSightings();
+      renderMap();
+      $("sightings-box").open = true;
+      await guarded(syncEvents, "Events");
+    } catch (err) {
+      $("sight-error").textContent = errorText(err);
+    }
+  });
+  ["geojson", "kml"].forEach((fmt) => {
+    $(`sight-export-${fmt}`).addEventListener("click", () => guarded(() => download(`/api/missions/${S.mid}/sightings/export?format=${fmt}`, `sightings.${fmt}`), "Export sightings"));
+  });
+}
+
+function setClickMode(mode) {
+  map.clickMode = mode;
+  $("map").dataset.click = mode || "";
+  $("btn-mark").setAttribute("aria-pressed", mode === "target" ? "true" : "false");
+  $("map-hint").hidden = !mode;
+  $("map-hint").textContent = mode === "target" ? "Click the map where the target is (Esc: cancel)." : mode === "launch" ? "Click the map at the launch point (Esc: cancel)." : "";
+}
+
+function openSighting(ll, xy) {
+  const dlg = $("sight-dialog");
+  $("sight-error").textContent = "";
+  $("sight-pos").value = S.proj ? `${ll.lat.toFixed(6)}, ${ll.lng.toFixed(6)}` : `${xy.x.toFixed(1)}, ${xy.y.toFixed(1)}`;
+  $("sight-pos-label").firstChild.textContent = S.proj ? "Position (lat, lon) " : "Position (x m east, y m north of launch) ";
+  $("sight-grid").textContent = S.proj ? `MGRS ${mgrsOf(ll.lat, ll.lng)}` : "";
+  const sel = $("sight-uav");
+  sel.textContent = "";
+  const none = document.createElement("option");
+  none.value = "";
+  none.textContent = "none (seen from the ground)";
+  sel.append(none);
+  (S.state ? S.state.uavs : []).forEach((u) => {
+    const o = document.createElement("option");
+    o.value = String(u.uav + 1);
+    o.textContent = name1(u.uav);
+    sel.append(o);
+  });
+  const near = xy ? nearestUav(xy.x, xy.y) : null;
+  sel.value = near ? String(near.uav + 1) : "";
+  $("sight-note").value = "";
+  $("sight-photo").value = "";
+  dlg.showModal();
+  $("sight-note").focus();
+}
+
+
 // -- commands ---------------------------------------------------------------------------------
 async function command(action, label) {
   if (!S.mid) return;
   const st = await guarded(() => api(`/api/missions/${S.mid}/${action}`, { method: "POST" }), label);
-  if (st && st.type === "state") onState(st);
+  if (st && st.type === "state") onState(normaliseState(st));
   return st;
 }
 
 async function rtlOne(k) {
-  if (!(await confirmAction(`Return UAV ${k} to launch now? The others replan to cover its waypoints.`, `RTL UAV ${k}`))) return;
-  const st = await guarded(() => api(`/api/missions/${S.mid}/uavs/${k}/rtl`, { method: "POST" }), `RTL UAV ${k}`);
+  const who = name1(k);
+  if (!(await confirmAction(`Return ${who} to launch now? The others replan to cover its waypoints.`, `RTL ${who}`))) return;
+  const st = await guarded(() => api(`/api/missions/${S.mid}/uavs/${toApiUav(k)}/rtl`, { method: "POST" }), `RTL ${who}`);
   if (st) {
-    onState(st);
-    showMessage(`UAV ${k} is returning to launch.`, "info");
+    onState(normaliseState(st));
+    showMessage(`${who} is returning to launch.`, "info");
   }
+}
+
+function bindSettings() {
+  const fields = { "set-stale": "staleAfter", "set-grey": "uavGreyAfter", "set-batwarn": "batteryWarn", "set-margin": "marginS" };
+  Object.entries(fields).forEach(([id, key]) => {
+    const el = $(id);
+    el.value = CFG[key];
+    el.addEventListener("change", () => {
+      const v = Number(el.value);
+      const lo = Number(el.min);
+      const hi = Number(el.max);
+      if (el.value === "" || !isFinite(v) || v < lo || v > hi) {
+        showMessage(`Settings: ${el.closest("label").textContent.trim()} must be a number from ${lo} to ${hi}`);
+        el.value = CFG[key];
+        return;
+      }
+      CFG[key] = v;
+      saveSettings();
+    });
+  });
+  $("operator").value = CFG.operator;
+  $("operator").addEventListener("change", () => {
+    CFG.operator = $("operator").value.trim();
+    saveSettings();
+  });
+  $("sound").checked = false; // browsers only play sound after a click: ask again per page
+  $("sound").addEventListener("change", () => {
+    CFG.sound = $("sound").checked;
+    saveSettings();
+    alerts.setSound(CFG.sound);
+  });
 }
 
 function bindControls() {
@@ -681,8 +1168,6 @@ function bindControls() {
   $("mission-select").addEventListener("change", (ev) => {
     if (ev.target.value) guarded(() => openMission(ev.target.value), "Open mission");
   });
-  $("zoom-in").addEventListener("click", () => map.zoom(1.25));
-  $("zoom-out").addEventListener("click", () => map.zoom(0.8));
   $("zoom-fit").addEventListener("click", () => map.fit());
 
   const kind = $("fault-kind");
@@ -698,7 +1183,8 @@ function bindControls() {
     ev.preventDefault();
     const k = kind.value;
     const fault = { kind: k };
-    if (k !== "join") fault.uav = Number($("fault-uav").value);
+    const uav = Number($("fault-uav").value) - 1;
+    if (k !== "join") fault.uav = toApiUav(uav);
     if (k === "battery_drop") {
       fault.amount = Number($("fault-amount").value);
       if (!(fault.amount > 0 && fault.amount <= 1)) {
@@ -715,49 +1201,38 @@ function bindControls() {
     }
     if (!S.mid) return;
     const done = await guarded(() => api(`/api/missions/${S.mid}/faults`, { method: "POST", body: fault }), "Fault");
-    if (done) showMessage(`Fault injected: ${k}${fault.uav !== undefined ? ` on UAV ${fault.uav}` : ""}.`, "info");
+    if (done) showMessage(`Fault injected: ${k}${k !== "join" ? ` on ${name1(uav)}` : ""}.`, "info");
   });
 
   $("export-form").addEventListener("submit", async (ev) => {
     ev.preventDefault();
     const fmt = $("export-format").value;
-    await guarded(async () => {
-      const resp = await api(`/api/missions/${S.mid}/export?format=${encodeURIComponent(fmt)}`, { raw: true });
-      const blob = await resp.blob();
-      const cd = resp.headers.get("Content-Disposition") || "";
-      const m = /filename="([^"]+)"/.exec(cd);
-      const a = document.createElement("a");
-      a.href = URL.createObjectURL(blob);
-      a.download = m ? m[1] : `mission-${S.mid}-${fmt}.zip`;
-      document.body.append(a);
-      a.click();
-      a.remove();
-      setTimeout(() => URL.revokeObjectURL(a.href), 10000);
-    }, "Download");
+    await guarded(() => download(`/api/missions/${S.mid}/export?format=${encodeURIComponent(fmt)}`, `mission-${S.mid}-${fmt}.zip`), "Download");
   });
 
   const TILE_KEY = "swarmsearch-c2-tiles";
   const saved = localStorage.getItem(TILE_KEY) || "";
   $("tile-url").value = saved;
-  map.setTileUrl(saved);
+  map.setBasemaps({ custom: saved });
   map.onTileError = (url) => showMessage(`Map tiles could not be loaded from ${url}; the map still works without them.`);
   $("tile-form").addEventListener("submit", (ev) => {
     ev.preventDefault();
     const url = $("tile-url").value.trim();
-    if (url && !/\{z\}.*\{x\}.*\{y\}/.test(url)) {
-      showMessage("Tile URL: it needs {z}, {x} and {y}, e.g. https://tile.openstreetmap.org/{z}/{x}/{y}.png");
+    if (url && !/^https?:\/\/.*\{z\}.*\{x\}.*\{y\}/.test(url)) {
+      showMessage("Tile URL: http(s) with {z}, {x} and {y}, e.g. https://tile.openstreetmap.org/{z}/{x}/{y}.png");
       return;
     }
     localStorage.setItem(TILE_KEY, url);
-    map.setTileUrl(url);
-    if (url && !S.proj) showMessage("Tiles are drawn only for missions made from a GeoJSON area.", "info");
+    map.setBasemaps({ custom: url });
+    if (url && !S.proj) showMessage("Tiles are drawn only for missions made from a geographic area.", "info");
   });
   $("tile-off").addEventListener("click", () => {
     localStorage.removeItem(TILE_KEY);
     $("tile-url").value = "";
-    map.setTileUrl("");
+    map.setBasemaps({ custom: "" });
   });
 }
+
 
 // -- create mission ---------------------------------------------------------------------------
 let planners = [];
@@ -866,22 +1341,57 @@ async function createBody(src) {
 
 async function loadPlanners() {
   planners = await api("/api/planners");
-  const sel = $("c-planner");
-  sel.textContent = "";
-  planners.forEach((p) => {
-    const o = document.createElement("option");
-    o.value = p.name;
-    o.textContent = p.summary.length > 60 ? `${p.name}: ${p.summary.slice(0, 57)}...` : `${p.name}: ${p.summary}`;
-    o.title = p.summary;
-    sel.append(o);
+  ["c-planner", "p-planner"].forEach((id) => {
+    const sel = $(id);
+    sel.textContent = "";
+    planners.forEach((p) => {
+      const o = document.createElement("option");
+      o.value = p.name;
+      o.textContent = p.summary.length > 60 ? `${p.name}: ${p.summary.slice(0, 57)}...` : `${p.name}: ${p.summary}`;
+      o.title = p.summary;
+      sel.append(o);
+    });
+    if (planners.some((p) => p.name === "dp")) sel.value = "dp";
   });
-  if (planners.some((p) => p.name === "dp")) sel.value = "dp";
 }
 
+
 // -- start ------------------------------------------------------------------------------------
+function bindPlan() {
+  plan = new PlanTool(map, {
+    api,
+    guarded,
+    showMessage,
+    errorText,
+    saveBlob,
+    setClickMode,
+    onToggle: (on) => {
+      if (!on) map.ensureGeo(!!S.proj);
+      renderMap();
+    },
+    onCreated: async (st) => {
+      showMessage(`Mission "${st.name}" planned: ${st.nodes} waypoints, ${st.uavs.length} UAVs. Check the routes, then Fly.`, "info");
+      await loadMissions(st.mission);
+      map.fit();
+    },
+    onStart: async (mid) => {
+      if (S.mid !== mid) await loadMissions(mid);
+      if (!(await confirmAction("Fly this plan now? Every UAV takes off.", "Fly"))) return;
+      const st = await command("start", "Fly");
+      if (st) {
+        plan.toggle(false);
+        showMessage("Flying: the UAVs take off.", "info");
+      }
+    },
+  });
+}
+
 async function main() {
   bindControls();
   bindCreate();
+  bindSightings();
+  bindSettings();
+  bindPlan();
   renderAll();
   const fromUrl = new URLSearchParams(location.search).get("token");
   if (fromUrl) {
@@ -894,10 +1404,15 @@ async function main() {
   } catch (err) {
     showMessage(`Server: ${errorText(err)}`);
   }
+  await guarded(async () => map.setBasemaps(await api("/api/basemap")), "Base map");
   await guarded(loadPlanners, "Planners");
   await guarded(() => loadMissions(), "Missions");
   document.body.dataset.ready = "yes";
   setInterval(refreshMissionList, 10000);
+  setInterval(() => {
+    freshness();
+    renderAges();
+  }, 500);
 }
 
 window.__c2 = S; // for debugging from the console

@@ -1,389 +1,408 @@
-// The map: a canvas in local metres (x east, y north), optionally over web map tiles.
+// The map: Leaflet (vendored, /static/vendor/leaflet) with the mission drawn in layers.
+//
+// Geographic missions use Web Mercator with optional base maps (offline MBTiles from the
+// server, an online tile URL); missions without a geographic frame use Leaflet's flat CRS
+// with one unit = one metre east/north of launch. The mission is drawn from local metres
+// (geo.js projects them to lon/lat; UAV positions use the server's lat/lon when it sends them).
 
-import { CanvasView } from "./canvas.js";
-import { lonlatToTile, tileToLonLat } from "./geo.js";
+import { forward as mgrsForward } from "./vendor/mgrs/mgrs.esm.js";
 
-const STATUS_LABEL = {
+const L = window.L;
+
+export const STATUS_LABEL = {
   idle: "on ground",
   flying: "flying",
   holding: "holding",
+  loiter: "loitering",
   rtl: "returning",
   home: "landed",
   lost: "lost",
   depleted: "battery empty",
 };
-export { STATUS_LABEL };
+const AIRBORNE = new Set(["flying", "holding", "rtl", "loiter"]);
 
-export class MapView extends CanvasView {
-  constructor(canvas) {
-    super(canvas, { w: 600, h: 400 });
+/** MGRS grid reference (1 m) of a lat/lon, or "" outside MGRS (the poles). */
+export function mgrsOf(lat, lon) {
+  try {
+    const s = mgrsForward([lon, lat], 5);
+    // 32TMT1234567890 -> 32T MT 12345 67890, the way it is read out on the radio
+    const m = /^(\d{1,2}[A-Z])([A-Z]{2})(\d{5})(\d{5})$/.exec(s);
+    return m ? `${m[1]} ${m[2]} ${m[3]} ${m[4]}` : s;
+  } catch {
+    return "";
+  }
+}
+
+export function fmtLatLon(lat, lon) {
+  return `${Math.abs(lat).toFixed(5)}°${lat >= 0 ? "N" : "S"} ${Math.abs(lon).toFixed(5)}°${lon >= 0 ? "E" : "W"}`;
+}
+
+function divIcon(cls, html) {
+  return L.divIcon({ className: cls, html, iconSize: [0, 0] });
+}
+
+export class MapView {
+  /** @param {HTMLElement} el the map container */
+  constructor(el) {
+    this.el = el;
+    this.map = null;
+    this.geo = null; // true: Web Mercator, false: flat metres
     this.scene = null;
-    this.view = null; // {cx, cy, scale (px per m)}
     this.userMoved = false;
-    this.tileUrl = "";
-    this.tiles = new Map(); // key -> {img, ok}
-    this.tileErrors = 0;
+    this.basemaps = { offline: null, online: null, custom: "" };
     this.onTileError = null;
-    this._bind();
+    this.onClick = null; // (latlng, {x, y} | null) => void
+    this.clickMode = null; // "target", "launch" or null
+    this.extra = []; // layers kept across map re-creation (the plan drawing)
+    this.onRecreate = null;
+    this._wpKey = null;
+    this._create(true);
   }
 
-  setScene(scene) {
-    this.scene = scene;
-    if (!this.userMoved || !this.view) this.fit(false);
-    this.draw();
+  /** Geographic (Web Mercator) or flat-metres map; re-creates the Leaflet map if needed. */
+  ensureGeo(geo) {
+    if (this.geo !== geo) this._create(geo);
   }
 
-  setTileUrl(url) {
-    this.tileUrl = url || "";
-    this.tiles.clear();
-    this.tileErrors = 0;
-    this.draw();
-  }
-
-  /** Bounding box of what the mission covers: nodes, area, UAVs. */
-  bounds() {
-    const s = this.scene;
-    if (!s) return null;
-    let x0 = Infinity, y0 = Infinity, x1 = -Infinity, y1 = -Infinity;
-    const add = (x, y) => {
-      x0 = Math.min(x0, x); y0 = Math.min(y0, y); x1 = Math.max(x1, x); y1 = Math.max(y1, y);
+  _create(geo) {
+    const view = this.map && this.geo === geo ? [this.map.getCenter(), this.map.getZoom()] : null;
+    if (this.map) {
+      this.map.stop(); // a running pan/zoom animation of a removed map throws (_leaflet_pos)
+      this.map.off();
+      this.map.remove();
+    }
+    this.geo = geo;
+    const opts = geo
+      ? { preferCanvas: true, zoomSnap: 0.25, maxZoom: 22, worldCopyJump: true }
+      : { preferCanvas: true, crs: L.CRS.Simple, zoomSnap: 0.25, minZoom: -6, maxZoom: 6 };
+    const map = L.map(this.el, { ...opts, attributionControl: true, keyboard: true });
+    this.map = map;
+    map.attributionControl.setPrefix("Leaflet");
+    if (view) map.setView(view[0], view[1]);
+    else if (geo) map.setView([47.3725, 8.5435], 14);
+    else map.setView([0, 0], -1);
+    this.groups = {
+      area: L.layerGroup().addTo(map),
+      waypoints: L.layerGroup().addTo(map),
+      routes: L.layerGroup().addTo(map),
+      trails: L.layerGroup().addTo(map),
+      uavs: L.layerGroup().addTo(map),
+      sightings: L.layerGroup().addTo(map),
     };
-    s.coords.forEach(([x, y]) => add(x, y));
-    (s.area || []).forEach((poly) => poly.forEach((ring) => ring.forEach(([x, y]) => add(x, y))));
-    (s.uavs || []).forEach((u) => add(u.x, u.y));
-    if (!isFinite(x0)) return null;
-    return { x0, y0, x1, y1 };
-  }
-
-  fit(redraw = true) {
-    const b = this.bounds();
-    if (!b) return;
-    const { w, h } = this._size();
-    const pad = 36;
-    const sx = (w - 2 * pad) / Math.max(b.x1 - b.x0, 1);
-    const sy = (h - 2 * pad) / Math.max(b.y1 - b.y0, 1);
-    this.view = { cx: (b.x0 + b.x1) / 2, cy: (b.y0 + b.y1) / 2, scale: Math.max(1e-4, Math.min(sx, sy)) };
-    this.userMoved = false;
-    if (redraw) this.draw();
-  }
-
-  zoom(factor, px, py) {
-    if (!this.view) return;
-    const { w, h } = this._size();
-    px = px ?? w / 2;
-    py = py ?? h / 2;
-    const [mx, my] = this.toWorld(px, py);
-    this.view.scale *= factor;
-    // keep the point under the cursor in place
-    this.view.cx = mx - (px - w / 2) / this.view.scale;
-    this.view.cy = my + (py - h / 2) / this.view.scale;
-    this.userMoved = true;
-    this.draw();
-  }
-
-  pan(dxPx, dyPx) {
-    if (!this.view) return;
-    this.view.cx -= dxPx / this.view.scale;
-    this.view.cy += dyPx / this.view.scale;
-    this.userMoved = true;
-    this.draw();
-  }
-
-  toScreen(x, y) {
-    const { w, h } = this._size();
-    const v = this.view;
-    return [w / 2 + (x - v.cx) * v.scale, h / 2 - (y - v.cy) * v.scale];
-  }
-
-  toWorld(px, py) {
-    const { w, h } = this._size();
-    const v = this.view;
-    return [v.cx + (px - w / 2) / v.scale, v.cy - (py - h / 2) / v.scale];
-  }
-
-  _bind() {
-    const c = this.canvas;
-    let drag = null;
-    c.addEventListener("wheel", (ev) => {
-      ev.preventDefault();
-      const r = c.getBoundingClientRect();
-      this.zoom(ev.deltaY < 0 ? 1.2 : 1 / 1.2, ev.clientX - r.left, ev.clientY - r.top);
-    }, { passive: false });
-    c.addEventListener("pointerdown", (ev) => {
-      drag = { x: ev.clientX, y: ev.clientY };
-      c.setPointerCapture(ev.pointerId);
+    this.base = {};
+    this._wpKey = null;
+    this.wp = [];
+    this.uavLayers = new Map();
+    this.sightLayers = new Map();
+    this.launch = null;
+    this._controls();
+    map.on("mousemove", (e) => this._showCursor(e.latlng));
+    map.on("mouseout", () => { this.cursor.textContent = "move the pointer over the map for its coordinates"; });
+    map.on("zoomend", () => this._radii());
+    map.on("dragstart", () => { this.userMoved = true; });
+    map.on("zoomstart", (e) => { if (e && e.originalEvent) this.userMoved = true; });
+    map.on("click", (e) => {
+      if (this.clickMode && this.onClick) this.onClick(e.latlng, this.toXY(e.latlng), this.clickMode);
     });
-    c.addEventListener("pointermove", (ev) => {
-      if (!drag) return;
-      this.pan(ev.clientX - drag.x, ev.clientY - drag.y);
-      drag = { x: ev.clientX, y: ev.clientY };
+    if (!this._resize) {
+      // the page layout changes the map's size (alerts, banners): tell Leaflet, refit if untouched
+      this._resize = new ResizeObserver(() => {
+        this.map.invalidateSize({ pan: false });
+        if (this.scene && !this.userMoved) this.fit();
+      });
+      this._resize.observe(this.el);
+    }
+    this.extra.forEach((layer) => layer.addTo(map));
+    this._applyBasemaps();
+    if (this.onRecreate) this.onRecreate(map);
+    if (this.scene) this._render(true);
+  }
+
+  _controls() {
+    const map = this.map;
+    L.control.scale({ metric: true, imperial: false, maxWidth: 160 }).addTo(map);
+    const Cursor = L.Control.extend({
+      onAdd: () => {
+        const d = L.DomUtil.create("div", "leaflet-control map-cursor");
+        d.id = "map-cursor";
+        d.setAttribute("aria-live", "off");
+        d.textContent = "move the pointer over the map for its coordinates";
+        return d;
+      },
     });
-    const end = () => { drag = null; };
-    c.addEventListener("pointerup", end);
-    c.addEventListener("pointercancel", end);
-    c.addEventListener("dblclick", () => this.fit());
-    c.addEventListener("keydown", (ev) => {
-      const step = 60;
-      const keys = {
-        "+": () => this.zoom(1.25), "=": () => this.zoom(1.25), "-": () => this.zoom(0.8),
-        "0": () => this.fit(), ArrowLeft: () => this.pan(step, 0), ArrowRight: () => this.pan(-step, 0),
-        ArrowUp: () => this.pan(0, step), ArrowDown: () => this.pan(0, -step),
+    this.cursor = new Cursor({ position: "bottomleft" }).addTo(map).getContainer();
+    const North = L.Control.extend({
+      onAdd: () => {
+        const d = L.DomUtil.create("div", "leaflet-control map-north");
+        d.setAttribute("aria-label", "north is up");
+        d.innerHTML = '<svg viewBox="-10 -14 20 30" width="20" height="30" aria-hidden="true"><path d="M0,-13 L8,9 L0,4 L-8,9 Z"/></svg><b>N</b>';
+        return d;
+      },
+    });
+    new North({ position: "topright" }).addTo(map);
+    this.layerControl = L.control.layers({}, {
+      "Search area and no-fly zones": this.groups.area,
+      "Waypoints": this.groups.waypoints,
+      "Planned routes": this.groups.routes,
+      "Trails": this.groups.trails,
+      "UAVs and launch": this.groups.uavs,
+      "Sightings": this.groups.sightings,
+    }, { position: "topright", collapsed: true }).addTo(map);
+  }
+
+  /** Base maps: {offline: {url, minzoom, maxzoom, bounds, attribution} | null, online: url | null, custom: url}. */
+  setBasemaps(b) {
+    this.basemaps = { ...this.basemaps, ...b };
+    this._applyBasemaps();
+  }
+
+  _applyBasemaps() {
+    const map = this.map;
+    Object.values(this.base).forEach((layer) => {
+      this.layerControl.removeLayer(layer);
+      map.removeLayer(layer);
+    });
+    this.base = {};
+    if (!this.geo) return;
+    const plain = L.layerGroup();
+    this.base["No base map"] = plain;
+    const { offline, online, custom } = this.basemaps;
+    const report = (url) => {
+      let told = false;
+      return () => {
+        if (!told && this.onTileError) this.onTileError(url);
+        told = true;
       };
-      if (keys[ev.key]) { ev.preventDefault(); keys[ev.key](); }
-    });
+    };
+    if (offline) {
+      const o = { minNativeZoom: offline.minzoom, maxNativeZoom: offline.maxzoom, maxZoom: 22, attribution: offline.attribution || offline.name };
+      if (offline.bounds) {
+        const [w, s, e, n] = offline.bounds;
+        o.bounds = L.latLngBounds([s, w], [n, e]);
+      }
+      this.base[`Offline: ${offline.name}`] = L.tileLayer(offline.url, o);
+    }
+    const url = custom || online;
+    if (url) {
+      const t = L.tileLayer(url, { maxZoom: 22, maxNativeZoom: 19, attribution: url.includes("openstreetmap") ? "© OpenStreetMap contributors" : "" });
+      t.on("tileerror", report(url));
+      this.base["Online tiles"] = t;
+    }
+    Object.entries(this.base).forEach(([name, layer]) => this.layerControl.addBaseLayer(layer, name));
+    const first = offline ? this.base[`Offline: ${offline.name}`] : url ? this.base["Online tiles"] : plain;
+    first.addTo(map);
+    this.el.dataset.base = offline ? "offline" : url ? "online" : "none";
   }
 
-  _draw() {
-    const { ctx, w, h } = this._begin();
-    const s = this.scene;
-    if (!s) {
-      ctx.fillStyle = "#6b7280";
-      ctx.font = "16px system-ui, sans-serif";
-      ctx.fillText("No mission selected: create one with \"New mission\".", 20, 30);
+  // -- coordinates --------------------------------------------------------------------------
+  /** Local metres -> Leaflet LatLng. */
+  toLatLng(x, y) {
+    const p = this.scene && this.scene.proj;
+    if (this.geo && p) {
+      const [lon, lat] = p.toLonLat(x, y);
+      return L.latLng(lat, lon);
+    }
+    return L.latLng(y, x);
+  }
+
+  /** Leaflet LatLng -> local metres {x, y} (null on a geographic map without a mission frame). */
+  toXY(ll) {
+    if (!this.geo) return { x: ll.lng, y: ll.lat };
+    const p = this.scene && this.scene.proj;
+    if (!p) return null;
+    const [x, y] = p.toXY(ll.lng, ll.lat);
+    return { x, y };
+  }
+
+  _showCursor(ll) {
+    if (!this.geo) {
+      const e = Math.round(ll.lng);
+      const n = Math.round(ll.lat);
+      this.cursor.textContent = `${Math.abs(e)} m ${e >= 0 ? "E" : "W"}, ${Math.abs(n)} m ${n >= 0 ? "N" : "S"} of launch (this mission has no geographic frame)`;
       return;
     }
-    if (!this.view) this.fit(false);
-    if (!this.view) return;
-    if (this.tileUrl && s.proj) this._drawTiles(ctx, s.proj, w, h);
-    this._drawArea(ctx, s);
-    this._drawWaypoints(ctx, s);
-    this._drawRoutes(ctx, s);
-    this._drawTrails(ctx, s);
-    this._drawLaunch(ctx, s);
-    this._drawUavs(ctx, s);
-    this._drawScale(ctx, w, h);
-  }
-
-  _path(ctx, ring) {
-    ring.forEach(([x, y], i) => {
-      const [px, py] = this.toScreen(x, y);
-      if (i === 0) ctx.moveTo(px, py);
-      else ctx.lineTo(px, py);
-    });
-    ctx.closePath();
-  }
-
-  _drawArea(ctx, s) {
-    if (s.area && s.area.length) {
-      ctx.beginPath();
-      s.area.forEach((poly) => poly.forEach((ring) => this._path(ctx, ring)));
-      ctx.fillStyle = "rgba(37, 99, 235, 0.10)";
-      ctx.fill("evenodd");
-      ctx.strokeStyle = "#2563eb";
-      ctx.lineWidth = 2;
-      ctx.stroke();
+    const lon = ((((ll.lng + 180) % 360) + 360) % 360) - 180;
+    const parts = [fmtLatLon(ll.lat, lon)];
+    const g = mgrsOf(ll.lat, lon);
+    if (g) parts.push(`MGRS ${g}`);
+    const xy = this.toXY(ll);
+    if (xy) {
+      const e = Math.round(xy.x);
+      const n = Math.round(xy.y);
+      parts.push(`${Math.abs(e)} m ${e >= 0 ? "E" : "W"}, ${Math.abs(n)} m ${n >= 0 ? "N" : "S"} of launch`);
     }
-    if (s.exclusions && s.exclusions.length) {
-      ctx.beginPath();
-      s.exclusions.forEach((poly) => poly.forEach((ring) => this._path(ctx, ring)));
-      ctx.fillStyle = "rgba(185, 28, 28, 0.15)";
-      ctx.fill("evenodd");
-      ctx.strokeStyle = "#b91c1c";
-      ctx.setLineDash([6, 4]);
-      ctx.lineWidth = 1.5;
-      ctx.stroke();
-      ctx.setLineDash([]);
-    }
+    this.cursor.textContent = parts.join(" · ");
   }
 
-  _drawWaypoints(ctx, s) {
-    const r = Math.max(2.5, Math.min(7, 0.18 * s.spacing * this.view.scale));
-    s.coords.forEach(([x, y], i) => {
-      if (i === s.source) return;
-      const [px, py] = this.toScreen(x, y);
-      ctx.beginPath();
-      ctx.arc(px, py, r, 0, 2 * Math.PI);
-      if (s.visited.has(i)) {
-        ctx.fillStyle = "#6b7280";
-        ctx.fill();
-      } else if (s.assigned.has(i)) {
-        ctx.fillStyle = "#fff";
-        ctx.fill();
-        ctx.strokeStyle = s.colours[s.assigned.get(i) % s.colours.length];
-        ctx.lineWidth = 2.5;
-        ctx.stroke();
-      } else {
-        ctx.fillStyle = "#fff";
-        ctx.fill();
-        ctx.strokeStyle = "#9ca3af";
-        ctx.lineWidth = 1.5;
-        ctx.stroke();
-      }
+  /** Pixels per metre at the current zoom (for waypoint sizes). */
+  _pxPerMetre() {
+    const z = this.map.getZoom();
+    if (!this.geo) return 2 ** z;
+    const lat = this.map.getCenter().lat;
+    return 2 ** z / (156543.03 * Math.cos((lat * Math.PI) / 180));
+  }
+
+  // -- the scene ----------------------------------------------------------------------------
+  setScene(scene) {
+    const fresh = !this.scene || !scene || this.scene.coords !== scene.coords;
+    this.scene = scene;
+    this._render(fresh);
+    if (fresh && scene && !this.userMoved) this.fit();
+  }
+
+  fit() {
+    const s = this.scene;
+    if (!s) return;
+    const pts = s.coords.map(([x, y]) => this.toLatLng(x, y));
+    (s.uavs || []).forEach((u) => pts.push(this._uavLatLng(u)));
+    let b = L.latLngBounds(pts);
+    this.groups.area.eachLayer((l) => { if (l.getBounds) b = b.extend(l.getBounds()); });
+    if (b.isValid()) this.map.fitBounds(b, { padding: [30, 30], maxZoom: this.geo ? 19 : 4, animate: false });
+    this.userMoved = false;
+  }
+
+  _uavLatLng(u) {
+    if (this.geo && u.lat !== undefined && u.lon !== undefined) return L.latLng(u.lat, u.lon);
+    return this.toLatLng(u.x, u.y);
+  }
+
+  _render(fresh) {
+    const s = this.scene;
+    if (!s) {
+      Object.values(this.groups).forEach((g) => g.clearLayers());
+      this.wp = [];
+      this.uavLayers.clear();
+      this.sightLayers.clear();
+      this._wpKey = null;
+      return;
+    }
+    if (fresh || this._wpKey !== s.coords) this._rebuild(s);
+    this._waypoints(s);
+    this._uavs(s);
+    this._sightings(s);
+  }
+
+  _rebuild(s) {
+    Object.values(this.groups).forEach((g) => g.clearLayers());
+    this.uavLayers.clear();
+    this.sightLayers.clear();
+    this._wpKey = s.coords;
+    if (this.geo && s.areaGeo) {
+      L.geoJSON(s.areaGeo, { style: { color: "#1d4ed8", weight: 2, fillColor: "#2563eb", fillOpacity: 0.08 }, interactive: false, pmIgnore: true }).addTo(this.groups.area);
+    }
+    if (this.geo && s.exclusionsGeo) {
+      L.geoJSON(s.exclusionsGeo, { style: { color: "#b91c1c", weight: 2, dashArray: "6 4", fillColor: "#dc2626", fillOpacity: 0.18 }, interactive: false, pmIgnore: true }).addTo(this.groups.area);
+    }
+    this.wp = s.coords.map(([x, y], i) => {
+      if (i === s.source) return null;
+      const m = L.circleMarker(this.toLatLng(x, y), { radius: 4, weight: 1.5, color: "#6b7280", fillColor: "#fff", fillOpacity: 1, interactive: false, pmIgnore: true });
+      m._state = "";
+      m.addTo(this.groups.waypoints);
+      return m;
+    });
+    const [hx, hy] = s.coords[s.source];
+    this.launch = L.marker(this.toLatLng(hx, hy), { icon: divIcon("launch-icon", '<span class="launch-mk" title="launch">H</span>'), keyboard: false, interactive: false, pmIgnore: true });
+    this.launch.addTo(this.groups.uavs);
+    this._radii();
+  }
+
+  _radii() {
+    const s = this.scene;
+    if (!s || !this.wp.length) return;
+    const r = Math.max(2.5, Math.min(7, 0.18 * s.spacing * this._pxPerMetre()));
+    this.wp.forEach((m) => m && m.setRadius(r));
+  }
+
+  _waypoints(s) {
+    this.wp.forEach((m, i) => {
+      if (!m) return;
+      let state;
+      if (s.visited.has(i)) state = "v";
+      else if (s.assigned.has(i)) state = `a${s.assigned.get(i)}`;
+      else state = "u";
+      if (m._state === state) return;
+      m._state = state;
+      if (state === "v") m.setStyle({ color: "#4b5563", fillColor: "#6b7280", weight: 1.5 });
+      else if (state === "u") m.setStyle({ color: "#9ca3af", fillColor: "#fff", weight: 1.5 });
+      else m.setStyle({ color: s.colours[s.assigned.get(i) % s.colours.length], fillColor: "#fff", weight: 2.5 });
     });
   }
 
-  _drawRoutes(ctx, s) {
-    ctx.lineJoin = "round";
+  _uavs(s) {
+    const seen = new Set();
     (s.uavs || []).forEach((u) => {
+      seen.add(u.uav);
       const colour = s.colours[u.uav % s.colours.length];
-      const route = s.routes.get(u.uav) || [];
-      const airborne = ["flying", "holding", "rtl"].includes(u.status);
-      if (!airborne) return;
-      ctx.beginPath();
-      let [px, py] = this.toScreen(u.x, u.y);
-      ctx.moveTo(px, py);
-      const nodes = u.status === "rtl" ? [s.source] : route;
-      nodes.forEach((n) => {
-        const [x, y] = s.coords[n];
-        [px, py] = this.toScreen(x, y);
-        ctx.lineTo(px, py);
-      });
-      ctx.strokeStyle = colour;
-      ctx.lineWidth = 2.5;
-      ctx.setLineDash(u.status === "rtl" ? [8, 6] : []);
-      ctx.globalAlpha = 0.85;
-      ctx.stroke();
-      ctx.globalAlpha = 1;
-      ctx.setLineDash([]);
-    });
-  }
-
-  _drawTrails(ctx, s) {
-    s.trails.forEach((trail, k) => {
-      if (trail.length < 2) return;
-      ctx.beginPath();
-      trail.forEach(([x, y], i) => {
-        const [px, py] = this.toScreen(x, y);
-        if (i === 0) ctx.moveTo(px, py);
-        else ctx.lineTo(px, py);
-      });
-      ctx.strokeStyle = s.colours[k % s.colours.length];
-      ctx.globalAlpha = 0.35;
-      ctx.lineWidth = 5;
-      ctx.stroke();
-      ctx.globalAlpha = 1;
-    });
-  }
-
-  _drawLaunch(ctx, s) {
-    const [x, y] = s.coords[s.source];
-    const [px, py] = this.toScreen(x, y);
-    ctx.fillStyle = "#111827";
-    ctx.fillRect(px - 9, py - 9, 18, 18);
-    ctx.fillStyle = "#fff";
-    ctx.font = "bold 13px system-ui, sans-serif";
-    ctx.textAlign = "center";
-    ctx.textBaseline = "middle";
-    ctx.fillText("H", px, py + 1);
-    ctx.textAlign = "start";
-    ctx.textBaseline = "alphabetic";
-  }
-
-  _drawUavs(ctx, s) {
-    (s.uavs || []).forEach((u) => {
-      const colour = s.colours[u.uav % s.colours.length];
-      const [px, py] = this.toScreen(u.x, u.y);
-      const hd = s.headings.get(u.uav);
-      ctx.save();
-      ctx.translate(px, py);
-      if (u.status === "lost" || u.status === "depleted") {
-        ctx.strokeStyle = "#b91c1c";
-        ctx.lineWidth = 4;
-        ctx.beginPath();
-        ctx.moveTo(-9, -9); ctx.lineTo(9, 9); ctx.moveTo(9, -9); ctx.lineTo(-9, 9);
-        ctx.stroke();
-      } else {
-        // heading: angle in the map frame (x east, y north); screen y is flipped
-        ctx.rotate(hd === undefined ? 0 : -hd + Math.PI / 2);
-        ctx.beginPath();
-        ctx.moveTo(0, -14);
-        ctx.lineTo(9, 10);
-        ctx.lineTo(0, 5);
-        ctx.lineTo(-9, 10);
-        ctx.closePath();
-        ctx.fillStyle = colour;
-        ctx.fill();
-        ctx.strokeStyle = "#111";
-        ctx.lineWidth = 1.5;
-        ctx.stroke();
+      let e = this.uavLayers.get(u.uav);
+      if (!e) {
+        const label = String(u.uav + 1); // people count UAVs from 1
+        const html = `<div class="uav-mk" data-uav="${label}" style="--c:${colour}"><svg class="arrow" viewBox="-12 -16 24 32" width="24" height="32" aria-hidden="true"><path d="M0,-14 L9,10 L0,5 L-9,10 Z"/></svg><svg class="cross" viewBox="-10 -10 20 20" width="20" height="20" aria-hidden="true"><path d="M-8,-8 L8,8 M8,-8 L-8,8"/></svg><span class="uav-lab">${label}</span></div>`;
+        e = {
+          marker: L.marker(this._uavLatLng(u), { icon: divIcon("uav-icon", html), keyboard: false, title: `UAV ${label}`, pmIgnore: true }).addTo(this.groups.uavs),
+          route: L.polyline([], { color: colour, weight: 3, opacity: 0.85, interactive: false, pmIgnore: true }).addTo(this.groups.routes),
+          trail: L.polyline([], { color: colour, weight: 5, opacity: 0.35, interactive: false, pmIgnore: true }).addTo(this.groups.trails),
+        };
+        this.uavLayers.set(u.uav, e);
       }
-      ctx.restore();
-      const label = `${u.uav}`;
-      ctx.font = "bold 14px system-ui, sans-serif";
-      const tw = ctx.measureText(label).width;
-      ctx.fillStyle = "rgba(255,255,255,0.9)";
-      ctx.fillRect(px + 11, py - 22, tw + 8, 18);
-      ctx.strokeStyle = colour;
-      ctx.lineWidth = 2;
-      ctx.strokeRect(px + 11, py - 22, tw + 8, 18);
-      ctx.fillStyle = "#111";
-      ctx.fillText(label, px + 15, py - 8);
-    });
-  }
-
-  _drawScale(ctx, w, h) {
-    const target = 120 / this.view.scale; // metres for ~120 px
-    const p = 10 ** Math.floor(Math.log10(target));
-    const m = [1, 2, 5, 10].map((f) => f * p).filter((v) => v <= target).pop() || p;
-    const len = m * this.view.scale;
-    const x = 16, y = h - 18;
-    ctx.fillStyle = "rgba(255,255,255,0.85)";
-    ctx.fillRect(x - 6, y - 22, len + 70, 32);
-    ctx.strokeStyle = "#111";
-    ctx.lineWidth = 3;
-    ctx.beginPath();
-    ctx.moveTo(x, y - 6); ctx.lineTo(x, y); ctx.lineTo(x + len, y); ctx.lineTo(x + len, y - 6);
-    ctx.stroke();
-    ctx.fillStyle = "#111";
-    ctx.font = "13px system-ui, sans-serif";
-    ctx.fillText(m >= 1000 ? `${m / 1000} km` : `${m} m`, x + len + 8, y);
-    // north arrow
-    const nx = w - 28, ny = h - 64;
-    ctx.beginPath();
-    ctx.moveTo(nx, ny - 16); ctx.lineTo(nx + 8, ny + 8); ctx.lineTo(nx, ny + 3); ctx.lineTo(nx - 8, ny + 8);
-    ctx.closePath();
-    ctx.fill();
-    ctx.font = "bold 13px system-ui, sans-serif";
-    ctx.textAlign = "center";
-    ctx.fillText("N", nx, ny + 24);
-    ctx.textAlign = "start";
-  }
-
-  _drawTiles(ctx, proj, w, h) {
-    // zoom level whose tile pixels are about as big as the canvas pixels
-    const mpp = 1 / this.view.scale;
-    const z = Math.max(0, Math.min(19, Math.round(Math.log2((156543.03 * Math.cos(proj.lat0 * Math.PI / 180)) / mpp))));
-    const corners = [[0, 0], [w, 0], [0, h], [w, h]].map(([px, py]) => {
-      const [x, y] = this.toWorld(px, py);
-      const [lon, lat] = proj.toLonLat(x, y);
-      return lonlatToTile(lon, lat, z);
-    });
-    const tx0 = Math.floor(Math.min(...corners.map((c) => c[0])));
-    const tx1 = Math.floor(Math.max(...corners.map((c) => c[0])));
-    const ty0 = Math.floor(Math.min(...corners.map((c) => c[1])));
-    const ty1 = Math.floor(Math.max(...corners.map((c) => c[1])));
-    if ((tx1 - tx0 + 1) * (ty1 - ty0 + 1) > 64) return;
-    const n = 2 ** z;
-    for (let tx = tx0; tx <= tx1; tx++) {
-      for (let ty = ty0; ty <= ty1; ty++) {
-        if (ty < 0 || ty >= n) continue;
-        const img = this._tile(z, ((tx % n) + n) % n, ty);
-        if (!img) continue;
-        const [lonA, latA] = tileToLonLat(tx, ty, z);
-        const [lonB, latB] = tileToLonLat(tx + 1, ty + 1, z);
-        const [ax, ay] = this.toScreen(...proj.toXY(lonA, latA));
-        const [bx, by] = this.toScreen(...proj.toXY(lonB, latB));
-        ctx.drawImage(img, ax, ay, bx - ax + 0.5, by - ay + 0.5);
+      const here = this._uavLatLng(u);
+      e.marker.setLatLng(here);
+      const el = e.marker.getElement();
+      if (el) {
+        const mk = el.querySelector(".uav-mk");
+        mk.dataset.status = u.status;
+        mk.classList.toggle("stale", !!u.stale);
+        const hd = s.headings.get(u.uav);
+        // heading: angle from east, counter-clockwise (map frame); CSS rotates clockwise from north
+        const deg = hd === undefined ? 0 : 90 - (hd * 180) / Math.PI;
+        mk.querySelector(".arrow").style.transform = `rotate(${deg}deg)`;
       }
+      const airborne = AIRBORNE.has(u.status);
+      const route = airborne ? (u.status === "rtl" ? [s.source] : s.routes.get(u.uav) || []) : [];
+      e.route.setLatLngs(route.length ? [here, ...route.map((n) => this.toLatLng(...s.coords[n]))] : []);
+      e.route.setStyle({ dashArray: u.status === "rtl" ? "8 6" : null, color: u.stale ? "#9ca3af" : colour });
+      const trail = s.trails.get(u.uav) || [];
+      e.trail.setLatLngs(trail.map(([x, y]) => this.toLatLng(x, y)));
+    });
+    // not flying yet: the planned routes from launch
+    if (s.plannedRoutes) {
+      s.plannedRoutes.forEach((r, k) => {
+        let e = this.uavLayers.get(`plan${k}`);
+        const colour = s.colours[k % s.colours.length];
+        if (!e) {
+          e = { route: L.polyline([], { color: colour, weight: 2.5, opacity: 0.8, interactive: false, pmIgnore: true }).addTo(this.groups.routes) };
+          this.uavLayers.set(`plan${k}`, e);
+        }
+        const start = s.starts ? s.starts[k] : s.source;
+        e.route.setLatLngs([start, ...r].map((n) => this.toLatLng(...s.coords[n])));
+        seen.add(`plan${k}`);
+      });
     }
-    ctx.fillStyle = "rgba(255,255,255,0.35)"; // keep the overlay readable
-    ctx.fillRect(0, 0, w, h);
+    [...this.uavLayers.keys()].forEach((k) => {
+      if (seen.has(k)) return;
+      const e = this.uavLayers.get(k);
+      Object.values(e).forEach((layer) => layer.remove());
+      this.uavLayers.delete(k);
+    });
   }
 
-  _tile(z, x, y) {
-    const key = `${z}/${x}/${y}`;
-    const t = this.tiles.get(key);
-    if (t) return t.ok ? t.img : null;
-    if (this.tiles.size > 400) this.tiles.clear();
-    const img = new Image();
-    const entry = { img, ok: false };
-    this.tiles.set(key, entry);
-    img.onload = () => { entry.ok = true; this.draw(); };
-    img.onerror = () => {
-      this.tileErrors += 1;
-      if (this.tileErrors === 1 && this.onTileError) this.onTileError(this.tileUrl);
-    };
-    img.src = this.tileUrl.replace("{z}", z).replace("{x}", x).replace("{y}", y).replace("{s}", "a");
-    return null;
+  _sightings(s) {
+    (s.sightings || []).forEach((t, i) => {
+      if (this.sightLayers.has(t.id)) return;
+      const ll = this.geo && t.lat !== null && t.lat !== undefined ? L.latLng(t.lat, t.lon) : this.toLatLng(t.x, t.y);
+      const html = `<div class="target-mk" data-id="${t.id}"><span class="ring"></span><span class="target-lab">TARGET ${i + 1}</span></div>`;
+      const m = L.marker(ll, { icon: divIcon("target-icon", html), title: `Sighting ${i + 1}`, zIndexOffset: 1000, pmIgnore: true });
+      const where = t.lat !== null && t.lat !== undefined ? `${fmtLatLon(t.lat, t.lon)}<br>MGRS ${mgrsOf(t.lat, t.lon)}` : `${t.x.toFixed(0)} m E, ${t.y.toFixed(0)} m N`;
+      const pop = document.createElement("div");
+      pop.innerHTML = `<b>Sighting ${i + 1}</b><br>${where}<br>`;
+      pop.append(document.createTextNode(`${t.uav ? `UAV ${t.uav}` : "operator"}${t.note ? `: ${t.note}` : ""}`));
+      m.bindPopup(pop);
+      m.addTo(this.groups.sightings);
+      this.sightLayers.set(t.id, m);
+    });
+  }
+
+  /** Centre on a sighting (or any lat/lon or local point). */
+  panTo(ll) {
+    this.map.panTo(ll);
   }
 }
