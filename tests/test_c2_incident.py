@@ -67,7 +67,7 @@ def test_mbtiles_served_in_xyz_numbering(tmp_path: Path) -> None:
         assert north.status_code == 200 and north.headers["content-type"] == "image/png"
         assert colour_of(north.content) == RED
         assert colour_of(c.get("/tiles/1/0/1").content) == BLUE
-        assert c.get("/tiles/1/1/0").status_code == 404  # not in the file
+        assert c.get("/tiles/1/1/0").status_code == 204  # not in the file: nothing to draw
         assert c.get("/tiles/1/2/0").status_code == 404  # outside zoom 1
         assert c.get("/tiles/99/0/0").status_code == 422
         info = c.get("/api/basemap").json()

@@ -339,3 +339,470 @@ def test_token_prompt(browser: Any, tmp_path: Path) -> None:
             assert errors == []
         finally:
             ctx.close()
+
+
+# -- incident command: plan on the map, found, stale link, alerts, contrast, layout -------------
+def _new_page(browser: Any, url: str, width: int = 1440, height: int = 1000) -> Page:
+    p = Page.__new__(Page)
+    p.ctx = browser.new_context(viewport={"width": width, "height": height}, accept_downloads=True)
+    p.page = p.ctx.new_page()
+    p.errors = []
+    p.page.on("console", lambda m: m.type == "error" and p.errors.append(m.text))
+    p.page.on("pageerror", lambda e: p.errors.append(f"pageerror: {e}"))
+    p.page.goto(url)
+    p.page.wait_for_selector("body[data-ready=yes]", timeout=20000)
+    return p
+
+
+def _px(pg: Any, lat: float, lon: float) -> tuple[float, float]:
+    """Page coordinates of a lat/lon on the Leaflet map."""
+    x, y = pg.evaluate(
+        "([lat, lon]) => { const m = __c2map.map; const p = m.latLngToContainerPoint([lat, lon]);"
+        " const r = m.getContainer().getBoundingClientRect();"
+        " return [r.left + p.x, r.top + p.y]; }",
+        [lat, lon],
+    )
+    return float(x), float(y)
+
+
+def _polygon(pg: Any, corners: list[tuple[float, float]]) -> None:
+    """Click the corners (lat, lon) of a polygon being drawn, then the first again to close."""
+    for lat, lon in [*corners, corners[0]]:
+        pg.mouse.click(*_px(pg, lat, lon))
+        time.sleep(0.05)
+
+
+# a search area inside the test area, a hole and a no-fly zone inside it (lat, lon)
+PLAN_AREA = [(47.3693, 8.5393), (47.3693, 8.5490), (47.3758, 8.5490), (47.3758, 8.5393)]
+PLAN_HOLE = [(47.3705, 8.5405), (47.3705, 8.5430), (47.3720, 8.5430), (47.3720, 8.5405)]
+PLAN_ZONE = [(47.3730, 8.5455), (47.3730, 8.5480), (47.3748, 8.5480), (47.3748, 8.5455)]
+
+
+def _inside(lat: float, lon: float, box: list[tuple[float, float]], margin: float = 0.0) -> bool:
+    """In the box grown by ``margin`` degrees (shrunk if negative)."""
+    lats = [p[0] for p in box]
+    lons = [p[1] for p in box]
+    return (
+        min(lats) - margin < lat < max(lats) + margin
+        and min(lons) - margin < lon < max(lons) + margin
+    )
+
+
+#: Degrees a shape drawn by clicking pixels may be off (a pixel is about 2 m at zoom 16).
+CLICK = 5e-5
+
+
+def test_draw_area_hole_and_zone_then_plan_and_fly(browser: Any, server: str, shots: Path) -> None:
+    """Draw on the map (Geoman), preview the plan, check it avoids the hole and zone, fly it."""
+    from swarmsearch.geo import to_lonlat
+    from swarmsearch.instance import Instance
+
+    p = _new_page(browser, server)
+    pg = p.page
+    try:
+        pg.click("#plan-btn")
+        assert pg.is_visible("#plan-panel")
+        pg.fill("#p-launch", LAUNCH)
+        pg.dispatch_event("#p-launch", "change")
+        pg.click("#p-draw-area")
+        _polygon(pg, PLAN_AREA)
+        pg.click("#p-cut")
+        _polygon(pg, PLAN_HOLE)
+        pg.click("#p-draw-zone")
+        _polygon(pg, PLAN_ZONE)
+        summary = "#p-summary"
+        wait_for(lambda: pg.get_attribute(summary, "data-zones") == "1", 5, "one zone drawn")
+        assert pg.get_attribute(summary, "data-areas") == "1"
+        assert pg.get_attribute(summary, "data-holes") == "1", pg.inner_text(summary)
+        assert "launch set" in pg.inner_text(summary)
+        # export, clear, import again: the same drawing (GeoJSON and KML)
+        for fmt in ("geojson", "kml"):
+            with pg.expect_download() as info:
+                pg.click(f"#p-export-{fmt}")
+            path = Path(info.value.path())
+            saved = path.with_name(f"drawn.{fmt}")
+            saved.write_bytes(path.read_bytes())
+            if fmt == "geojson":
+                doc = json.loads(saved.read_text())
+                roles = sorted(f["properties"]["role"] for f in doc["features"])
+                assert roles == ["area", "launch", "zone"]
+                area = next(f for f in doc["features"] if f["properties"]["role"] == "area")
+                assert len(area["geometry"]["coordinates"]) == 2  # outer ring + the hole
+            pg.click("#p-clear")
+            assert pg.get_attribute(summary, "data-areas") == "0"
+            pg.set_input_files("#p-import", str(saved))
+            wait_for(lambda: pg.get_attribute(summary, "data-areas") == "1", 5, f"{fmt} import")
+            assert pg.get_attribute(summary, "data-holes") == "1"
+            assert pg.get_attribute(summary, "data-zones") == "1"
+        pg.fill("#p-uavs", "3")
+        pg.fill("#p-spacing", "60")
+        pg.fill("#p-name", "drawn on the map")
+        pg.select_option("#p-planner", "gb")
+        pg.click("#p-preview")
+        wait_for(lambda: not pg.is_disabled("#p-fly"), 30, "the preview", lambda: _messages(pg))
+        wait_for(lambda: pg.get_attribute("#m-state", "data-value") == "created", 10, "created")
+        mid = pg.eval_on_selector("#mission-select", "s => s.value")
+        inst = httpx.get(f"{server}/api/missions/{mid}/instance").json()
+        assert inst["frame"]["exclusions"] is not None
+        lonlat = to_lonlat(Instance.from_dict(inst))
+        waypoints = [(float(lat), float(lon)) for lon, lat in lonlat[1:]]
+        assert len(waypoints) > 20
+        in_hole = [w for w in waypoints if _inside(*w, PLAN_HOLE, -CLICK)]
+        in_zone = [w for w in waypoints if _inside(*w, PLAN_ZONE, -CLICK)]
+        outside = [w for w in waypoints if not _inside(*w, PLAN_AREA, CLICK)]
+        assert in_hole == [] and in_zone == [] and outside == [], (in_hole, in_zone, outside)
+        pg.screenshot(path=str(shots / "c2-page-plan.png"))
+        pg.click("#p-fly")
+        pg.click("#confirm-yes")
+        wait_for(lambda: pg.get_attribute("#m-state", "data-value") == "running", 10, "flying")
+        assert not pg.is_visible("#plan-panel")
+        wait_for(lambda: len(_fleet(pg)) == 3, 10, "three UAVs")
+        assert [u["uav"] for u in _fleet(pg)] == [1, 2, 3]  # people count from 1
+        assert p.errors == []
+    finally:
+        p.close()
+
+
+def _geo_mission(url: str, start: bool = True, n: int = 3) -> str:
+    body = {
+        "geojson": AREA,
+        "launch": [47.3688, 8.5388],
+        "budgets": [600.0] * n,
+        "spacing": 90.0,
+        "planner": "gb",
+        "start": start,
+        "name": "incident",
+    }
+    r = httpx.post(f"{url}/api/missions", json=body, timeout=30)
+    assert r.status_code == 201, r.text
+    return str(r.json()["mission"])
+
+
+def _open_alerts(pg: Any) -> list[dict[str, str]]:
+    return list(
+        pg.eval_on_selector_all(
+            "#alerts .alert",
+            "as => as.map(a => ({key: a.dataset.key, sev: a.dataset.sev, text: a.innerText}))",
+        )
+    )
+
+
+def test_mark_target_send_a_uav_and_acknowledge(browser: Any, tmp_path: Path, shots: Path) -> None:
+    """Found: mark on the map, the sighting is saved and shown, a UAV loiters over it; a
+    critical alert is acknowledged with a name and the server records it."""
+    with serve(tmp_path / "found.db", "--sim", "0") as url:
+        mid = _geo_mission(url)
+        p = _new_page(browser, f"{url}/#m={mid}")
+        pg = p.page
+        try:
+            wait_for(lambda: pg.get_attribute("#conn", "data-state") == "live", 10, "live")
+            wait_for(lambda: all(u["status"] == "flying" for u in _fleet(pg)), 10, "flying")
+            pg.click("#btn-mark")
+            assert pg.get_attribute("#btn-mark", "aria-pressed") == "true"
+            pg.mouse.click(*_px(pg, 47.3740, 8.5470))
+            pg.wait_for_selector("#sight-dialog[open]")
+            pos = pg.input_value("#sight-pos")
+            lat, lon = (float(v) for v in pos.split(","))
+            assert abs(lat - 47.3740) < 2e-4 and abs(lon - 8.5470) < 2e-4
+            assert "MGRS 32T" in pg.inner_text("#sight-grid")
+            pg.fill("#sight-note", "person in red jacket")
+            pg.fill("#sight-photo", "uav2/img_0042.jpg")
+            pg.click("#sight-save")
+            pg.wait_for_selector("#sight-dialog", state="hidden")
+            wait_for(lambda: pg.query_selector(".target-mk") is not None, 5, "the target marker")
+            assert "TARGET 1" in pg.inner_text("#sightings")
+            assert "red jacket" in pg.inner_text("#sightings")
+            saved = httpx.get(f"{url}/api/missions/{mid}/sightings").json()
+            assert len(saved) == 1 and saved[0]["photo"] == "uav2/img_0042.jpg"
+            wait_for(
+                lambda: "sighting" in pg.text_content("#events"),
+                5,
+                "the event",
+                lambda: pg.text_content("#events")[:300] + str(p.errors),
+            )
+            wait_for(
+                lambda: any(
+                    a["sev"] == "critical" and "TARGET" in a["text"] for a in _open_alerts(pg)
+                ),
+                5,
+                "a critical TARGET FOUND alert",
+            )
+            # send the nearest UAV: it flies to the target and the others replan
+            send = "#sightings .sighting .btn[data-act=send]"
+            label = pg.inner_text(send)
+            k = int(label.split("UAV ")[1].split(" ")[0])
+            pg.click(send)
+            pg.click("#confirm-yes")
+            row = f'#fleet .uav[data-uav="{k}"]'
+            wait_for(
+                lambda: pg.get_attribute(row, "data-loiter") == "yes",
+                10,
+                "the loiter",
+                lambda: (
+                    _messages(pg)
+                    + str(p.errors)
+                    + pg.inner_text("#fleet")
+                    + pg.text_content("#events")[:500]
+                ),
+            )
+            wait_for(
+                lambda: "over target" in pg.inner_text(f"{row} .status").lower(), 30, "over it"
+            )
+            u = httpx.get(f"{url}/api/missions/{mid}").json()["uavs"][k - 1]
+            assert (
+                u["status"] == "holding"
+                and abs(u["lat"] - lat) < 6e-4
+                and abs(u["lon"] - lon) < 9e-4
+            )
+            pg.screenshot(path=str(shots / "c2-page-target.png"))
+            # acknowledge the critical alert: first without a name (refused), then with one
+            target = next(a for a in _open_alerts(pg) if "TARGET" in a["text"])
+            ack = f'#alerts .alert[data-key="{target["key"]}"] .ack'
+            pg.fill("#operator", "")
+            pg.click(ack)
+            wait_for(lambda: "Operator" in _messages(pg), 5, "the name prompt")
+            assert any(a["key"] == target["key"] for a in _open_alerts(pg))
+            pg.fill("#operator", "IC Keller")
+            pg.dispatch_event("#operator", "change")
+            pg.click(ack)
+            wait_for(lambda: all(a["key"] != target["key"] for a in _open_alerts(pg)), 5, "closed")
+            acks = httpx.get(f"{url}/api/missions/{mid}/alerts/acks").json()
+            assert [(a["key"], a["who"]) for a in acks] == [(target["key"], "IC Keller")]
+            wait_for(lambda: "IC Keller" in pg.text_content("#events"), 5, "the ack in the log")
+            # a lost UAV is critical too and stays until acknowledged
+            other = next(x["uav"] for x in _fleet(pg) if x["uav"] != k and x["status"] == "flying")
+            fault = {"kind": "lost", "uav": other - 1 + SERVER_UAV_BASE}
+            assert httpx.post(f"{url}/api/missions/{mid}/faults", json=fault).is_success
+            wait_for(
+                lambda: any(
+                    "lost" in a["text"] and a["sev"] == "critical" for a in _open_alerts(pg)
+                ),
+                15,
+                "the lost alert",
+            )
+            wait_for(
+                lambda: pg.get_attribute(f'#fleet .uav[data-uav="{other}"]', "data-stale") == "yes",
+                5,
+                "grey",
+            )
+            assert p.errors == []
+        finally:
+            p.close()
+
+
+def test_server_killed_page_goes_stale_then_recovers(
+    browser: Any, tmp_path: Path, shots: Path
+) -> None:
+    """Kill the server: banner, grey UAVs, commands disabled; restart it: resync, banner gone."""
+    db = tmp_path / "stale.db"
+    port = free_port()
+    url = f"http://127.0.0.1:{port}"
+    with c2support.serve(db, port, "--speedup", SPEEDUP, "--sim", "2"):
+        p = _new_page(browser, url)
+        pg = p.page
+        wait_for(lambda: pg.get_attribute("#conn", "data-state") == "live", 10, "live")
+        wait_for(lambda: not pg.is_disabled("#btn-pause"), 10, "commands enabled")
+        assert pg.is_hidden("#stale-banner")
+        events_before = int(pg.inner_text("#events-count"))
+    try:
+        # the server is gone
+        wait_for(lambda: pg.is_visible("#stale-banner"), 10, "the stale banner")
+        assert "NO LIVE DATA" in pg.inner_text("#stale-banner")
+        assert pg.get_attribute("body", "data-stale") == "yes"
+        for button in ("#btn-pause", "#btn-rtl-all", "#btn-abort", "#btn-replan", "#btn-mark"):
+            assert pg.is_disabled(button), button
+        assert all(r["status"] != "lost" for r in _fleet(pg))
+        greys = pg.eval_on_selector_all("#fleet .uav", "rs => rs.map(r => r.dataset.stale)")
+        assert greys and all(g == "yes" for g in greys)
+        assert pg.eval_on_selector_all(
+            ".uav-mk", "ms => ms.every(m => m.classList.contains('stale'))"
+        )
+        assert any("Link" in a["text"] and a["sev"] == "critical" for a in _open_alerts(pg))
+        clock_then = pg.inner_text("#m-clock")
+        time.sleep(1.0)
+        assert pg.inner_text("#m-clock") == clock_then  # nothing pretends to move
+        pg.screenshot(path=str(shots / "c2-page-stale.png"))
+        with c2support.serve(db, port, "--speedup", SPEEDUP, "--sim", "2"):
+            wait_for(lambda: pg.is_hidden("#stale-banner"), 20, "the banner to clear")
+            wait_for(lambda: int(pg.get_attribute("body", "data-resyncs") or 0) >= 1, 10, "resync")
+            assert pg.get_attribute("body", "data-stale") == "no"
+            wait_for(lambda: not pg.is_disabled("#btn-pause"), 10, "commands enabled again")
+            wait_for(lambda: pg.inner_text("#m-clock") != clock_then, 10, "the clock to move")
+            greys = pg.eval_on_selector_all("#fleet .uav", "rs => rs.map(r => r.dataset.stale)")
+            wait_for(
+                lambda: all(
+                    g == "no"
+                    for g in pg.eval_on_selector_all(
+                        "#fleet .uav", "rs => rs.map(r => r.dataset.stale)"
+                    )
+                ),
+                10,
+                "live rows",
+            )
+            # the events of the restart (replan "server restarted" is a plan, the restart
+            # log may add events): the page has every event the server has
+            server_events = httpx.get(f"{url}/api/missions/{pg.evaluate('__c2.mid')}/events").json()
+            wait_for(
+                lambda: int(pg.inner_text("#events-count")) == len(server_events) >= events_before,
+                10,
+                "the events since the last one",
+            )
+            link = [a for a in _open_alerts(pg) if "Link" in a["text"]]
+            assert link and "cleared" in link[0]["text"]  # critical: stays until acknowledged
+        unexpected = [
+            e
+            for e in p.errors
+            if "ERR_CONNECTION_REFUSED" not in e and "WebSocket connection" not in e
+        ]
+        assert unexpected == []
+    finally:
+        p.close()
+
+
+#: Luminance contrast of the label against the (composited) background of an element.
+CONTRAST_JS = """
+el => {
+  const rgba = (s) => {
+    const m = s.match(/[\\d.]+/g).map(Number);
+    return [m[0], m[1], m[2], m.length > 3 ? m[3] : 1];
+  };
+  const lum = (c) => {
+    const f = (v) => (v /= 255) <= 0.03928 ? v / 12.92 : ((v + 0.055) / 1.055) ** 2.4;
+    return 0.2126 * f(c[0]) + 0.7152 * f(c[1]) + 0.0722 * f(c[2]);
+  };
+  const over = (top, a, under) => [0, 1, 2].map((i) => top[i] * a + under[i] * (1 - a));
+  const behind = (start) => {
+    const layers = [];
+    for (let e = start; e; e = e.parentElement) {
+      const c = rgba(getComputedStyle(e).backgroundColor);
+      if (c[3] > 0) layers.push(c);
+      if (c[3] >= 1) break;
+    }
+    let bg = [255, 255, 255];
+    layers.reverse().forEach((c) => { bg = over(c, c[3], bg); });
+    return bg;
+  };
+  const st = getComputedStyle(el);
+  const page = behind(el.parentElement);
+  const own = rgba(st.backgroundColor);
+  const bg0 = over(own, own[3], page);
+  const fg = rgba(st.color);
+  const ink0 = over(fg, fg[3], bg0);
+  const op = Number(st.opacity);
+  const [x, y] = [lum(over(ink0, op, page)), lum(over(bg0, op, page))].sort((p, q) => q - p);
+  return (x + 0.05) / (y + 0.05);
+}
+"""
+
+
+@pytest.mark.parametrize(("width", "height"), [(1024, 700), (1920, 1080)])
+def test_layout_and_button_contrast_in_every_state(
+    browser: Any, tmp_path: Path, shots: Path, width: int, height: int
+) -> None:
+    """Map and fleet side by side; every button keeps 4.5:1 normal, hovered, focused, disabled."""
+    with serve(tmp_path / "wall.db", "--sim", "3") as url:
+        p = _new_page(browser, url, width, height)
+        pg = p.page
+        try:
+            wait_for(lambda: len(_fleet(pg)) == 3, 10, "the fleet")
+            wait_for(lambda: pg.get_attribute("#conn", "data-state") == "live", 10, "live")
+            m = pg.locator("#map").bounding_box()
+            f = pg.locator("#fleet .uav").first.bounding_box()
+            assert m and f
+            assert m["width"] >= 0.45 * width and m["height"] >= 0.5 * height, m
+            assert m["x"] + m["width"] <= f["x"], "the fleet panel is beside the map"
+            for box in (m, f):
+                assert box["y"] >= 0 and box["y"] + min(box["height"], 40) <= height
+            assert pg.evaluate("document.scrollingElement.scrollHeight") <= height + 1
+            pg.screenshot(path=str(shots / f"c2-page-{width}x{height}.png"))
+            buttons = pg.locator("button.btn:visible")
+            n = buttons.count()
+            assert n >= 8
+            worst: list[tuple[float, str, str]] = []
+            for i in range(n):
+                b = buttons.nth(i)
+                name = b.inner_text().strip() or (b.get_attribute("id") or "?")
+                states = [("normal", None)]
+                if not b.is_disabled():
+                    states += [("hover", b.hover), ("focus", b.focus)]
+                else:
+                    states += [("disabled hover", lambda b=b: b.hover(force=True))]
+                for state, act in states:
+                    if act is not None:
+                        act()
+                    ratio = float(b.evaluate(CONTRAST_JS))
+                    worst.append((ratio, name, state))
+                pg.mouse.move(0, 0)
+            worst.sort()
+            assert worst[0][0] >= 4.5, worst[:5]
+            assert p.errors == []
+        finally:
+            p.close()
+
+
+def _tiny_mbtiles(path: Path) -> Path:
+    """Raster tiles (solid PNGs) at zoom 13..17 over the test area."""
+    import math
+    import sqlite3
+
+    from PIL import Image
+
+    def tile(lat: float, lon: float, z: int) -> tuple[int, int]:
+        n = 2**z
+        x = int((lon + 180) / 360 * n)
+        r = math.radians(lat)
+        y = int((1 - math.log(math.tan(r) + 1 / math.cos(r)) / math.pi) / 2 * n)
+        return x, y
+
+    buf = io.BytesIO()
+    Image.new("RGB", (256, 256), (222, 235, 200)).save(buf, format="PNG")
+    data = buf.getvalue()
+    db = sqlite3.connect(path)
+    db.execute("CREATE TABLE metadata (name TEXT, value TEXT)")
+    db.execute(
+        "CREATE TABLE tiles (zoom_level INTEGER, tile_column INTEGER, tile_row INTEGER,"
+        " tile_data BLOB)"
+    )
+    db.executemany(
+        "INSERT INTO metadata VALUES (?, ?)",
+        [("name", "test meadow"), ("format", "png"), ("bounds", "8.52,47.36,8.56,47.385")],
+    )
+    for z in range(13, 18):
+        x0, y0 = tile(47.385, 8.52, z)
+        x1, y1 = tile(47.36, 8.56, z)
+        for x in range(x0, x1 + 1):
+            for y in range(y0, y1 + 1):
+                db.execute("INSERT INTO tiles VALUES (?, ?, ?, ?)", (z, x, 2**z - 1 - y, data))
+    db.commit()
+    db.close()
+    return path
+
+
+def test_offline_basemap_and_cursor_coordinates(browser: Any, tmp_path: Path) -> None:
+    """serve --basemap FILE.mbtiles: the map draws its tiles; the cursor shows lat/lon and MGRS."""
+    tiles = _tiny_mbtiles(tmp_path / "meadow.mbtiles")
+    with serve(tmp_path / "tiles.db", "--sim", "0", "--basemap", str(tiles)) as url:
+        mid = _geo_mission(url, start=False)
+        p = _new_page(browser, f"{url}/#m={mid}")
+        pg = p.page
+        try:
+            assert pg.get_attribute("#map", "data-base") == "offline"
+            wait_for(
+                lambda: (
+                    pg.eval_on_selector_all(
+                        "img.leaflet-tile",
+                        "ts => ts.filter(t => t.src.includes('/tiles/') && t.complete"
+                        " && t.naturalWidth === 256).length",
+                    )
+                    > 0
+                ),
+                10,
+                "offline tiles drawn",
+            )
+            pg.mouse.move(*_px(pg, 47.3725, 8.5440))
+            text = pg.inner_text("#map-cursor")
+            assert "47.372" in text and "8.54" in text and "MGRS 32T" in text, text
+            assert "m E" in text and "m N" in text  # and metres from launch
+            assert p.errors == []
+        finally:
+            p.close()

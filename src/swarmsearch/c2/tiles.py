@@ -129,14 +129,14 @@ def tile_routes(basemap: MBTiles | None) -> APIRouter:
         x: Annotated[int, PathParam(ge=0)],
         y: Annotated[int, PathParam(ge=0)],
     ) -> Response:
-        """One tile of the ``--basemap`` file; 404 outside it or without a file."""
+        """One tile of the ``--basemap`` file; 204 where the file has none, 404 without a file."""
         if basemap is None:
             raise HTTPException(404, "this server has no offline base map (serve --basemap)")
         if x >= 1 << z or y >= 1 << z:
             raise HTTPException(404, f"no tile {z}/{x}/{y}: x and y are below 2**z")
         data = basemap.tile(z, x, y)
-        if data is None:
-            raise HTTPException(404, f"the base map holds no tile {z}/{x}/{y}")
+        if data is None:  # a hole in the file: nothing to draw (204, not an error)
+            return Response(status_code=204, headers={"Cache-Control": "max-age=3600"})
         return Response(
             data, media_type=basemap.media_type, headers={"Cache-Control": "max-age=3600"}
         )

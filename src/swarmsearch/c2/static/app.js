@@ -696,6 +696,7 @@ function renderSummary() {
     return;
   }
   set("m-name", `${st.name} · ${st.planner} · ${st.nodes} waypoints`);
+  $("m-name").title = $("m-name").textContent;
   set("m-state", S.stale ? `${st.state}?` : st.state, st.state);
   set("m-clock", fmtClock(st.clock));
   set("m-coverage", `${(st.coverage * 100).toFixed(1)} %`, st.coverage.toFixed(4));
@@ -723,6 +724,10 @@ function renderAges() {
   const age = now - (S.lastStateAt || now);
   $("m-age").textContent = S.lastStateAt ? `${fmtAge(age)} ago` : "from REST";
   $("m-age").dataset.stale = S.stale ? "yes" : "no";
+  document.querySelectorAll(".sighting .btn[data-act=send]").forEach((b) => {
+    const t = S.sightings.find((x) => String(x.id) === b.dataset.sighting);
+    if (t) labelSend(b, t);
+  });
   let greyChange = false;
   document.querySelectorAll("#fleet .uav").forEach((row) => {
     const k = Number(row.dataset.uav) - 1;
@@ -966,8 +971,9 @@ function renderSightings() {
     send.type = "button";
     send.className = "btn go small";
     send.dataset.act = "send";
-    send.textContent = near ? `Send ${name1(near.uav)} (nearest, ${near.d.toFixed(0)} m) to loiter` : "Send nearest UAV to loiter";
-    send.addEventListener("click", () => sendToSighting(t));
+    send.dataset.sighting = String(t.id);
+    labelSend(send, t);
+    send.addEventListener("click", () => sendToSighting(t, send.dataset.uav === "" ? null : Number(send.dataset.uav)));
     const recall = document.createElement("button");
     recall.type = "button";
     recall.className = "btn danger small";
@@ -986,12 +992,19 @@ function renderSightings() {
   renderButtons();
 }
 
-async function sendToSighting(t) {
+/** The send button names the UAV it sends: the nearest flying one, as of now. */
+function labelSend(btn, t) {
   const near = nearestUav(t.x, t.y);
-  if (!near) {
+  btn.dataset.uav = near ? String(near.uav) : "";
+  btn.textContent = near ? `Send ${name1(near.uav)} (nearest, ${near.d.toFixed(0)} m) to loiter` : "Send nearest UAV to loiter (none flying)";
+}
+
+async function sendToSighting(t, k) {
+  if (k === null) {
     showMessage("Send UAV: no UAV is flying");
     return;
   }
+  const near = { uav: k };
   const who = name1(near.uav);
   if (!(await confirmAction(`Send ${who} to loiter over the target? The others replan to cover its waypoints.`, `Send ${who}`))) return;
   const st = await guarded(
@@ -1393,6 +1406,7 @@ async function main() {
   bindSettings();
   bindPlan();
   renderAll();
+  renderAges();
   const fromUrl = new URLSearchParams(location.search).get("token");
   if (fromUrl) {
     setToken(fromUrl);
@@ -1415,5 +1429,6 @@ async function main() {
   }, 500);
 }
 
-window.__c2 = S; // for debugging from the console
+window.__c2 = S; // for debugging from the console (and the browser tests)
+window.__c2map = map;
 main();

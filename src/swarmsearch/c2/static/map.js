@@ -257,7 +257,7 @@ export class MapView {
     (s.uavs || []).forEach((u) => pts.push(this._uavLatLng(u)));
     let b = L.latLngBounds(pts);
     this.groups.area.eachLayer((l) => { if (l.getBounds) b = b.extend(l.getBounds()); });
-    if (b.isValid()) this.map.fitBounds(b, { padding: [30, 30], maxZoom: this.geo ? 19 : 4, animate: false });
+    if (b.isValid()) this.map.fitBounds(b, { paddingTopLeft: [30, 60], paddingBottomRight: [30, 50], maxZoom: this.geo ? 19 : 4, animate: false });
     this.userMoved = false;
   }
 

@@ -114,7 +114,9 @@ export class PlanTool {
     });
     $("p-launch").addEventListener("change", () => {
       const ll = this._parseLaunch();
-      if (ll) this.setLaunch(ll, false);
+      if (!ll) return;
+      this.setLaunch(ll, false);
+      this.map.setView(ll, Math.max(this.map.getZoom(), 15), { animate: false });
     });
     ["p-altitude", "p-hfov", "p-overlap"].forEach((id) => $(id).addEventListener("input", () => this._spacing()));
     $("p-spacing").addEventListener("input", () => { $("p-spacing").dataset.manual = "yes"; });
