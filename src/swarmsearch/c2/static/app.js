@@ -316,6 +316,7 @@ const CRITICAL_EVENTS = {
   zone_crossing: () => "Route crosses a no-fly zone",
   planner_fallback: () => "Planning step failed",
   step_failed: () => "Mission step failed",
+  safe_action: () => "Safety action taken",
   sighting: () => "TARGET FOUND",
 };
 const WARNING_EVENTS = {
@@ -350,11 +351,14 @@ function addEvent(e, live) {
   li.append(k, document.createTextNode(` ${e.message}`));
   ol.prepend(li);
   const at = e.created_at ? e.created_at * 1000 : Date.now();
-  if (CRITICAL_EVENTS[e.kind]) {
-    alerts.raise({ key: eventKey(e), severity: "critical", title: CRITICAL_EVENTS[e.kind](e), detail: e.message, at });
-  } else if (live && WARNING_EVENTS[e.kind]) {
+  // the server's own level when it sends one (critical / warning / info), else by kind
+  const level = e.level || (CRITICAL_EVENTS[e.kind] ? "critical" : WARNING_EVENTS[e.kind] ? "warning" : "info");
+  const title = (CRITICAL_EVENTS[e.kind] || WARNING_EVENTS[e.kind] || (() => e.kind.replace(/_/g, " ")))(e);
+  if (level === "critical") {
+    alerts.raise({ key: eventKey(e), severity: "critical", title, detail: e.message, at });
+  } else if (live && level === "warning") {
     const key = eventKey(e);
-    alerts.raise({ key, severity: "warning", title: WARNING_EVENTS[e.kind](e), detail: e.message, at });
+    alerts.raise({ key, severity: "warning", title, detail: e.message, at });
     setTimeout(() => alerts.clear(key), 120000);
   }
   $("events-count").textContent = String(ol.children.length);

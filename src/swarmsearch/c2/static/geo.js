@@ -3,7 +3,8 @@
 //
 // The server uses PROJ's ellipsoidal aeqd; here a spherical aeqd is scaled by the WGS 84
 // meridian (M) and prime-vertical (N) radii at the origin, which agrees with it to well
-// under a metre over a few kilometres - plenty for drawing the area under the waypoints.
+// under a metre over a few kilometres - plenty for drawing the waypoints on the map (the
+// area, zones and UAV positions are drawn from the server's lon/lat).
 
 const A = 6378137.0;
 const F = 1 / 298.257223563;
@@ -45,36 +46,4 @@ export function makeFrame(frame) {
   }
 
   return { toXY, toLonLat, lat0: frame.origin.lat, lon0: frame.origin.lon };
-}
-
-/** GeoJSON geometry (Polygon / MultiPolygon / Feature / FeatureCollection) -> list of polygons,
- * each a list of rings of [x, y] in local metres. */
-export function geometryRings(geom, proj) {
-  const out = [];
-  const visit = (g) => {
-    if (!g) return;
-    if (g.type === "FeatureCollection") g.features.forEach((f) => visit(f));
-    else if (g.type === "Feature") visit(g.geometry);
-    else if (g.type === "GeometryCollection") g.geometries.forEach(visit);
-    else if (g.type === "Polygon") out.push(g.coordinates.map((ring) => ring.map(([lo, la]) => proj.toXY(lo, la))));
-    else if (g.type === "MultiPolygon") g.coordinates.forEach((p) => out.push(p.map((ring) => ring.map(([lo, la]) => proj.toXY(lo, la)))));
-  };
-  visit(geom);
-  return out;
-}
-
-// Web Mercator tiles (slippy map numbering).
-export function lonlatToTile(lon, lat, z) {
-  const n = 2 ** z;
-  const x = ((lon + 180) / 360) * n;
-  const r = lat * RAD;
-  const y = ((1 - Math.log(Math.tan(r) + 1 / Math.cos(r)) / Math.PI) / 2) * n;
-  return [x, y];
-}
-
-export function tileToLonLat(x, y, z) {
-  const n = 2 ** z;
-  const lon = (x / n) * 360 - 180;
-  const lat = Math.atan(Math.sinh(Math.PI * (1 - (2 * y) / n))) / RAD;
-  return [lon, lat];
 }
