@@ -806,3 +806,24 @@ def test_offline_basemap_and_cursor_coordinates(browser: Any, tmp_path: Path) ->
             assert p.errors == []
         finally:
             p.close()
+
+
+def test_event_history_pages_back_to_the_beginning(browser: Any, tmp_path: Path) -> None:
+    """More events than one page (1000): the page lists every one, the first included."""
+    with serve(tmp_path / "history.db", "--sim", "0") as url:
+        mid = _geo_mission(url, start=False, n=2)
+        with httpx.Client(base_url=url, timeout=10) as c:
+            for i in range(1105):
+                r = c.post(f"/api/missions/{mid}/alerts/ack", json={"key": f"k{i}", "who": "t"})
+                assert r.status_code == 201
+            events = c.get(f"/api/missions/{mid}/events?limit=10000").json()
+        assert len(events) > 1100
+        p = _new_page(browser, f"{url}/#m={mid}")
+        pg = p.page
+        try:
+            wait_for(lambda: int(pg.inner_text("#events-count")) == len(events), 15, "all events")
+            first = pg.eval_on_selector("#events li:last-child", "li => li.textContent")
+            assert events[0]["message"] in first
+            assert p.errors == []
+        finally:
+            p.close()

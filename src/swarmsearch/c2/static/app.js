@@ -928,12 +928,13 @@ function sightingWhere(t) {
   return fmtDist(t.x, t.y);
 }
 
-/** The airborne UAV closest to a point (straight line), or null. */
+/** The flying UAV closest to a point (straight line) that is not already holding over a
+ * target, or null. */
 function nearestUav(x, y) {
   if (!S.state) return null;
   let best = null;
   S.state.uavs.forEach((u) => {
-    if (!(u.status === "flying" || u.status === "holding" || u.status === "loiter")) return;
+    if (!(u.status === "flying" || u.status === "holding") || u.loiter !== undefined) return;
     const d = Math.hypot(u.x - x, u.y - y);
     if (!best || d < best.d) best = { uav: u.uav, d };
   });
