@@ -827,3 +827,42 @@ def test_event_history_pages_back_to_the_beginning(browser: Any, tmp_path: Path)
             assert p.errors == []
         finally:
             p.close()
+
+
+def test_battery_thresholds_raise_critical_and_warning_alerts(browser: Any, tmp_path: Path) -> None:
+    """Thresholds are settings: a margin over the time home above the flight left is
+    critical for every flying UAV; a warning level above the battery warns."""
+    with serve(tmp_path / "battery.db", "--sim", "2") as url:
+        p = _new_page(browser, url)
+        pg = p.page
+        try:
+            wait_for(lambda: all(u["status"] == "flying" for u in _fleet(pg)), 10, "flying")
+            assert not any("battery" in a["text"] for a in _open_alerts(pg))
+            pg.click("details.box:has(#set-margin) summary")
+            pg.fill("#set-margin", "3600")
+            pg.dispatch_event("#set-margin", "change")
+            wait_for(
+                lambda: (
+                    sum(
+                        a["sev"] == "critical" and "time home + margin" in a["text"]
+                        for a in _open_alerts(pg)
+                    )
+                    == 2
+                ),
+                5,
+                "a critical battery alert per flying UAV",
+            )
+            pg.fill("#set-batwarn", "99")
+            pg.dispatch_event("#set-batwarn", "change")
+            wait_for(
+                lambda: sum(a["sev"] == "warning" for a in _open_alerts(pg)) == 2, 5, "warnings"
+            )
+            pg.fill("#set-batwarn", "500")  # out of range: refused, the old value kept
+            pg.dispatch_event("#set-batwarn", "change")
+            assert pg.input_value("#set-batwarn") == "99"
+            assert "Battery warning" in _messages(pg)
+            stored = pg.evaluate("JSON.parse(localStorage.getItem('swarmsearch-c2-settings'))")
+            assert stored["marginS"] == 3600 and stored["batteryWarn"] == 99
+            assert p.errors == []
+        finally:
+            p.close()

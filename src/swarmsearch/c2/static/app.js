@@ -71,6 +71,7 @@ const S = {
   fetchingPlans: false,
   lastEventId: 0,
   eventTimer: null,
+  conditions: new Map(), // condition -> key of its open alert
 };
 
 const map = new MapView($("map"));
@@ -246,6 +247,7 @@ async function openMission(mid) {
     mid, inst: null, proj: null, state: null, sightings: [],
     plans: new Map(), planVersion: 0, visits: new Map(), lastEventId: 0,
     trails: new Map(), headings: new Map(), battery: new Map(), seen: new Map(),
+    conditions: new Map(),
   });
   $("events").textContent = "";
   alerts.reset();
@@ -547,26 +549,37 @@ function onState(st) {
   renderAll();
 }
 
-/** Battery against the direct time home + margin (critical) and the warning level, per airborne UAV. */
+/** Battery against the direct time home + margin (critical) and the warning level, per
+ * airborne UAV. Each time a condition starts it is a new alert (its key carries the mission
+ * time), so one acknowledged earlier does not hide a new occurrence. */
 function stateAlerts(st) {
+  const cond = (name, on, make) => {
+    const id = `${name}:${S.mid}`;
+    const key = S.conditions.get(id);
+    if (on) {
+      const k = key || `${id}:${Math.round(st.clock)}`;
+      S.conditions.set(id, k);
+      alerts.raise({ key: k, ...make() });
+    } else if (key) {
+      alerts.clear(key);
+      S.conditions.delete(id);
+    }
+  };
   st.uavs.forEach((u) => {
     const k = u.uav + 1;
     const airborne = AIRBORNE.has(u.status);
     // the straight flight home: what it needs if it is recalled now
     const home = airborne ? directHome(u) : 0;
-    const keyHome = `battery-home:${S.mid}:${k}`;
-    if (airborne && u.flight_left < home + CFG.marginS) {
-      alerts.raise({
-        key: keyHome,
-        severity: "critical",
-        title: `${name1(u.uav)} battery below its time home + margin`,
-        detail: `${(u.flight_left / 60).toFixed(1)} min left, ${(home / 60).toFixed(1)} min home, margin ${CFG.marginS} s`,
-      });
-    } else alerts.clear(keyHome);
-    const keyLow = `battery-low:${S.mid}:${k}`;
-    if (airborne && u.battery * 100 < CFG.batteryWarn) {
-      alerts.raise({ key: keyLow, severity: "warning", title: `${name1(u.uav)} battery low`, detail: `${(u.battery * 100).toFixed(0)} %` });
-    } else alerts.clear(keyLow);
+    cond(`battery-home:${k}`, airborne && u.flight_left < home + CFG.marginS, () => ({
+      severity: "critical",
+      title: `${name1(u.uav)} battery below its time home + margin`,
+      detail: `${(u.flight_left / 60).toFixed(1)} min left, ${(home / 60).toFixed(1)} min home, margin ${CFG.marginS} s`,
+    }));
+    cond(`battery-low:${k}`, airborne && u.battery * 100 < CFG.batteryWarn, () => ({
+      severity: "warning",
+      title: `${name1(u.uav)} battery low`,
+      detail: `${(u.battery * 100).toFixed(0)} %`,
+    }));
   });
 }
 
