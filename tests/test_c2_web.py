@@ -403,7 +403,11 @@ def test_draw_area_hole_and_zone_then_plan_and_fly(browser: Any, server: str, sh
         pg.click("#plan-btn")
         assert pg.is_visible("#plan-panel")
         pg.fill("#p-launch", LAUNCH)
-        pg.dispatch_event("#p-launch", "change")
+        pg.dispatch_event("#p-launch", "change")  # typed: the map goes there
+        pg.click("#p-launch-btn")
+        pg.mouse.click(*_px(pg, 47.3683, 8.5380))  # and set by a click on the map
+        lat, lon = (float(v) for v in pg.input_value("#p-launch").split(","))
+        assert abs(lat - 47.3683) < 1.5e-4 and abs(lon - 8.5380) < 1.5e-4  # a few pixels
         pg.click("#p-draw-area")
         _polygon(pg, PLAN_AREA)
         pg.click("#p-cut")
@@ -838,6 +842,9 @@ def test_battery_thresholds_raise_critical_and_warning_alerts(browser: Any, tmp_
         try:
             wait_for(lambda: all(u["status"] == "flying" for u in _fleet(pg)), 10, "flying")
             assert not any("battery" in a["text"] for a in _open_alerts(pg))
+            pg.check("#sound")  # a click: browsers allow sound after one
+            beeps = pg.evaluate("__c2alerts.beeps || 0")
+            assert beeps >= 1  # the test tone when it is switched on
             pg.click("details.box:has(#set-margin) summary")
             pg.fill("#set-margin", "3600")
             pg.dispatch_event("#set-margin", "change")
@@ -852,6 +859,7 @@ def test_battery_thresholds_raise_critical_and_warning_alerts(browser: Any, tmp_
                 5,
                 "a critical battery alert per flying UAV",
             )
+            assert pg.evaluate("__c2alerts.beeps") >= beeps + 2  # one per new critical alert
             pg.fill("#set-batwarn", "99")
             pg.dispatch_event("#set-batwarn", "change")
             wait_for(

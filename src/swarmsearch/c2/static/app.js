@@ -1449,4 +1449,5 @@ async function main() {
 
 window.__c2 = S; // for debugging from the console (and the browser tests)
 window.__c2map = map;
+window.__c2alerts = alerts;
 main();
