@@ -15,6 +15,7 @@ import io
 import json
 import os
 import zipfile
+import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -439,7 +440,7 @@ def _polygon(pg: Any, corners: list[tuple[float, float]]) -> None:
     """Click the corners (lat, lon) of a polygon being drawn, then the first again to close."""
     for lat, lon in [*corners, corners[0]]:
         pg.mouse.click(*_px(pg, lat, lon))
-        time.sleep(0.05)
+        time.sleep(0.05)  # pacing between clicks, so the drawing tool takes each one
 
 
 # a search area inside the test area, a hole and a no-fly zone inside it (lat, lon)
@@ -693,7 +694,7 @@ def test_server_killed_page_goes_stale_then_recovers(
         )
         assert any("Link" in a["text"] and a["sev"] == "critical" for a in _open_alerts(pg))
         clock_then = pg.inner_text("#m-clock")
-        time.sleep(1.0)
+        time.sleep(1.0)  # a second with no data: the clock must not move
         assert pg.inner_text("#m-clock") == clock_then  # nothing pretends to move
         pg.screenshot(path=str(shots / "c2-page-stale.png"))
         with c2support.serve(db, port, "--speedup", SPEEDUP, "--sim", "2"):

@@ -187,7 +187,10 @@ def settings_from_request(body: Mapping[str, Any]) -> dict[str, Any]:
     for key in SETTINGS:
         if key in body:
             out[key] = body[key]
-    if not isinstance(out["planner"], str) or out["planner"] not in swarmsearch.available_planners():
+    if (
+        not isinstance(out["planner"], str)
+        or out["planner"] not in swarmsearch.available_planners()
+    ):
         names = ", ".join(swarmsearch.available_planners())
         raise SwarmSearchError(f"planner: unknown {out['planner']!r} (choose from: {names})")
     for key in SETTINGS[1:]:
