@@ -14,8 +14,8 @@ import contextlib
 import io
 import json
 import os
-import zipfile
 import time
+import zipfile
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
