@@ -12,6 +12,7 @@ from swarmsearch import SwarmSearchError, generators
 from swarmsearch.c2.mission import MissionEngine, MissionStateError, UnknownUavError
 from swarmsearch.c2.sim import SimFleet
 from swarmsearch.c2.study import run_mission, run_study
+from swarmsearch.vehicles.protocol import Notice, Telemetry
 
 
 def _mission(
@@ -277,3 +278,128 @@ def test_plans_across_an_exclusion_zone_raise_an_event():
             assert any(e["message"].startswith(f"plan v{engine.version}:") for e in events)
         else:
             assert events == []
+
+
+# -- unknown is unknown: stale telemetry, real-time clock (issue 18) ----------------------------
+class _BlindFleet(SimFleet):
+    """A simulator whose UAVs in ``blind`` report heartbeats without position or battery,
+    and whose wall clock (``wall``, for a real-time fleet) the test sets."""
+
+    def __init__(self, *args: object, **kw: object) -> None:
+        super().__init__(*args, **kw)  # type: ignore[arg-type]
+        self.blind: set[int] = set()
+        self.wall: float | None = None
+
+    def advance(self, dt: float) -> list[Telemetry]:
+        out = super().advance(dt)
+        for tel in out:
+            if tel.uav in self.blind:
+                tel.x = tel.y = tel.battery = None
+                tel.reached = []
+        return out
+
+    def now(self) -> float | None:
+        return self.wall
+
+
+def test_a_stale_uav_is_not_planned_from_a_guess():
+    inst = generators.grid(6, 6, 600, 600, n_uavs=2, budget_min=8, budget_max=8, rng=1)
+    fleet = _BlindFleet(inst, variability=0.0, noise=0.0)
+    engine = MissionEngine("m", inst, fleet, replan_every=5.0)
+    engine.initial_plan()
+    engine.start()
+    _run(engine, until=20)
+    fleet.blind = {1}
+    engine.step(1.0)
+    t = engine.tracks[1]
+    where, battery = (t.x, t.y), t.battery
+    assert t.stale and engine.state_message()["uavs"][1]["stale"] is True
+    assert "stale" in [e["kind"] for e in engine.outbox.events]
+    _run(engine, until=40)  # periodic replans happen meanwhile
+    versions = [p for p in engine.outbox.plans if p["clock"] > 20]
+    assert versions, "the fresh UAV must still be replanned"
+    assert all("1" not in p["routes"] for p in versions)  # the stale one is not planned
+    assert (t.x, t.y) == where and t.battery == battery  # nothing made up meanwhile
+    assert all(s["uav"] != 1 for s in engine.outbox.telemetry if s["clock"] > 21)
+    fleet.blind = set()
+    engine.step(1.0)
+    assert not t.stale and "UAV 2 reports again" in engine.outbox.plans[-1]["reason"]
+
+
+def test_everyone_stale_defers_the_replan_until_they_report():
+    inst = generators.grid(5, 5, 400, 400, n_uavs=2, budget_min=8, budget_max=8, rng=2)
+    fleet = _BlindFleet(inst, variability=0.0, noise=0.0)
+    engine = MissionEngine("m", inst, fleet)
+    engine.initial_plan()
+    engine.start()
+    _run(engine, until=10)
+    fleet.blind = {0, 1}
+    engine.step(1.0)
+    before = engine.version
+    engine.replan("server restarted")
+    assert engine.version == before  # no plan from guessed positions
+    fleet.blind = set()
+    engine.step(1.0)
+    assert engine.version == before + 1
+    assert engine.outbox.plans[-1]["reason"].startswith("server restarted")
+
+
+def test_a_real_time_clock_follows_the_fleet_across_a_restart():
+    inst = generators.grid(5, 5, 400, 400, n_uavs=1, budget_min=8, budget_max=8, rng=3)
+    fleet = _BlindFleet(inst, variability=0.0, noise=0.0)
+    fleet.wall = 1000.0
+    engine = MissionEngine("m", inst, fleet)
+    engine.initial_plan()
+    engine.start()
+    engine.step(0.1)
+    for wall in (1001.0, 1002.5, 1004.0):
+        fleet.wall = wall
+        engine.step(0.1)  # the 0.1 s asked for does not count: the wall clock does
+    assert engine.clock == pytest.approx(4.1)
+    saved, visited = engine.checkpoint(), dict(engine.visited)
+    again_fleet = _BlindFleet(inst, variability=0.0, noise=0.0)
+    again_fleet.wall = 1010.0  # a 6 s outage
+    again = MissionEngine("m", inst, again_fleet)
+    again.restore(saved, visited)
+    assert all(t.stale for t in again.tracks if t.status == "flying")
+    again.step(0.1)
+    assert again.clock == pytest.approx(10.1)
+
+
+def test_the_routes_own_return_is_not_an_early_return():
+    inst = generators.grid(4, 4, 300, 300, n_uavs=1, budget_min=8, budget_max=8, rng=4)
+    fleet = SimFleet(inst, variability=0.0, noise=0.0)
+    engine = MissionEngine("m", inst, fleet)
+    engine.initial_plan()
+    engine.start()
+    t = engine.tracks[0]
+    while engine.active and [v for v in t.route if v != inst.source]:
+        engine.step(1.0)
+    tel = Telemetry(0, t.x, t.y, t.battery, t.capacity, "rtl")
+    engine._absorb(t, tel, 1.0)  # the vehicle flies its mission's final RTL item
+    kinds = [e["kind"] for e in engine.outbox.events]
+    assert t.status == "rtl" and "return_early" not in kinds
+
+
+def test_a_refused_start_pauses_instead_of_completing():
+    inst = generators.grid(4, 4, 300, 300, n_uavs=1, budget_min=8, budget_max=8, rng=5)
+
+    class Refusing(SimFleet):
+        def upload(self, uav: int, route: list[int]) -> None:
+            self.refusal = True
+
+        def advance(self, dt: float) -> list[Telemetry]:
+            out = super().advance(dt)
+            if getattr(self, "refusal", False):
+                self.refusal = False
+                out[0].notices = [Notice("refused", "UAV 1: mission start failed: no")]
+            return out
+
+    engine = MissionEngine("m", inst, Refusing(inst))
+    engine.initial_plan()
+    engine.start()
+    engine.step(1.0)
+    assert engine.state == "paused" and engine.active  # not "completed", fleet kept
+    assert "start_refused" in [e["kind"] for e in engine.outbox.events]
+    engine.resume()  # tries again
+    assert engine.state == "running"

@@ -1,26 +1,37 @@
-"""MAVLink vehicles behind the :class:`~swarmsearch.c2.fleet.Fleet` interface.
+"""MAVLink vehicles behind the vehicle protocol (:class:`~swarmsearch.vehicles.protocol.Fleet`).
 
-Each UAV of the mission is one vehicle on its own MAVSDK connection URL. Nothing here
-simulates: :meth:`MavlinkFleet.advance` reports the latest telemetry each vehicle sent
-(position, battery, flight mode, landed / armed state, mission progress), and the
-commands the engine gives (:meth:`~MavlinkFleet.upload`, :meth:`~MavlinkFleet.hold`,
-:meth:`~MavlinkFleet.rtl`) are handed to a per-vehicle worker thread, so the engine
-never waits for a radio link.
+Each UAV of the mission is one autopilot on its own MAVSDK connection URL. Nothing here
+simulates and nothing is guessed: :meth:`MavlinkFleet.advance` reports what each
+vehicle sent recently, and what it did not send is unknown (``None``), never a default.
 
-* Telemetry arrives through MAVSDK's synchronous callbacks (the native binding calls
-  them on its own threads) into a small per-vehicle cache guarded by a lock.
-* A worker thread per vehicle connects (and keeps retrying until it does), then runs
-  the latest command: a newer command replaces one still waiting and cancels a mission
-  upload in progress. Failures are logged; the engine finds out from telemetry (a
-  vehicle that does not fly its mission reports a mode other than ``mission``).
-* ``upload`` turns the route into the same MAVLink mission as the exports and the
-  ``upload`` command (:func:`swarmsearch.vehicles.mission.uav_mission`: takeoff,
-  waypoints at the frame's altitude, RTL; the takeoff is left out when the vehicle is
-  already airborne, and ArduPilot gets its home item first), uploads it, arms a
-  vehicle on the ground (option ``arm``) and starts the mission.
-* Mission progress (``MISSION_CURRENT``) says which item is being flown to: every
-  waypoint item before it has been reached, so its node is reported once in
-  :attr:`~swarmsearch.c2.fleet.Telemetry.reached`.
+* **Telemetry is asked for.** On connecting, and again whenever position or battery
+  has gone quiet (a reconnect, a rebooted vehicle), the link asks the vehicle for its
+  streams (:meth:`~swarmsearch.vehicles.protocol.Autopilot.request_telemetry`:
+  ``MAV_CMD_SET_MESSAGE_INTERVAL``, and ``REQUEST_DATA_STREAM`` for ArduPilot, which
+  streams nothing until asked). A vehicle that heartbeats but still sends no position
+  or battery ``timeout`` seconds later raises a ``no_telemetry`` alert.
+* **Unknown is unknown.** Position and battery older than ``stale_after`` are reported
+  as ``None``: the engine shows the UAV as stale, does not plan it from a guess and
+  infers nothing from it. A vehicle silent altogether is not reported (the engine
+  declares it lost after its ``lost_after``).
+* **Commands run on a worker thread per vehicle** (the engine never waits for a radio
+  link); a newer command replaces one still waiting and cancels an upload in progress.
+  Before deciding anything a command waits (up to ``timeout``) for fresh telemetry:
+  heartbeat (armed, mode), landed state, position. Airborne, the vehicle keeps flying:
+  the new mission has no takeoff item and its current item is set to the new first
+  item; on the ground the pre-flight checks must pass first (3D GPS fix, pre-arm
+  checks, a position; waited for up to ``ready_timeout``), then it is armed and
+  started. A refusal becomes a ``refused`` alert quoting the autopilot's own reason
+  (its ``STATUSTEXT``), and a vehicle still on the ground is disarmed again.
+* **Visits come from evidence only**: ``MISSION_ITEM_REACHED`` received live for the
+  mission this link uploaded, ``MISSION_CURRENT`` moving on from the item this link set
+  current (never an index kept from an older mission), or a position within
+  ``reach_radius`` of a waypoint of the mission being flown.
+* **Mission semantics.** The mission's own final RTL item is reported as ``rtl``
+  (the engine takes it as the planned end); a route equal to what the vehicle is still
+  flying is not uploaded again (ArduPilot restarts its current leg on every upload).
+* The autopilot's ``STATUSTEXT`` of severity warning or worse becomes a notice (the
+  engine's event log), at most once per text every :data:`TEXT_REPEAT` seconds.
 * From a command until the vehicle's flight mode shows it (or :data:`INTENT_GRACE`
   seconds after the vehicle accepted it) the mode the command leads to is reported:
   the engine must not take a vehicle it just started for idle (and end the mission),
@@ -30,19 +41,20 @@ never waits for a radio link.
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import logging
 import math
 import threading
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
-from swarmsearch.c2.fleet import Telemetry
 from swarmsearch.errors import SwarmSearchError, UnsupportedError
 from swarmsearch.instance import Instance
+from swarmsearch.vehicles.protocol import Autopilot, Connect, Notice, Telemetry
 
 logger = logging.getLogger("swarmsearch")
 
@@ -59,23 +71,30 @@ AIRBORNE_STATES = ("IN_AIR", "TAKING_OFF", "LANDING")
 
 #: Options of a ``mavlink`` fleet and their defaults (``connections`` has none).
 DEFAULTS: dict[str, Any] = {
-    "timeout": 10.0,  # s: heartbeat wait when connecting, and each transfer / command
-    "stale_after": 3.0,  # s of silence after which a vehicle is no longer reported
+    "timeout": 10.0,  # s: heartbeat wait, each transfer / command, fresh telemetry wait
+    "stale_after": 3.0,  # s after which a value (or the vehicle) is no longer fresh
     "arm": True,  # arm a vehicle on the ground before starting its mission
     "home_radius": 15.0,  # m: landed this close to the source counts as home
+    "reach_radius": 5.0,  # m: a position this close to a waypoint is evidence of a visit
+    "ready_timeout": 30.0,  # s: wait for the pre-flight checks before giving up
+    "rate": 4.0,  # Hz: telemetry rate asked for
 }
 #: Seconds between two connection attempts of a vehicle that did not answer.
 RETRY_DELAY = 1.0
 #: Seconds after a command was accepted during which the mode it leads to is reported
 #: until the vehicle's own flight mode (heartbeat, about 1 Hz) shows it.
 INTENT_GRACE = 5.0
-
-Connect = Callable[[str, float], Any]
+#: Seconds before the same autopilot text is passed on again.
+TEXT_REPEAT = 10.0
+#: Seconds the worker sleeps between housekeeping rounds (re-asking for telemetry).
+HOUSEKEEPING = 0.5
+#: ``STATUSTEXT`` severities passed on as notices (0 emergency .. 4 warning).
+TEXT_NOTICE = 4
 
 
 @dataclasses.dataclass
 class VehicleState:
-    """The latest telemetry of one vehicle (``None``: not reported yet)."""
+    """The latest telemetry of one vehicle, each value with the time it arrived."""
 
     lat: float | None = None
     lon: float | None = None
@@ -84,10 +103,21 @@ class VehicleState:
     flight_mode: str | None = None
     landed_state: str | None = None
     armed: bool | None = None
-    progress: tuple[int, int] | None = None
-    last: float = -math.inf
+    current: tuple[int, int] | None = None
+    gps_fix: int | None = None
+    prearm: bool | None = None
+    at: dict[str, float] = dataclasses.field(default_factory=dict)  # kind -> monotonic time
     flown_landed: bool = False  # a landed state in the air was reported
     flown_armed: bool = False  # armed was reported (what counts without landed states)
+
+    def fresh(self, kind: str, now: float, within: float) -> bool:
+        """Whether ``kind`` arrived in the last ``within`` seconds."""
+        return now - self.at.get(kind, -math.inf) <= within
+
+    @property
+    def last(self) -> float:
+        """When anything last arrived."""
+        return max(self.at.values(), default=-math.inf)
 
     @property
     def flown(self) -> bool:
@@ -104,14 +134,15 @@ class VehicleState:
         return self.armed
 
 
-def fleet_mode(state: VehicleState, near_home: bool) -> str:
-    """The :data:`~swarmsearch.c2.fleet.MODES` entry a vehicle's telemetry means.
+def fleet_mode(state: VehicleState, near_home: bool | None) -> str:
+    """The :data:`~swarmsearch.vehicles.protocol.MODES` entry a vehicle's telemetry means.
 
     On the ground after having flown: ``landed`` within ``home_radius`` of the source,
-    else ``depleted`` (down away from home, out of the mission). Mission and takeoff
-    modes fly the mission, return and land modes return, hold is hold; any other mode
-    (manual, position, offboard, ...) in the air counts as ``hold`` (flying, but not
-    our mission), on the ground as ``idle``.
+    else ``depleted`` (down away from home, out of the mission; with no position known,
+    ``landed`` only if it was last seen near home). Mission and takeoff modes fly the
+    mission, return and land modes return, hold is hold; any other mode (manual,
+    position, offboard, ...) in the air counts as ``hold`` (flying, but not our
+    mission), on the ground as ``idle``.
     """
     airborne = state.airborne
     if airborne is False and state.flown:
@@ -132,32 +163,58 @@ def route_nodes(route: Sequence[int], source: int) -> list[int]:
     return nodes
 
 
+@dataclasses.dataclass
+class Flown:
+    """The mission a link uploaded: what its items are and what has been reached."""
+
+    seqs: list[int]  # item seq of each node
+    nodes: list[int]
+    total: int  # items in all (the vehicle's mission count)
+    first: int  # the item made current after the upload
+    rtl: int  # seq of the final RTL item
+    coords: np.ndarray  # (len(nodes), 2) instance metres of each node
+    reached: set[int] = dataclasses.field(default_factory=set)  # indices into nodes
+    confirmed: bool = False  # MISSION_CURRENT showed ``first``: its index is ours
+
+    def remaining(self) -> list[int]:
+        """Nodes not reached yet, in route order (after the last one reached)."""
+        last = max(self.reached, default=-1)
+        return self.nodes[last + 1 :]
+
+
 def route_mission(
     instance: Instance, uav: int, nodes: Sequence[int], takeoff: bool, ardupilot: bool
 ) -> tuple[list[Any], list[int]]:
     """The mission items flying ``nodes`` and the item ``seq`` of each node.
 
     The items are :func:`~swarmsearch.vehicles.mission.uav_mission`'s (one definition of
-    a UAV's mission for exports and uploads) for a tour ``[source, *nodes, source]``;
+    a UAV's mission for exports and uploads) for a tour ``[source, *nodes, source]``
+    with the planned cruise speed (:func:`~swarmsearch.vehicles.mission.with_speed`);
     without ``takeoff`` the takeoff item is dropped (the vehicle is airborne), with
-    ``ardupilot`` the home item comes first.
+    ``ardupilot`` the home item comes first (ArduPilot's item 0 is home).
     """
     from swarmsearch.geo import frame_of
     from swarmsearch.plan import Plan
-    from swarmsearch.vehicles.mission import uav_mission, with_home
+    from swarmsearch.vehicles.mission import (
+        MAV_CMD_NAV_WAYPOINT,
+        uav_mission,
+        with_home,
+        with_speed,
+    )
 
     s = instance.source
     tours = [[s, s] for _ in range(instance.n_uavs)]
     tours[uav] = [s, *nodes, s]
     items = uav_mission(Plan(instance, tours), uav)
     if not takeoff:
-        items = [
-            dataclasses.replace(it, seq=i, current=int(i == 0)) for i, it in enumerate(items[1:])
-        ]
+        items = items[1:]
+    items = with_speed(items, instance, uav)
     if ardupilot:
         items = with_home(items, frame_of(instance))
-    first = (1 if takeoff else 0) + (1 if ardupilot else 0)
-    return items, [first + j for j in range(len(nodes))]
+    first = (1 if takeoff else 0) + (1 if ardupilot else 0) + 1  # after takeoff and speed
+    seqs = [first + j for j in range(len(nodes))]
+    assert all(items[q].command == MAV_CMD_NAV_WAYPOINT for q in seqs)
+    return items, seqs
 
 
 class _Link:
@@ -165,14 +222,18 @@ class _Link:
 
     def __init__(self, uav: int, url: str, fleet: MavlinkFleet, connect: Connect) -> None:
         self.uav = uav
+        self.name = f"UAV {uav + 1}"
         self.url = url
         self.fleet = fleet
         self._connect = connect
         self.lock = threading.Lock()
         self.wake = threading.Condition(self.lock)
         self.state = VehicleState()
-        self.vehicle: Any = None
+        self.vehicle: Autopilot | None = None
         self.pending: tuple[str, list[int]] | None = None
+        self.missions: dict[tuple[bool, bool], tuple[list[Any], list[int]]] = {}
+        self.last_command: tuple[str, list[int]] | None = None
+        self.fixes: collections.deque[tuple[float, float]] = collections.deque(maxlen=200)
         self.busy: str | None = None
         self.closed = False
         self.error: str | None = None
@@ -180,32 +241,70 @@ class _Link:
         self.intent_until = math.inf
         self.attempted = threading.Event()  # the first connection attempt has ended
         self.connected = threading.Event()
-        # the mission flown: item seq of each node, items in all, nodes reported reached
-        self.mission: list[tuple[int, int]] = []
-        self.mission_total = 0
-        self.reported = 0
-        self.reached: list[int] = []
-        self.thread = threading.Thread(target=self._run, name=f"mavlink-uav{uav}", daemon=True)
+        self.flown: Flown | None = None  # the mission uploaded by this link
+        self.reached: list[int] = []  # nodes reached, not reported yet
+        self.notices: list[Notice] = []  # not reported yet
+        self.texts: collections.deque[tuple[float, int, str]] = collections.deque(maxlen=20)
+        self.text_sent: dict[str, float] = {}
+        self.asked = -math.inf  # when telemetry was last asked for
+        self.connected_at = math.inf
+        self.quiet_since: float | None = None  # no fresh position/battery since then
+        self.quiet_alerted = False
+        self.thread = threading.Thread(target=self._run, name=f"mavlink-uav{uav + 1}", daemon=True)
         self.thread.start()
 
     # -- commands (engine thread: never blocks on the vehicle) ---------------------------------
     def command(self, kind: str, route: Sequence[int] = ()) -> None:
+        source = self.fleet.instance.source
+        with self.lock:
+            if self.closed:
+                return
+            nodes = route_nodes(route, source)
+            under_way = self.pending is not None or self.busy is not None
+            if (
+                kind == "upload"
+                and nodes
+                and (self._flying(nodes) or (under_way and self.last_command == (kind, nodes)))
+            ):
+                logger.debug("%s: route unchanged, not uploaded again", self.name)
+                return
+        # the items, with and without takeoff, for either autopilot: built here, on the
+        # engine's thread, since pyproj's transformers must not be shared across threads
+        missions = {}
+        if kind == "upload" and nodes:
+            inst = self.fleet.instance
+            for takeoff in (True, False):
+                for ardupilot in (True, False):
+                    missions[takeoff, ardupilot] = route_mission(
+                        inst, self.uav, nodes, takeoff, ardupilot
+                    )
         with self.lock:
             if self.closed:
                 return
             replaced = self.pending
+            self.missions = missions
+            self.last_command = (kind, nodes)
             self.pending = (kind, [int(v) for v in route])
-            going_home = kind == "rtl" or not route_nodes(route, self.fleet.instance.source)
+            going_home = kind == "rtl" or not nodes
             self.intent = "hold" if kind == "hold" else "rtl" if going_home else "mission"
             self.intent_until = math.inf
             busy, vehicle = self.busy, self.vehicle
             self.wake.notify_all()
         if replaced is not None:
-            logger.info(
-                "UAV %d: %s superseded by %s before it was sent", self.uav, replaced[0], kind
-            )
+            logger.info("%s: %s superseded by %s before it was sent", self.name, replaced[0], kind)
         if busy == "upload" and vehicle is not None:
             vehicle.cancel_upload()  # the new command is what counts now
+
+    def _flying(self, nodes: list[int]) -> bool:
+        """Whether the vehicle is flying our mission and has exactly ``nodes`` left."""
+        st = self.state
+        return (
+            self.flown is not None
+            and self.pending is None
+            and self.busy is None
+            and FLIGHT_MODES.get(st.flight_mode or "") == "mission"
+            and self.flown.remaining() == nodes
+        )
 
     # -- worker thread -------------------------------------------------------------------------
     def _run(self) -> None:
@@ -215,28 +314,36 @@ class _Link:
                     with self.lock:
                         if not self.closed:
                             self.wake.wait(RETRY_DELAY)
-                continue
+                    continue
+            self._housekeeping()
             with self.lock:
-                while self.pending is None and not self.closed:
-                    self.wake.wait()
+                if self.pending is None and not self.closed:
+                    self.wake.wait(HOUSEKEEPING)
                 if self.closed:
                     return
-                assert self.pending is not None
+                if self.pending is None:
+                    continue
                 (kind, route), self.pending = self.pending, None
                 self.busy = kind
             ok = False
+            began = time.monotonic()
             try:
                 self._execute(kind, route)
                 self.error, ok = None, True
             except SwarmSearchError as err:
-                self.error = str(err)
-                logger.warning("UAV %d (%s): %s failed: %s", self.uav, self.url, kind, err)
+                self.error = self._with_reason(str(err), began)
+                logger.warning("%s (%s): %s failed: %s", self.name, self.url, kind, self.error)
             except Exception as err:  # a worker must survive whatever MAVSDK throws
                 self.error = repr(err)
-                logger.exception("UAV %d (%s): %s failed", self.uav, self.url, kind)
+                logger.exception("%s (%s): %s failed", self.name, self.url, kind)
             finally:
                 with self.lock:
                     self.busy = None
+                    if not ok:
+                        what = "mission start" if kind == "upload" else kind
+                        self.notices.append(
+                            Notice("refused", f"{self.name}: {what} failed: {self.error}")
+                        )
                     if self.pending is None:  # else the next command's intent stands
                         if ok:
                             self.intent_until = time.monotonic() + INTENT_GRACE
@@ -250,58 +357,184 @@ class _Link:
             first = not self.attempted.is_set()
             self.error = str(err)
             self.attempted.set()
-            (logger.warning if first else logger.debug)("UAV %d: %s", self.uav, err)
+            (logger.warning if first else logger.debug)("%s: %s", self.name, err)
             return False
         with self.lock:
             if self.closed:
                 vehicle.close()
                 return False
             self.vehicle = vehicle
+        self.connected_at = time.monotonic()
         vehicle.watch(self._on_telemetry)
         self.error = None
         self.connected.set()
         self.attempted.set()
-        logger.info("UAV %d: connected on %s (system %d)", self.uav, self.url, vehicle.system_id)
+        logger.info("%s: connected on %s (system %d)", self.name, self.url, vehicle.system_id)
         return True
+
+    def _housekeeping(self) -> None:
+        """Ask for telemetry while position or battery is not fresh; alert if it never comes."""
+        now = time.monotonic()
+        fleet = self.fleet
+        with self.lock:
+            st = self.state
+            fresh = st.fresh("position", now, fleet.stale_after) and st.fresh(
+                "battery", now, fleet.stale_after
+            )
+            if fresh:
+                self.quiet_since, self.quiet_alerted = None, False
+                return
+            if self.quiet_since is None:
+                self.quiet_since = now
+            ask = now - self.asked >= max(fleet.stale_after, 1.0)
+            alert = not self.quiet_alerted and now - self.quiet_since >= fleet.timeout
+            heard = st.fresh("armed", now, fleet.stale_after)
+            if alert and heard:
+                self.quiet_alerted = True
+                missing = [k for k in ("position", "battery") if not st.fresh(k, now, 1e9)]
+                what = " and ".join(missing) or "fresh position and battery"
+                self.notices.append(
+                    Notice(
+                        "no_telemetry",
+                        f"{self.name}: heartbeats but no {what} for {fleet.timeout:g} s after "
+                        "asking for telemetry (MAV_CMD_SET_MESSAGE_INTERVAL"
+                        + (", REQUEST_DATA_STREAM" if self._ardupilot() else "")
+                        + "): it cannot be planned; check the link and the stream settings",
+                    )
+                )
+            vehicle = self.vehicle
+        if ask and vehicle is not None:
+            self.asked = now
+            try:
+                vehicle.request_telemetry(fleet.rate)
+            except Exception as err:  # MAVSDK refusing to send: try again next round
+                logger.warning("%s: asking for telemetry failed: %s", self.name, err)
+
+    def _ardupilot(self) -> bool:
+        return bool(self.vehicle is not None and self.vehicle.is_ardupilot)
+
+    def _wait(self, ready: Any, seconds: float) -> bool:
+        """Wait up to ``seconds`` for ``ready()`` (called under the lock) or a new command."""
+        deadline = time.monotonic() + seconds
+        with self.lock:
+            while not ready():
+                left = deadline - time.monotonic()
+                if left <= 0 or self.closed or self.pending is not None:
+                    return False
+                self.wake.wait(min(left, 0.1))
+        return True
+
+    def _fresh_state(self) -> bool:
+        """Fresh enough to decide: heartbeat (armed, mode), landed state (unless the
+        vehicle sends none), and in the air a position."""
+        now, within = time.monotonic(), self.fleet.stale_after
+        st = self.state
+        if not st.fresh("armed", now, within):
+            return False
+        if not st.fresh("landed_state", now, within) and (
+            st.landed_state is not None or now - self.connected_at < within
+        ):
+            return False
+        return st.airborne is False or st.fresh("position", now, within)
+
+    def _readiness(self) -> list[str]:
+        """What keeps the vehicle from flying now (empty: ready)."""
+        st, now, within = self.state, time.monotonic(), self.fleet.stale_after
+        problems = []
+        if st.gps_fix is not None and st.gps_fix < 3:
+            problems.append(f"no 3D GPS fix (fix type {st.gps_fix})")
+        if st.prearm is False:
+            problems.append("pre-arm checks failing")
+        if not st.fresh("position", now, within):
+            problems.append("no position")
+        if not st.fresh("battery", now, within):
+            problems.append("no battery reading")
+        return problems
+
+    def _with_reason(self, error: str, since: float) -> str:
+        """``error`` with the autopilot's own words since ``since`` (waits briefly for them)."""
+        if not self._wait(lambda: any(t >= since - 0.5 for t, _, _ in self.texts), 0.5):
+            pass
+        with self.lock:
+            said = [text for t, sev, text in self.texts if t >= since - 0.5 and sev <= TEXT_NOTICE]
+        return f"{error} (autopilot: {'; '.join(dict.fromkeys(said))})" if said else error
 
     def _execute(self, kind: str, route: list[int]) -> None:
         vehicle = self.vehicle
+        assert vehicle is not None
+        if not self._wait(self._fresh_state, self.fleet.timeout):
+            if self.pending is not None or self.closed:
+                return  # replaced by a newer command
+            raise SwarmSearchError(
+                f"no fresh telemetry (heartbeat, landed state; in the air a position) within "
+                f"{self.fleet.timeout:g} s: nothing decided, nothing sent"
+            )
         nodes = route_nodes(route, self.fleet.instance.source)
         if kind == "rtl" or (kind == "upload" and not nodes):
-            with self.lock:
-                self.mission, self.mission_total = [], 0
             vehicle.return_to_launch()
+            with self.lock:
+                self.flown = None
         elif kind == "hold":
             vehicle.hold()
         elif kind == "upload":
-            with self.lock:
-                airborne = bool(self.state.airborne)
-                armed = self.state.armed
-            items, seqs = route_mission(
-                self.fleet.instance, self.uav, nodes, not airborne, bool(vehicle.is_ardupilot)
-            )
-            with self.lock:  # the old mission's progress no longer counts
-                self.mission, self.mission_total = [], 0
-            vehicle.upload_mission(items)
-            with self.lock:
-                self.mission = list(zip(seqs, nodes, strict=True))
-                self.mission_total, self.reported, self.state.progress = len(items), 0, None
-            if self.fleet.arm and not airborne and not armed:
-                vehicle.arm()
-            if airborne:  # a re-upload in flight: fly the new mission from its first node
-                try:
-                    vehicle.set_current_item(seqs[0])
-                except SwarmSearchError as err:
-                    logger.warning("UAV %d: %s (the vehicle may skip new items)", self.uav, err)
-            vehicle.start_mission()
+            self._fly(vehicle, nodes)
 
+    def _fly(self, vehicle: Autopilot, nodes: list[int]) -> None:
+        with self.lock:
+            airborne = bool(self.state.airborne)
+        if not airborne:
+            if not self._wait(lambda: not self._readiness(), self.fleet.ready_timeout):
+                if self.pending is not None or self.closed:
+                    return
+                with self.lock:
+                    problems = self._readiness()
+                    said = [t for _, sev, t in self.texts if sev <= TEXT_NOTICE][-3:]
+                words = f" (autopilot: {'; '.join(said)})" if said else ""
+                raise SwarmSearchError(
+                    f"not ready to fly after {self.fleet.ready_timeout:g} s: "
+                    f"{', '.join(problems)}{words}; not armed"
+                )
+        inst = self.fleet.instance
+        with self.lock:
+            items, seqs = self.missions[not airborne, vehicle.is_ardupilot]
+        rtl = len(items) - 1
+        first = 1 if vehicle.is_ardupilot else 0  # the first item after home: takeoff or speed
+        flown = Flown(seqs, nodes, len(items), first, rtl, inst.coords[nodes])
+        with self.lock:  # the old mission's progress no longer counts
+            self.flown = None
+            self.fixes.clear()
+        vehicle.upload_mission(items)
+        with self.lock:
+            self.flown = flown
+        vehicle.set_current_item(flown.first)
+        armed_here = False
+        try:
+            if self.fleet.arm and not airborne and not self.state.armed:
+                vehicle.arm()
+                armed_here = True
+            vehicle.start_mission()
+        except SwarmSearchError:
+            with self.lock:
+                still_down = self.state.airborne is not True
+            if still_down and (armed_here or self.state.armed):
+                try:
+                    vehicle.disarm()
+                    logger.info("%s: disarmed again on the ground", self.name)
+                except SwarmSearchError as err:
+                    logger.warning("%s: could not disarm: %s", self.name, err)
+            raise
+
+    # -- telemetry (MAVSDK's threads) -----------------------------------------------------------
     def _on_telemetry(self, kind: str, value: Any) -> None:
-        """MAVSDK's thread: keep the latest value (and note reached waypoints)."""
+        """Keep the latest value; note visits from evidence; pass the autopilot's texts on."""
+        now = time.monotonic()
         with self.lock:
             st = self.state
-            st.last = time.monotonic()
+            st.at[kind] = now
             if kind == "position":
                 st.lat, st.lon, st.alt = value
+                if self.flown is not None:
+                    self.fixes.append((st.lat, st.lon))
             elif kind == "battery":
                 st.battery = value
             elif kind == "flight_mode":
@@ -310,31 +543,105 @@ class _Link:
                 st.landed_state = value
             elif kind == "armed":
                 st.armed = value
-            elif kind == "progress":
-                st.progress = value
+            elif kind == "gps_fix":
+                st.gps_fix = value
+            elif kind == "prearm":
+                st.prearm = value
+            elif kind == "current":
+                st.current = value
                 self._progress(*value)
+            elif kind == "reached":
+                self._reached_item(value)
+            elif kind == "status_text":
+                self._status_text(now, *value)
             st.flown_landed |= st.landed_state in AIRBORNE_STATES
             st.flown_armed |= bool(st.armed)
+            self.wake.notify_all()
+
+    def _mark(self, index: int, why: str) -> None:
+        f = self.flown
+        assert f is not None
+        if index in f.reached:
+            return
+        f.reached.add(index)
+        self.reached.append(f.nodes[index])
+        logger.debug("%s: node %d reached (%s)", self.name, f.nodes[index], why)
+
+    def _near_waypoints(self) -> None:
+        """Nodes of the mission flown that positions received came close to (under the lock,
+        on the engine's thread: pyproj must not run on MAVSDK's)."""
+        f, fixes = self.flown, list(self.fixes)
+        self.fixes.clear()
+        if f is None or not fixes or not f.nodes:
+            return
+        lat, lon = np.array(fixes).T
+        xy = self.fleet.frame.from_lonlat(np.column_stack([lon, lat]))
+        d = np.hypot(f.coords[None, :, 0] - xy[:, None, 0], f.coords[None, :, 1] - xy[:, None, 1])
+        for j in range(len(fixes)):
+            for i in np.flatnonzero(d[j] <= self.fleet.reach_radius):
+                self._mark(int(i), "position")
+
+    def _ours(self, total: int) -> bool:
+        f = self.flown
+        return f is not None and (total <= 0 or total == f.total)
 
     def _progress(self, current: int, total: int) -> None:
-        if not self.mission or (total > 0 and total != self.mission_total):
-            return  # no mission of ours, or a report about the previous one
-        while self.reported < len(self.mission) and self.mission[self.reported][0] < current:
-            self.reached.append(self.mission[self.reported][1])
-            self.reported += 1
+        f = self.flown
+        if f is None or not self._ours(total):
+            return
+        if not f.confirmed:
+            f.confirmed = current == f.first  # from now on the index is the one we set
+            return
+        for i, seq in enumerate(f.seqs):
+            if f.first <= seq < current:
+                self._mark(i, "mission progress")
+
+    def _reached_item(self, seq: int) -> None:
+        f = self.flown
+        if f is None or not f.confirmed or seq not in f.seqs:
+            return
+        self._mark(f.seqs.index(seq), "MISSION_ITEM_REACHED")
+
+    def _status_text(self, now: float, severity: int, text: str) -> None:
+        self.texts.append((now, severity, text))
+        if severity > TEXT_NOTICE:
+            logger.info("%s says: %s", self.name, text)
+            return
+        if now - self.text_sent.get(text, -math.inf) < TEXT_REPEAT:
+            return
+        self.text_sent[text] = now
+        logger.warning("%s says: %s", self.name, text)
+        self.notices.append(Notice("autopilot", f"{self.name}: {text}"))
 
     # -- reading -------------------------------------------------------------------------------
-    def report(self, now: float) -> tuple[VehicleState, list[int], str | None] | None:
-        """The latest state, the nodes reached since the last report and the commanded
-        mode still to be shown by the vehicle (if any); ``None`` if not fresh."""
+    def report(self, now: float) -> tuple[VehicleState, list[int], list[Notice], str | None] | None:
+        """The latest state, the nodes reached and the notices since the last report and
+        the commanded mode still to be shown (if any).
+
+        ``None`` if nothing was heard for ``stale_after`` s, unless the link, connected,
+        has a command under way (its mode is what the command leads to: the engine must
+        not take a vehicle it just started for finished) or notices to deliver.
+        """
         with self.lock:
             st = self.state
-            if now - st.last > self.fleet.stale_after:
+            heard = now - st.last <= self.fleet.stale_after
+            commanding = self.busy is not None or self.pending is not None
+            if not heard and not (self.vehicle is not None and (commanding or self.notices)):
                 return None
+            self._near_waypoints()
             reached, self.reached = self.reached, []
+            notices, self.notices = self.notices, []
             if self.intent is not None and now > self.intent_until:
                 self.intent = None
-            return dataclasses.replace(st), reached, self.intent
+            return dataclasses.replace(st, at=dict(st.at)), reached, notices, self.intent
+
+    def final_leg(self, st: VehicleState) -> bool:
+        """Whether the vehicle is flying the route's own final RTL item."""
+        f = self.flown
+        if f is None or FLIGHT_MODES.get(st.flight_mode or "") != "mission":
+            return False
+        on_rtl = f.confirmed and st.current is not None and st.current[0] >= f.rtl
+        return on_rtl or (bool(f.nodes) and len(f.reached) == len(f.nodes))
 
     def shown(self, mode: str) -> None:
         """The vehicle reports ``mode``: a command leading to it has taken effect."""
@@ -357,10 +664,10 @@ class _Link:
             vehicle.close()
 
 
-def _default_connect(url: str, timeout: float) -> Any:
+def _default_connect(url: str, timeout: float) -> Autopilot:
     from swarmsearch.vehicles.mavsdk_link import MavsdkVehicle
 
-    return MavsdkVehicle(url, timeout)
+    return MavsdkVehicle(url, timeout)  # mypy: MavsdkVehicle implements Autopilot
 
 
 class MavlinkFleet:
@@ -373,18 +680,22 @@ class MavlinkFleet:
     options
         ``connections``: one MAVSDK connection URL per UAV of the instance, in UAV order
         (a list, or an object keyed by UAV index), e.g. ``["udpin://0.0.0.0:14541",
-        "udpin://0.0.0.0:14542"]``. Optional: ``timeout`` (s, default 10: heartbeat wait
-        and every transfer/command), ``stale_after`` (s, default 3: a vehicle silent
-        that long is not reported, so the engine declares it lost after its
-        ``lost_after``), ``arm`` (default true: arm a vehicle on the ground before
-        starting its mission) and ``home_radius`` (m, default 15: a vehicle that lands
-        this close to the source is home, further away it is ``depleted``).
+        "udpin://0.0.0.0:14542"]``. Optional (see :data:`DEFAULTS`): ``timeout`` (s,
+        default 10: heartbeat wait, every transfer/command, and the wait for fresh
+        telemetry before a command), ``stale_after`` (s, default 3: older values are
+        unknown; a vehicle silent that long is not reported, so the engine declares it
+        lost after its ``lost_after``), ``arm`` (default true: arm a vehicle on the
+        ground before starting its mission), ``home_radius`` (m, default 15: a vehicle
+        that lands this close to the source is home, further away it is ``depleted``),
+        ``reach_radius`` (m, default 5: a position this close to a waypoint is a visit),
+        ``ready_timeout`` (s, default 30: wait for the pre-flight checks) and ``rate``
+        (Hz, default 4: telemetry rate asked for).
     wait
         Wait for every vehicle to answer (up to ``timeout``) and raise a
         :class:`SwarmSearchError` naming those that did not; without it (a restart)
         vehicles connect in the background and commands wait for them.
     connect
-        ``connect(url, timeout)`` returning a connected vehicle (for tests of other
+        ``connect(url, timeout)`` returning a connected autopilot (for tests of other
         transports; default :class:`swarmsearch.vehicles.mavsdk_link.MavsdkVehicle`).
 
     Raises
@@ -434,6 +745,11 @@ class MavlinkFleet:
         self.timeout = _positive(opts, "timeout")
         self.stale_after = _positive(opts, "stale_after")
         self.home_radius = _positive(opts, "home_radius")
+        self.reach_radius = _positive(opts, "reach_radius")
+        self.ready_timeout = _positive(opts, "ready_timeout")
+        self.rate = _positive(opts, "rate")
+        if self.rate > 50:
+            raise SwarmSearchError(f"mavlink: rate must be at most 50 Hz, got {self.rate}")
         self.arm = opts.get("arm", DEFAULTS["arm"])
         if not isinstance(self.arm, bool):
             raise SwarmSearchError(f"mavlink: arm must be true or false, got {self.arm!r}")
@@ -450,18 +766,23 @@ class MavlinkFleet:
         if missing:
             self.close()
             why = "; ".join(
-                f"UAV {link.uav} ({link.url}): {link.error or 'no answer'}" for link in missing
+                f"{link.name} ({link.url}): {link.error or 'no answer'}" for link in missing
             )
             raise SwarmSearchError(f"mavlink: {why}")
+
+    def to_xy(self, lat: float, lon: float) -> tuple[float, float]:
+        """Instance metres of a WGS 84 position."""
+        x, y = self.frame.from_lonlat(np.array([[lon, lat]]))[0]
+        return float(x), float(y)
 
     # -- commands ------------------------------------------------------------------------------
     def _link(self, uav: int) -> _Link:
         if not 0 <= uav < len(self.links):
-            raise SwarmSearchError(f"unknown UAV {uav} (UAVs 0..{len(self.links) - 1})")
+            raise SwarmSearchError(f"unknown UAV {uav + 1} (UAVs 1..{len(self.links)})")
         return self.links[uav]
 
     def upload(self, uav: int, route: Sequence[int]) -> None:
-        """Upload ``route`` as the vehicle's mission and start it (in the background)."""
+        """Fly ``route`` (in the background; not sent again if the vehicle flies it already)."""
         self._link(uav).command("upload", route)
 
     def hold(self, uav: int) -> None:
@@ -478,13 +799,16 @@ class MavlinkFleet:
             "real vehicles make their own"
         )
 
+    def now(self) -> float:
+        """Wall-clock seconds: real vehicles fly in real time, and so does the mission clock."""
+        return time.time()
+
     # -- telemetry -----------------------------------------------------------------------------
     def advance(self, dt: float) -> list[Telemetry]:
         """The latest telemetry of every vehicle heard from in the last ``stale_after`` s.
 
-        ``dt`` is ignored: real vehicles fly in real time. A vehicle that has not sent a
-        position yet (but heartbeats) is reported at its start node, where the engine
-        believes it is.
+        ``dt`` is ignored: real vehicles fly in real time. Position and battery are
+        ``None`` unless fresh; reached nodes and notices are reported once.
         """
         now = time.monotonic()
         sx, sy = (float(c) for c in self.instance.coords[self.instance.source])
@@ -493,21 +817,27 @@ class MavlinkFleet:
             got = link.report(now)
             if got is None:
                 continue
-            st, reached, intent = got
-            if st.lat is None or st.lon is None:  # no position yet: where the engine thinks
-                x, y = self.instance.coords[self.instance.starts[link.uav]]
+            st, reached, notices, intent = got
+            x: float | None = None
+            y: float | None = None
+            if st.lat is not None and st.lon is not None:
+                px, py = self.to_xy(st.lat, st.lon)
+                near: bool | None = math.hypot(px - sx, py - sy) <= self.home_radius
+                if st.fresh("position", now, self.stale_after):
+                    x, y = px, py
             else:
-                x, y = self.frame.from_lonlat(np.array([[st.lon, st.lat]]))[0]
-            near = math.hypot(float(x) - sx, float(y) - sy) <= self.home_radius
-            battery = 1.0 if st.battery is None else st.battery
+                near = None
+            battery = st.battery if st.fresh("battery", now, self.stale_after) else None
             mode = fleet_mode(st, near)
+            if mode == "mission" and link.final_leg(st):
+                mode = "rtl"  # the route's own return: the planned end
             if intent is not None and mode not in ("landed", "depleted"):
                 if mode == intent:
                     link.shown(mode)
                 mode = intent
             out.append(
                 Telemetry(
-                    link.uav, float(x), float(y), battery, self.capacities[link.uav], mode, reached
+                    link.uav, x, y, battery, self.capacities[link.uav], mode, reached, notices
                 )
             )
         return out
@@ -534,6 +864,9 @@ class MavlinkFleet:
             "stale_after": self.stale_after,
             "arm": self.arm,
             "home_radius": self.home_radius,
+            "reach_radius": self.reach_radius,
+            "ready_timeout": self.ready_timeout,
+            "rate": self.rate,
         }
 
     @classmethod

@@ -6,8 +6,11 @@ reads no wall clock; :meth:`MissionEngine.step` moves mission time on by ``dt``:
 
 1. the fleet advances and reports telemetry; reached nodes become visited (for good);
 2. events are detected from telemetry alone: a UAV silent for ``lost_after`` seconds
-   is lost, one turning home by itself returns early, a new one has joined, a battery
-   dropped suddenly or reads lower than the model predicted;
+   is lost, one turning home by itself with nodes left returns early, a new one has
+   joined, a battery dropped suddenly or reads lower than the model predicted; a UAV
+   reporting no fresh position or battery is ``stale`` (kept out of replanning until it
+   reports again: it is never planned from a guess); what the fleet says (an
+   autopilot's text, a refused command) becomes an event;
 3. while running, any event, a shrinking battery margin or ``replan_every`` seconds
    since the last plan replan the residual instance through the front door
    (:func:`swarmsearch.plan` with ``reserve``): every replan is kept with its reason.
@@ -15,6 +18,9 @@ reads no wall clock; :meth:`MissionEngine.step` moves mission time on by ``dt``:
 Battery is modelled per UAV as a consumption rate (battery seconds per second of
 flight), estimated from telemetry with a prior of 1 (the model); a UAV's remaining
 flight time per the model is its battery divided by that rate.
+
+With a fleet flying in real time (:meth:`~swarmsearch.vehicles.protocol.Fleet.now` is
+not ``None``) the mission clock follows the fleet's wall clock, across a restart too.
 """
 
 from __future__ import annotations
@@ -97,6 +103,7 @@ class Track:
     anchor_airtime: float = 0.0
     anchor_rate: float = 1.0
     commanded_rtl: bool = False
+    stale: bool = False  # no fresh position/battery: x, y, battery are the last known
 
     @property
     def battery_s(self) -> float:
@@ -203,6 +210,8 @@ class MissionEngine:
         self.outbox = Outbox()
         #: Local metres to (lon, lat), set by the service for geographic instances.
         self.lonlat: Callable[[float, float], tuple[float, float]] | None = None
+        self.wall: float | None = None  # the fleet's clock at the last step (real time)
+        self.deferred: str | None = None  # a replan waiting for fresh telemetry
 
     # -- first plan and commands ---------------------------------------------------------------
     def initial_plan(self) -> None:
@@ -297,14 +306,22 @@ class MissionEngine:
         """Move mission time on by ``dt`` seconds (no wall clock involved)."""
         if not self.active or dt <= 0:
             return
+        now = self.fleet.now()
+        if now is not None:  # real time: the clock follows the fleet's, outages included
+            dt = max(now - self.wall, 0.0) if self.wall is not None else dt
+            self.wall = now
         self.clock += dt
         reasons: list[str] = []
         seen = set()
+        refused = False
         for tel in self.fleet.advance(dt):
             while tel.uav >= len(self.tracks):
                 reasons.append(self._join(tel))
             seen.add(tel.uav)
             reasons.extend(self._absorb(self.tracks[tel.uav], tel, dt))
+            refused |= self.tracks[tel.uav].status == "idle" and any(
+                n.kind == "refused" for n in tel.notices
+            )
         for t in self.tracks:
             if t.uav not in seen and t.status in (*AIRBORNE, "idle"):
                 if self.clock - t.last_seen > self.lost_after:
@@ -318,22 +335,44 @@ class MissionEngine:
             if reasons:
                 self.replan("; ".join(dict.fromkeys(reasons)))
             if not any(t.status in AIRBORNE for t in self.tracks):
-                self.state = "completed"
-                self._event("completed", None, f"mission completed: coverage {self.coverage:.1%}")
+                if refused:  # nobody could take off: not a finished mission
+                    self.state = "paused"
+                    self._event(
+                        "start_refused",
+                        None,
+                        "mission paused: no UAV could take off (see the refusals); "
+                        "resume to try again",
+                    )
+                else:
+                    self.state = "completed"
+                    cov = self.coverage
+                    self._event("completed", None, f"mission completed: coverage {cov:.1%}")
         elif self.state == "paused":
             self._paused_watchdog()
         self._sample()
 
     def _absorb(self, t: Track, tel: Telemetry, dt: float) -> list[str]:
         reasons = []
-        before, battery_before = t.status, t.battery_s
-        t.x, t.y, t.battery, t.last_seen = tel.x, tel.y, tel.battery, self.clock
+        before, battery_before, was_stale = t.status, t.battery_s, t.stale
+        t.last_seen, t.stale = self.clock, tel.stale
+        if tel.x is not None and tel.y is not None:
+            t.x, t.y = tel.x, tel.y
+        if tel.battery is not None:
+            t.battery = tel.battery
+        for notice in tel.notices:
+            self._event(notice.kind, t.uav, notice.message)
+        if t.stale and not was_stale:
+            self._event("stale", t.uav, f"UAV {t.uav + 1}: no fresh position/battery, not planned")
+        elif was_stale and not t.stale:
+            reasons.extend([self.deferred] if self.deferred else [])
+            reasons.append(f"UAV {t.uav + 1} reports again")
+            self.deferred = None
         for node in tel.reached:
             self._visit(node, t.uav)
             if node in t.route:
                 t.route = t.route[t.route.index(node) + 1 :]
         status = _MODE_STATUS.get(tel.mode, before)
-        if before in AIRBORNE and status in AIRBORNE:
+        if before in AIRBORNE and status in AIRBORNE and not (t.stale or was_stale):
             used = battery_before - t.battery_s
             if used > 2.5 * dt * max(t.rate, 1.0) + 0.01 * t.capacity:
                 self._event("battery_drop", t.uav, f"UAV {t.uav} battery dropped by {used:.0f} s")
@@ -341,7 +380,8 @@ class MissionEngine:
             else:
                 t.used += max(used, 0.0)
                 t.airtime += dt
-        if status == "rtl" and before != "rtl" and not t.commanded_rtl:
+        nodes_left = [v for v in t.route if v != self.instance.source]
+        if status == "rtl" and before != "rtl" and not t.commanded_rtl and nodes_left:
             self._event("return_early", t.uav, f"UAV {t.uav} is returning early on its own")
             reasons.append(f"UAV {t.uav} returns early")
         if status == "depleted" and before != "depleted":
@@ -352,7 +392,7 @@ class MissionEngine:
         t.status = status
         if status in ("home", "rtl", "depleted"):
             t.route = []
-        if status == "flying" and t.airtime > t.anchor_airtime:
+        if status == "flying" and t.airtime > t.anchor_airtime and not t.stale:
             predicted = t.anchor_battery - t.anchor_rate * (t.airtime - t.anchor_airtime)
             if t.battery_s < predicted - max(0.03 * t.capacity, 5.0):
                 self._event(
@@ -380,7 +420,7 @@ class MissionEngine:
         """Replan when a flying UAV's route home no longer fits its battery with margin."""
         hard, soft = False, False
         for t in self.tracks:
-            if t.status != "flying":
+            if t.status != "flying" or t.stale:
                 continue
             need = self.route_time(t)
             hard |= need > t.available
@@ -401,8 +441,14 @@ class MissionEngine:
         positions: list[tuple[float, float] | None] = []
         remaining: list[float] = []
         home_now: list[int] = []
+        if all(t.stale for t in self.tracks if t.status in ("flying", "holding", "idle")) and any(
+            t.stale for t in self.tracks
+        ):  # nobody to plan but from guesses: plan when they report
+            self.deferred = reason
+            logger.info("mission %s: replan (%s) waits for fresh telemetry", self.id, reason)
+            return
         for t in self.tracks:
-            plannable = t.status in ("flying", "holding", "idle")
+            plannable = t.status in ("flying", "holding", "idle") and not t.stale
             if plannable and t.available * (1 - self.reserve) < self.home_time(t):
                 home_now.append(t.uav)
                 plannable = False
@@ -528,6 +574,7 @@ class MissionEngine:
             "rate": round(t.rate, 4),
             "next": t.route[0] if t.route else None,
             "route_left": len(t.route),
+            "stale": t.stale,
         }
         if self.lonlat is not None:
             out["lon"], out["lat"] = self.lonlat(t.x, t.y)
@@ -554,7 +601,7 @@ class MissionEngine:
             return
         self.last_sample = self.clock
         for t in self.tracks:
-            if t.status != "lost":
+            if t.status != "lost" and not t.stale:  # a stale position is no sample
                 self.outbox.telemetry.append(
                     {"uav": t.uav, "clock": self.clock, "x": t.x, "y": t.y}
                     | {"battery": t.battery, "status": t.status}
@@ -575,6 +622,7 @@ class MissionEngine:
             "last_plan": self.last_plan,
             "instance": self.instance.to_dict(),
             "tracks": [dataclasses.asdict(t) for t in self.tracks],
+            "wall": self.wall,
             "fleet_kind": self.fleet.kind,
             "fleet": self.fleet.snapshot(),
         }
@@ -587,3 +635,7 @@ class MissionEngine:
         self.last_plan = float(saved["last_plan"])
         self.tracks = [Track(**t) for t in saved["tracks"]]
         self.visited = dict(visited)
+        wall = saved.get("wall")
+        self.wall = float(wall) if wall is not None else None
+        for t in self.tracks:  # where they are now is unknown until they report
+            t.stale = t.stale or (self.wall is not None and t.status in (*AIRBORNE, "idle"))

@@ -18,9 +18,9 @@ from typing import Any
 
 import numpy as np
 
-from swarmsearch.c2.fleet import Telemetry
 from swarmsearch.errors import SwarmSearchError
 from swarmsearch.instance import Instance
+from swarmsearch.vehicles.protocol import Telemetry
 
 FAULTS = ("battery_drop", "lost", "return_early", "join")
 
@@ -233,6 +233,10 @@ class SimFleet:
             if v.mode == "hold" and left > 0:
                 v.energy -= rate * left
 
+    def now(self) -> None:
+        """``None``: simulated time is what the engine steps (no wall clock)."""
+        return None
+
     # -- persistence ---------------------------------------------------------------------------
     def snapshot(self) -> dict[str, Any]:
         return {
@@ -256,6 +260,9 @@ class SimFleet:
         fleet.vehicles = [SimVehicle(**v) for v in state["vehicles"]]
         fleet.rng.bit_generator.state = state["rng"]
         return fleet
+
+    def close(self) -> None:
+        """Nothing to release (the protocol's ``close``)."""
 
     @property
     def depleted(self) -> list[int]:

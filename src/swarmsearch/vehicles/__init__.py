@@ -1,36 +1,23 @@
-"""Talking to real vehicles: a small interface the command line and the C2 server share.
+"""Vehicles: the one protocol every fleet implements, missions and MAVLink links.
 
-A :class:`Vehicle` is a connected autopilot that takes a mission. :func:`connect`
-opens one over MAVLink (MAVSDK); missions come from
-:func:`swarmsearch.vehicles.mission.uav_mission`.
+:mod:`swarmsearch.vehicles.protocol` declares what the C2 engine needs from a fleet
+(:class:`Fleet`, :class:`Telemetry`) and what a MAVLink fleet needs from one
+autopilot (:class:`Autopilot`, a :class:`Vehicle` that also reports telemetry and
+takes commands). :func:`connect` opens one over MAVLink (MAVSDK); missions come from
+:func:`swarmsearch.vehicles.mission.uav_mission` (imported on first use: it needs the
+geographic stack).
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from typing import Protocol
+from typing import Any
 
-from swarmsearch.vehicles.mission import MissionItem, flying_uavs, mission_nodes, uav_mission
+from swarmsearch.vehicles.protocol import MODES, Autopilot, Fleet, Notice, Telemetry, Vehicle
 
-
-class Vehicle(Protocol):
-    """A connected vehicle that accepts missions."""
-
-    @property
-    def system_id(self) -> int:
-        """The vehicle's MAVLink system id."""
-        ...
-
-    def upload_mission(self, items: Sequence[MissionItem]) -> None:
-        """Replace the vehicle's mission with ``items`` (raises ``SwarmSearchError``)."""
-        ...
-
-    def close(self) -> None:
-        """Release the connection."""
-        ...
+_MISSION = ("MissionItem", "flying_uavs", "mission_nodes", "uav_mission")
 
 
-def connect(url: str, timeout: float = 10.0) -> Vehicle:
+def connect(url: str, timeout: float = 10.0) -> Autopilot:
     """Connect to the first autopilot that answers on a MAVLink connection.
 
     Parameters
@@ -51,4 +38,25 @@ def connect(url: str, timeout: float = 10.0) -> Vehicle:
     return MavsdkVehicle(url, timeout)
 
 
-__all__ = ["MissionItem", "Vehicle", "connect", "flying_uavs", "mission_nodes", "uav_mission"]
+def __getattr__(name: str) -> Any:
+    """The mission helpers without importing the geographic stack up front."""
+    if name in _MISSION:
+        from swarmsearch.vehicles import mission
+
+        return getattr(mission, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+__all__ = [
+    "MODES",
+    "Autopilot",
+    "Fleet",
+    "MissionItem",
+    "Notice",
+    "Telemetry",
+    "Vehicle",
+    "connect",
+    "flying_uavs",
+    "mission_nodes",
+    "uav_mission",
+]

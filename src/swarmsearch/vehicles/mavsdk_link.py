@@ -4,20 +4,24 @@ MAVSDK (``pip install mavsdk``, version 4 or later: the ctypes binding of the C+
 library, no ``mavsdk_server`` process) runs the MAVLink mission protocol -
 ``MISSION_COUNT``, ``MISSION_REQUEST_INT``, ``MISSION_ITEM_INT``, ``MISSION_ACK`` - with
 its own per-message timeouts and retransmissions. On top of that this module bounds
-every transfer by ``timeout`` seconds and retries a transfer that timed out or found
-the vehicle busy.
+every transfer by ``timeout`` seconds and retries a transfer that failed in a way a
+vehicle that just booted answers (timeout, busy, ``TOO_MANY_MISSION_ITEMS`` - ArduPilot
+in its first second - or a protocol error) until ``timeout`` seconds have passed.
 
-For the C2 server it also reports telemetry (:meth:`MavsdkVehicle.watch`: position,
-battery, flight mode, landed state, armed state and mission progress, delivered by
-MAVSDK's own threads through its synchronous callbacks) and sends commands: arm,
-mission start, hold and return to launch.
+For the C2 server it is an :class:`~swarmsearch.vehicles.protocol.Autopilot`: it asks
+for telemetry (:meth:`MavsdkVehicle.request_telemetry`: ArduPilot streams nothing until
+asked), reports it (:meth:`MavsdkVehicle.watch`, from MAVSDK's own threads) and sends
+commands: arm, disarm, set the current mission item, mission start, hold and return to
+launch.
 """
 
 from __future__ import annotations
 
+import json
 import logging
 import math
 import threading
+import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -28,6 +32,27 @@ logger = logging.getLogger("swarmsearch")
 
 #: Transfers retried after a timeout or a busy vehicle, on top of MAVSDK's own.
 RETRIES = 2
+#: Upload results worth another try (a vehicle that just booted, a lost packet).
+TRANSIENT = ("TIMEOUT", "BUSY", "TOO_MANY_MISSION_ITEMS", "PROTOCOL_ERROR")
+#: Seconds between two attempts of an upload that failed transiently.
+RETRY_DELAY = 0.5
+#: MAVLink messages whose rates are asked for (besides the heartbeat, always sent).
+STREAMS = {
+    "GLOBAL_POSITION_INT": 33,
+    "SYS_STATUS": 1,  # battery (ArduPilot), pre-arm check state
+    "GPS_RAW_INT": 24,  # fix type
+    "MISSION_CURRENT": 42,
+    "BATTERY_STATUS": 147,
+    "EXTENDED_SYS_STATE": 245,  # landed state
+    "HOME_POSITION": 242,
+}
+#: ArduPilot's ``REQUEST_DATA_STREAM`` groups holding them (older firmware ignores
+#: ``MAV_CMD_SET_MESSAGE_INTERVAL`` for some): EXTENDED_STATUS, POSITION, EXTRA3.
+ARDUPILOT_STREAMS = (2, 6, 12)
+MAV_CMD_SET_MESSAGE_INTERVAL = 511
+MAV_SYS_STATUS_PREARM_CHECK = 0x10000000
+#: EXTENDED_SYS_STATE landed states, by value.
+LANDED_STATES = ("UNKNOWN", "ON_GROUND", "IN_AIR", "TAKING_OFF", "LANDING")
 
 _log_forwarding = False
 
@@ -96,6 +121,7 @@ class MavsdkVehicle:
         except BaseException:
             self.close()
             raise
+        self._cancelled = threading.Event()
         self._autopilot = self._system.autopilot_type()
         logger.info("connected to system %d (%s)", self.system_id, self._autopilot.name)
 
@@ -138,19 +164,37 @@ class MavsdkVehicle:
             )
             for i, it in enumerate(items)
         ]
-        for attempt in range(RETRIES + 1):
+        self._cancelled.clear()
+        began = time.monotonic()
+        attempts = 0
+        while True:
+            attempts += 1
             result = self._upload_once(raw)
             if result == MissionRawResult.SUCCESS:
                 logger.info("uploaded %d mission items to system %d", len(raw), self.system_id)
                 return
-            retry = result in (MissionRawResult.TIMEOUT, MissionRawResult.BUSY)
-            if not retry or attempt == RETRIES:
+            late = time.monotonic() - began >= self.timeout
+            if result.name not in TRANSIENT or self._cancelled.is_set():
+                break
+            if late and attempts > RETRIES:
                 break
             logger.warning(
-                "mission upload: %s, retrying (%d/%d)", result.name, attempt + 1, RETRIES
+                "mission upload to system %d: %s, retrying (attempt %d)",
+                self.system_id,
+                result.name,
+                attempts + 1,
+            )
+            if self._cancelled.wait(RETRY_DELAY):
+                break
+        hint = ""
+        if result.name == "TOO_MANY_MISSION_ITEMS":
+            hint = (
+                f" for {len(raw)} items (ArduPilot answers this in its first seconds after "
+                "boot; lasting, the vehicle cannot store this many)"
             )
         raise SwarmSearchError(
-            f"mission upload to system {self.system_id} on {self.url} failed: {result.name}"
+            f"mission upload to system {self.system_id} on {self.url} failed: "
+            f"{result.name}{hint} ({attempts} attempt(s) in {time.monotonic() - began:.1f} s)"
         )
 
     def _upload_once(self, raw: list[Any]) -> Any:
@@ -177,15 +221,26 @@ class MavsdkVehicle:
     def watch(self, callback: Callable[[str, Any], None]) -> None:
         """Report telemetry to ``callback(kind, value)`` as it arrives.
 
-        ``callback`` runs on MAVSDK's threads and must return quickly. Kinds and values:
-        ``position`` ``(lat, lon, relative_alt_m)``; ``battery`` remaining fraction 0..1;
-        ``flight_mode`` MAVSDK's flight mode name (``MISSION``, ``HOLD``,
-        ``RETURN_TO_LAUNCH``, ...); ``landed_state`` (``ON_GROUND``, ``IN_AIR``,
-        ``TAKING_OFF``, ``LANDING``, ``UNKNOWN``); ``armed`` bool; ``progress``
-        ``(current, total)`` of the mission (``current`` is the item being flown to).
+        ``callback`` runs on MAVSDK's threads and must return quickly. Nothing is made
+        up: a kind is delivered only when the vehicle sent it. Kinds and values:
+
+        * ``position`` ``(lat, lon, relative_alt_m)`` (``GLOBAL_POSITION_INT``; a zero
+          position, what ArduPilot sends before it has one, is not delivered);
+        * ``battery`` remaining fraction 0..1 (not delivered when the vehicle does not
+          estimate it);
+        * ``flight_mode`` MAVSDK's flight mode name (``MISSION``, ``HOLD``,
+          ``RETURN_TO_LAUNCH``, ...) and ``armed`` bool, with every heartbeat;
+        * ``landed_state`` (``ON_GROUND``, ``IN_AIR``, ``TAKING_OFF``, ``LANDING``,
+          ``UNKNOWN``; ``EXTENDED_SYS_STATE``);
+        * ``current`` ``(seq, total)`` of ``MISSION_CURRENT`` (``total`` 0: not sent)
+          and ``reached`` ``seq`` of ``MISSION_ITEM_REACHED``, as the vehicle sent them;
+        * ``status_text`` ``(severity, text)`` (``STATUSTEXT``: the autopilot's reasons);
+        * ``gps_fix`` the ``GPS_RAW_INT`` fix type (3: 3D fix);
+        * ``prearm`` whether the pre-arm checks pass (``SYS_STATUS``, if the vehicle
+          reports them: ArduPilot does).
         """
         telemetry = self._telemetry_plugin()
-        mission = self._mission
+        direct = self._direct_plugin()
 
         def guarded(kind: str, convert: Callable[[Any], Any]) -> Callable[[Any, Any], None]:
             def deliver(data: Any, _user_data: Any) -> None:
@@ -202,28 +257,104 @@ class MavsdkVehicle:
             percent = float(b.remaining_percent)  # MAVSDK >= 2 reports 0..100
             return None if math.isnan(percent) else min(max(percent / 100.0, 0.0), 1.0)
 
-        telemetry.subscribe_position(
-            guarded(
-                "position",
-                lambda p: (
-                    float(p.latitude_deg),
-                    float(p.longitude_deg),
-                    float(p.relative_altitude_m),
-                ),
-            )
-        )
+        def position(p: Any) -> tuple[float, float, float] | None:
+            lat, lon = float(p.latitude_deg), float(p.longitude_deg)
+            if not (math.isfinite(lat) and math.isfinite(lon)) or (lat == 0.0 and lon == 0.0):
+                return None  # no position yet (ArduPilot sends zeros until it has one)
+            return lat, lon, float(p.relative_altitude_m)
+
+        telemetry.subscribe_position(guarded("position", position))
         telemetry.subscribe_battery(guarded("battery", battery))
         telemetry.subscribe_flight_mode(guarded("flight_mode", lambda m: str(m.name)))
-        telemetry.subscribe_landed_state(guarded("landed_state", lambda s: str(s.name)))
         telemetry.subscribe_armed(guarded("armed", bool))
-        mission.subscribe_mission_progress(
-            guarded("progress", lambda p: (int(p.current), int(p.total)))
-        )
+
+        def raw(name: str, kind: str, convert: Callable[[dict[str, Any]], Any]) -> None:
+            def deliver(message: Any, _user_data: Any) -> None:
+                if message.component_id not in (0, 1):  # MAV_COMP_ID_AUTOPILOT1 only
+                    return
+                guarded(kind, lambda m: convert(json.loads(m.fields_json)))(message, None)
+
+            direct.subscribe_message(name, deliver)
+
+        def landed(f: dict[str, Any]) -> str:
+            state = int(f["landed_state"])
+            return LANDED_STATES[state] if 0 <= state < len(LANDED_STATES) else "UNKNOWN"
+
+        def prearm(f: dict[str, Any]) -> bool | None:
+            if not int(f["onboard_control_sensors_present"]) & MAV_SYS_STATUS_PREARM_CHECK:
+                return None
+            return bool(int(f["onboard_control_sensors_health"]) & MAV_SYS_STATUS_PREARM_CHECK)
+
+        raw("EXTENDED_SYS_STATE", "landed_state", landed)
+        raw("MISSION_CURRENT", "current", lambda f: (int(f["seq"]), int(f.get("total", 0))))
+        raw("MISSION_ITEM_REACHED", "reached", lambda f: int(f["seq"]))
+        raw("STATUSTEXT", "status_text", lambda f: (int(f["severity"]), str(f["text"]).strip()))
+        raw("GPS_RAW_INT", "gps_fix", lambda f: int(f["fix_type"]))
+        raw("SYS_STATUS", "prearm", prearm)
+
+    def request_telemetry(self, rate_hz: float) -> None:
+        """Ask for every message :meth:`watch` reports, ``rate_hz`` times a second.
+
+        ``MAV_CMD_SET_MESSAGE_INTERVAL`` per message (PX4 and ArduPilot), and for
+        ArduPilot also ``REQUEST_DATA_STREAM`` for the groups holding them: ArduPilot
+        streams nothing on a link until a ground station asks (its ``SRn_`` rates
+        default to 0 on most links). Sent without waiting: a refusal is logged, and
+        the fleet notices what still does not arrive.
+        """
+        from mavsdk.plugins.mavlink_direct.mavlink_direct import MavlinkMessage
+
+        direct = self._direct_plugin()
+        sid = self.system_id
+        if self.is_ardupilot:
+            for stream in ARDUPILOT_STREAMS:
+                request = {
+                    "target_system": sid,
+                    "target_component": 1,
+                    "req_stream_id": stream,
+                    "req_message_rate": max(round(rate_hz), 1),
+                    "start_stop": 1,
+                }
+                direct.send_message(
+                    MavlinkMessage("REQUEST_DATA_STREAM", 0, 0, sid, 1, json.dumps(request))
+                )
+        interval_us = round(1e6 / rate_hz)
+        for name, msgid in STREAMS.items():
+            fields: dict[str, Any] = {
+                "target_system": sid,
+                "target_component": 1,
+                "command": MAV_CMD_SET_MESSAGE_INTERVAL,
+                "confirmation": 0,
+                **{f"param{i}": 0.0 for i in range(1, 8)},
+                "param1": float(msgid),
+                "param2": float(interval_us),
+            }
+
+            def answered(result: Any, ack: Any, _ud: Any, name: str = name) -> None:
+                try:
+                    code = json.loads(ack.fields_json).get("result") if ack.fields_json else None
+                except ValueError:
+                    code = None
+                if code != 0:
+                    logger.info(
+                        "system %d: rate of %s not set (%s, MAV_RESULT %s)",
+                        sid,
+                        name,
+                        getattr(result, "name", result),
+                        code,
+                    )
+
+            direct.send_command_async(
+                MavlinkMessage("COMMAND_LONG", 0, 0, sid, 1, json.dumps(fields)), answered
+            )
 
     def arm(self) -> None:
         """Arm the vehicle (raises ``SwarmSearchError`` if it refuses or does not answer)."""
         action = self._action_plugin()
         self._command("arm", action.arm_async)
+
+    def disarm(self) -> None:
+        """Disarm (on the ground; raises ``SwarmSearchError`` if it refuses)."""
+        self._command("disarm", self._action_plugin().disarm_async)
 
     def set_current_item(self, seq: int) -> None:
         """Make mission item ``seq`` the one flown next (``MISSION_SET_CURRENT``).
@@ -250,6 +381,7 @@ class MavsdkVehicle:
 
     def cancel_upload(self) -> None:
         """Cancel a mission upload in progress (nothing happens if there is none)."""
+        self._cancelled.set()
         try:
             self._mission.cancel_mission_upload()
         except Exception as err:  # no transfer, or it ended meanwhile
@@ -261,6 +393,13 @@ class MavsdkVehicle:
 
             self._telemetry = Telemetry(self._system)
         return self._telemetry
+
+    def _direct_plugin(self) -> Any:
+        if getattr(self, "_direct", None) is None:
+            from mavsdk.plugins.mavlink_direct.mavlink_direct import MavlinkDirect
+
+            self._direct = MavlinkDirect(self._system)
+        return self._direct
 
     def _action_plugin(self) -> Any:
         if getattr(self, "_action", None) is None:

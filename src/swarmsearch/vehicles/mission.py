@@ -13,12 +13,14 @@ import numpy as np
 
 from swarmsearch.errors import SwarmSearchError
 from swarmsearch.geo import GeoFrame, frame_of
+from swarmsearch.instance import Instance
 from swarmsearch.plan import Plan
 
 #: MAVLink commands and frames used here.
 MAV_CMD_NAV_WAYPOINT = 16
 MAV_CMD_NAV_RETURN_TO_LAUNCH = 20
 MAV_CMD_NAV_TAKEOFF = 22
+MAV_CMD_DO_CHANGE_SPEED = 178
 MAV_FRAME_GLOBAL = 0
 MAV_FRAME_GLOBAL_RELATIVE_ALT = 3
 MAV_FRAME_MISSION = 2
@@ -134,3 +136,37 @@ def with_home(items: list[MissionItem], frame: GeoFrame) -> list[MissionItem]:
     """
     shifted = [dataclasses.replace(it, seq=it.seq + 1, current=0) for it in items]
     return [dataclasses.replace(home_item(frame), current=1), *shifted]
+
+
+def cruise_speed(instance: Instance, k: int) -> float:
+    """UAV ``k``'s planned cruise speed in m/s: ``instance.speeds[k]`` when the instance
+    has per-UAV speeds (the flight model), else ``instance.speed``.
+
+    Raises
+    ------
+    SwarmSearchError
+        If the speed is not a finite positive number.
+    """
+    speeds = getattr(instance, "speeds", None)
+    speed = float(speeds[k]) if speeds is not None else float(instance.speed)
+    if not (speed > 0 and np.isfinite(speed)):
+        raise SwarmSearchError(f"UAV {k + 1}: cruise speed {speed} m/s is not a positive number")
+    return speed
+
+
+def with_speed(items: list[MissionItem], instance: Instance, k: int) -> list[MissionItem]:
+    """``items`` with a ``MAV_CMD_DO_CHANGE_SPEED`` to :func:`cruise_speed` (ground speed)
+    after the takeoff item (first if there is none), so the vehicle flies the planned
+    speed rather than its own default (ArduCopter ``WPNAV_SPEED``, PX4 ``MPC_XY_CRUISE``).
+    """
+    at = 1 if items and items[0].command == MAV_CMD_NAV_TAKEOFF else 0
+    speed = MissionItem(
+        seq=0,
+        command=MAV_CMD_DO_CHANGE_SPEED,
+        frame=MAV_FRAME_MISSION,
+        param1=1.0,  # ground speed
+        param2=cruise_speed(instance, k),
+        param3=-1.0,  # throttle unchanged
+    )
+    out = [*items[:at], speed, *items[at:]]
+    return [dataclasses.replace(it, seq=i, current=int(i == 0)) for i, it in enumerate(out)]

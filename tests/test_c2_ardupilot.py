@@ -1,0 +1,333 @@
+"""The MAVLink fleet against an autopilot that behaves like ArduPilot (``ardupilot_peer``).
+
+The peer streams nothing until asked, refuses with a ``STATUSTEXT`` reason, keeps its
+mission index on re-upload, holds its home as item 0, answers
+``TOO_MANY_MISSION_ITEMS`` in its first second and flies its mission for real (so
+``MISSION_ITEM_REACHED`` and positions come from an actual track). Every test waits on
+conditions; the 30 s bounds are failure guards only.
+
+With ``SWARMSEARCH_TEST_ARDUPILOT=/path/to/arducopter`` (an ArduPilot SITL binary, and
+optionally ``SWARMSEARCH_TEST_ARDUPILOT_DEFAULTS=/path/to/copter.parm``) the last test
+flies a mission on the real firmware.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import subprocess
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from ardupilot_peer import AUTO, ArduCopterPeer
+from c2support import free_port, free_udp_port, wait_for
+from swarmsearch import geo
+from swarmsearch.c2.fleet import make_fleet, restore_fleet
+from swarmsearch.c2.mission import MissionEngine
+from swarmsearch.instance import Instance
+
+mavsdk = pytest.importorskip("mavsdk")
+try:
+    from swarmsearch.c2.mavlink_fleet import MavlinkFleet
+    from swarmsearch.vehicles.mavsdk_link import _mavsdk
+
+    _mavsdk()
+except Exception as err:  # the native library cannot load on this machine
+    if os.environ.get("CI") == "true":
+        raise
+    pytest.skip(f"MAVSDK cannot run here: {err}", allow_module_level=True)
+
+mavsdk.log_subscribe(lambda *_: True)
+
+AREA = {
+    "type": "Polygon",
+    "coordinates": [
+        [[8.5400, 47.3700], [8.5420, 47.3700], [8.5420, 47.3712], [8.5400, 47.3712], [8.54, 47.37]]
+    ],
+}
+LAUNCH = (47.3695, 8.5395)
+GUARD = 30.0  # s: failure guard of every wait
+
+
+def geo_instance(n_uavs: int = 1) -> Instance:
+    return geo.area_instance(
+        geo.parse_area(AREA), LAUNCH, [900.0] * n_uavs, spacing=60.0, altitude=35.0
+    )
+
+
+@pytest.fixture
+def peers() -> Iterator[Callable[..., ArduCopterPeer]]:
+    made: list[ArduCopterPeer] = []
+
+    def make(**kw: Any) -> ArduCopterPeer:
+        peer = ArduCopterPeer(free_udp_port(), LAUNCH, **kw)
+        peer.start()
+        made.append(peer)
+        return peer
+
+    yield make
+    for peer in made:
+        peer.close()
+
+
+def url(peer: ArduCopterPeer) -> str:
+    return f"udpin://127.0.0.1:{peer.target[1]}"
+
+
+def fleet_for(inst: Instance, peers: list[ArduCopterPeer], **options: Any) -> MavlinkFleet:
+    fleet = make_fleet(
+        "mavlink", inst, {"connections": [url(p) for p in peers], "timeout": 5, **options}
+    )
+    assert isinstance(fleet, MavlinkFleet)
+    return fleet
+
+
+def track_xy(inst: Instance, peer: ArduCopterPeer) -> np.ndarray:
+    """The peer's flown track in the instance's metres."""
+    with peer.lock:
+        pts = list(peer.track)
+    lonlat = [peer.latlon(n, e)[::-1] for n, e in pts]
+    return np.asarray(geo.from_lonlat(inst, lonlat))
+
+
+def distance_to_track(point: np.ndarray, track: np.ndarray) -> float:
+    """Distance from ``point`` to the polyline ``track``."""
+    a, b = track[:-1], track[1:]
+    ab = b - a
+    length2 = np.maximum((ab**2).sum(axis=1), 1e-12)
+    t = np.clip(((point - a) * ab).sum(axis=1) / length2, 0.0, 1.0)
+    closest = a + ab * t[:, None]
+    return float(np.hypot(*(closest - point).T).min())
+
+
+def step_until(engine: MissionEngine, done: Callable[[], bool], what: str) -> None:
+    def poll() -> bool:
+        engine.step(0.1)
+        return done()
+
+    wait_for(poll, GUARD, what, show=lambda: str(engine.state_message()["uavs"]))
+
+
+def events(engine: MissionEngine, saved: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Every event so far (the engine's outbox is taken as it goes)."""
+    saved.extend(engine.take_outbox().events)
+    return saved
+
+
+# -- 1. streams are asked for; unknown stays unknown ----------------------------------------------
+def test_streams_are_asked_for_and_telemetry_is_the_vehicles(peers):
+    inst = geo_instance()
+    peer = peers()
+    peer.battery = 0.55
+    fleet = fleet_for(inst, [peer])
+    try:
+        tel = wait_for(
+            lambda: [t for t in fleet.advance(0.1) if t.x is not None and t.battery is not None],
+            GUARD,
+            "a position and a battery",
+        )[0]
+        assert peer.streams  # it was asked (SET_MESSAGE_INTERVAL and REQUEST_DATA_STREAM)
+        assert {33, 1, 42, 245} <= set(peer.streams)
+        assert "REQUEST_DATA_STREAM" in peer.received
+        assert tel.battery == pytest.approx(0.55)
+        sx, sy = inst.coords[inst.source]
+        assert math.hypot(tel.x - sx, tel.y - sy) < 1.0  # on the ground at the launch point
+    finally:
+        fleet.close()
+
+
+def test_a_vehicle_that_streams_nothing_is_stale_and_raises_an_alert(peers):
+    inst = geo_instance()
+    peer = peers()
+    peer.message = lambda msgid: None  # type: ignore[method-assign]  # heartbeats only
+    fleet = fleet_for(inst, [peer], timeout=2, ready_timeout=1)
+    try:
+        notices: list[Any] = []
+
+        def alerted() -> bool:
+            for t in fleet.advance(0.1):
+                assert (t.x, t.y, t.battery) == (None, None, None)  # never a default
+                notices.extend(t.notices)
+            return any(n.kind == "no_telemetry" for n in notices)
+
+        wait_for(alerted, GUARD, "a no_telemetry alert")
+        text = next(n.message for n in notices if n.kind == "no_telemetry")
+        assert text.startswith("UAV 1: heartbeats but no position and battery")
+        engine = MissionEngine("m", inst, fleet, planner="gb")
+        engine.initial_plan()
+        engine.start()
+        engine.step(0.1)
+        assert engine.tracks[0].stale and engine.state_message()["uavs"][0]["stale"]
+        assert engine.tracks[0].battery == 1.0  # the engine's prior, never overwritten
+        # the start waits for the pre-flight checks, then gives up without sending anything
+        step_until(engine, lambda: engine.state != "running", "the start to give up")
+        refused = [e for e in engine.outbox.events if e["kind"] == "refused"]
+        assert "not ready to fly" in refused[0]["message"]
+        assert "no position, no battery reading" in refused[0]["message"]
+        assert peer.uploads == 0 and not peer.armed
+    finally:
+        fleet.close()
+
+
+# -- 2. a full flight: evidence-only visits, planned RTL, retried boot upload, speed -----------
+def test_a_mission_flown_on_the_peer(peers):
+    inst = geo_instance()
+    peer = peers(timescale=10.0, battery_per_s=1e-4, refuse_uploads=2)
+    fleet = fleet_for(inst, [peer])
+    seen: list[dict[str, Any]] = []
+    try:
+        engine = MissionEngine("m", inst, fleet, planner="gb", replan_every=1.0)
+        engine.initial_plan()
+        route = list(engine.tracks[0].route)
+        engine.start()
+        step_until(engine, lambda: engine.state == "completed", "the mission to complete")
+        kinds = [e["kind"] for e in events(engine, seen)]
+        assert "return_early" not in kinds and "refused" not in kinds, seen
+        # refused as right after boot (TOO_MANY_MISSION_ITEMS), retried until accepted
+        assert peer.refused_uploads == 2
+        assert peer.uploads == 1  # periodic replans of an unchanged route upload nothing
+        home, takeoff, speed, *waypoints, rtl = peer.items
+        assert (home.seq, takeoff.command, speed.command, rtl.command) == (0, 22, 178, 20)
+        assert speed.param2 == pytest.approx(inst.speed)
+        assert len(waypoints) == len([v for v in route if v != inst.source])
+        # every visit lies on the flown track; every waypoint was visited
+        track = track_xy(inst, peer)
+        assert set(engine.visited) == {v for v in route if v != inst.source}
+        for node in engine.visited:
+            assert distance_to_track(inst.coords[node], track) <= 5.0
+        assert not peer.armed and peer.landed
+    finally:
+        fleet.close()
+
+
+# -- 3. pre-flight readiness and refusals ---------------------------------------------------------
+def test_not_ready_is_reported_and_nothing_is_armed(peers):
+    inst = geo_instance()
+    peer = peers(gps_after=1e9)
+    fleet = fleet_for(inst, [peer], ready_timeout=1)
+    seen: list[dict[str, Any]] = []
+    try:
+        engine = MissionEngine("m", inst, fleet, planner="gb")
+        engine.initial_plan()
+        engine.start()
+        step_until(engine, lambda: engine.state != "running", "the start to fail")
+        assert engine.state == "paused" and engine.active  # startable again, fleet open
+        refused = [e for e in events(engine, seen) if e["kind"] == "refused"]
+        assert refused and "no 3D GPS fix" in refused[0]["message"]
+        assert "PreArm: Need 3D Fix" in " ".join(e["message"] for e in seen)
+        assert not peer.armed and peer.uploads == 0
+    finally:
+        fleet.close()
+
+
+def test_a_refused_mode_change_disarms_and_keeps_the_mission_startable(peers):
+    inst = geo_instance()
+    peer = peers(refuse_auto=1, timescale=10.0, battery_per_s=1e-4, boot_busy=0.0)
+    fleet = fleet_for(inst, [peer])
+    seen: list[dict[str, Any]] = []
+    try:
+        engine = MissionEngine("m", inst, fleet, planner="gb")
+        engine.initial_plan()
+        engine.start()
+        step_until(engine, lambda: engine.state != "running", "the start to be refused")
+        assert engine.state == "paused"
+        refused = [e for e in events(engine, seen) if e["kind"] == "refused"]
+        assert "Mode change to AUTO failed: requires position" in refused[0]["message"]
+        assert refused[0]["message"].startswith("UAV 1: mission start failed")
+        wait_for(lambda: not peer.armed, GUARD, "the vehicle disarmed again")
+        engine.resume()  # the operator tries again: now it flies
+        step_until(engine, lambda: peer.mode == AUTO and not peer.landed, "a take-off")
+        assert engine.state == "running"
+    finally:
+        fleet.close()
+
+
+# -- 4. a server restart in flight ----------------------------------------------------------------
+def test_a_restart_in_flight_keeps_flying_and_records_no_false_visit(peers):
+    inst = geo_instance()
+    peer = peers(timescale=6.0, battery_per_s=1e-4, boot_busy=0.0)
+    fleet = fleet_for(inst, [peer])
+    seen: list[dict[str, Any]] = []
+    try:
+        engine = MissionEngine("m", inst, fleet, planner="gb")
+        engine.initial_plan()
+        route = [v for v in engine.tracks[0].route if v != inst.source]
+        engine.start()
+        step_until(engine, lambda: len(engine.visited) >= 3, "three visits")
+        saved, visited = engine.checkpoint(), dict(engine.visited)
+    finally:
+        fleet.close()  # the server dies; the vehicle flies on
+    reached_before = len(peer.reached)
+    wait_for(lambda: len(peer.reached) >= reached_before + 2, GUARD, "the peer flying on")
+    uploads = peer.uploads
+    again = restore_fleet("mavlink", inst, saved["fleet"])
+    try:
+        engine = MissionEngine("m", inst, again, planner="gb")
+        engine.restore(saved, visited)
+        engine.replan("server restarted")  # what the service does: it waits for telemetry
+        assert peer.uploads == uploads
+        step_until(engine, lambda: peer.uploads > uploads, "the new mission")
+        assert "server restarted" in engine.outbox.plans[-1]["reason"] or any(
+            "server restarted" in p["reason"] for p in engine.outbox.plans
+        )
+        assert [it.command for it in peer.items[:2]] == [16, 178]  # home, speed: no takeoff
+        wait_for(lambda: peer.set_current[-1][1] == peer.uploads, GUARD, "set current")
+        assert peer.set_current[-1][0] == 1  # the new first item, after the new upload
+        step_until(engine, lambda: engine.state == "completed", "the mission to complete")
+        assert not [e for e in events(engine, seen) if e["kind"] == "refused"], seen
+        track = track_xy(inst, peer)
+        for node in engine.visited:
+            assert distance_to_track(inst.coords[node], track) <= 5.0, node
+        assert set(route) <= set(engine.visited)  # what was flown in the outage is flown again
+        # it never landed in between: one take-off, one landing
+        assert peer.texts.count("Disarming motors") == 1
+    finally:
+        again.close()
+
+
+# -- 5. the real firmware (optional) ----------------------------------------------------------------
+@pytest.mark.skipif(
+    not os.environ.get("SWARMSEARCH_TEST_ARDUPILOT"),
+    reason="set SWARMSEARCH_TEST_ARDUPILOT=/path/to/arducopter (ArduPilot SITL) to fly it",
+)
+def test_real_arducopter_sitl(tmp_path: Path):
+    binary = os.environ["SWARMSEARCH_TEST_ARDUPILOT"]
+    defaults = os.environ.get("SWARMSEARCH_TEST_ARDUPILOT_DEFAULTS")
+    port = free_port()
+    lat, lon = LAUNCH
+    cmd = [binary, "--model", "quad", "--home", f"{lat},{lon},500,0", "-I0"]
+    cmd += ["--base-port", str(port)]
+    if defaults:
+        cmd += ["--defaults", defaults]
+    proc = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
+    inst = geo_instance()
+    seen: list[dict[str, Any]] = []
+    try:
+        fleet = make_fleet(
+            "mavlink",
+            inst,
+            {"connections": [f"tcpout://127.0.0.1:{port}"], "timeout": 30, "ready_timeout": 120},
+        )
+        try:
+            engine = MissionEngine("m", inst, fleet, planner="gb")
+            engine.initial_plan()
+            engine.start()
+
+            def done() -> bool:
+                engine.step(0.5)
+                return engine.state != "running"
+
+            wait_for(done, 900, "the SITL mission to end", interval=0.5)
+            kinds = [e["kind"] for e in events(engine, seen)]
+            assert engine.state == "completed", seen
+            assert "return_early" not in kinds and "no_telemetry" not in kinds, seen
+            assert engine.visited
+        finally:
+            fleet.close()
+    finally:
+        proc.terminate()
+        proc.wait(10)
