@@ -112,10 +112,29 @@ def step_until(engine: MissionEngine, done: Callable[[], bool], what: str) -> No
     wait_for(poll, GUARD, what, show=lambda: str(engine.state_message()["uavs"]))
 
 
-def events(engine: MissionEngine, saved: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Every event so far (the engine's outbox is taken as it goes)."""
-    saved.extend(engine.take_outbox().events)
+def events(
+    engine: MissionEngine, saved: list[dict[str, Any]], plans: list[dict[str, Any]] | None = None
+) -> list[dict[str, Any]]:
+    """Every event so far (the engine's outbox is taken as it goes; plans into ``plans``)."""
+    out = engine.take_outbox()
+    saved.extend(out.events)
+    if plans is not None:
+        plans.extend(out.plans)
     return saved
+
+
+def changed_routes(plans: list[dict[str, Any]], visited: dict[int, Any], uav: str) -> int:
+    """Plan versions giving ``uav`` a route other than what was left of its previous one."""
+    changes, before = 0, None
+    for p in plans:
+        if uav not in p["routes"]:
+            continue
+        route = p["routes"][uav]
+        if before is not None:
+            left = [v for v in before if not (v in visited and visited[v][0] <= p["clock"])]
+            changes += route != left
+        before = route
+    return changes
 
 
 # -- 1. streams are asked for; unknown stays unknown ----------------------------------------------
@@ -184,12 +203,16 @@ def test_a_mission_flown_on_the_peer(peers):
         engine.initial_plan()
         route = list(engine.tracks[0].route)
         engine.start()
+        plans: list[dict[str, Any]] = []
+        events(engine, seen, plans)
         step_until(engine, lambda: engine.state == "completed", "the mission to complete")
-        kinds = [e["kind"] for e in events(engine, seen)]
+        kinds = [e["kind"] for e in events(engine, seen, plans)]
         assert "return_early" not in kinds and "refused" not in kinds, seen
         # refused as right after boot (TOO_MANY_MISSION_ITEMS), retried until accepted
         assert peer.refused_uploads == 2
-        assert peer.uploads == 1  # periodic replans of an unchanged route upload nothing
+        # periodic replans (every second) of an unchanged route upload nothing
+        assert len(plans) > 3
+        assert peer.uploads == 1 + changed_routes(plans, engine.visited, "0")
         home, takeoff, speed, *waypoints, rtl = peer.items
         assert (home.seq, takeoff.command, speed.command, rtl.command) == (0, 22, 178, 20)
         assert speed.param2 == pytest.approx(inst.speed)
@@ -289,7 +312,7 @@ def test_a_restart_in_flight_keeps_flying_and_records_no_false_visit(peers):
         again.close()
 
 
-# -- 5. the real firmware (optional) ----------------------------------------------------------------
+# -- 5. the real firmware (optional) ------------------------------------------------------------
 @pytest.mark.skipif(
     not os.environ.get("SWARMSEARCH_TEST_ARDUPILOT"),
     reason="set SWARMSEARCH_TEST_ARDUPILOT=/path/to/arducopter (ArduPilot SITL) to fly it",

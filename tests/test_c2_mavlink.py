@@ -2,8 +2,9 @@
 
 The autopilot is MAVSDK in autopilot mode (no mocks): ``MissionRawServer`` receives the
 mission and reports the current item, ``TelemetryServer`` publishes position, battery
-and landed state, and ``ActionServer`` takes the flight mode commands (mission start,
-hold, return to launch) and arming, and puts the mode it accepted in its heartbeat.
+and landed state (streamed at 5 Hz, as PX4 does unasked), and ``ActionServer`` takes the
+flight mode commands (mission start, hold, return to launch) and arming, and puts the
+mode it accepted in its heartbeat. ArduPilot's own ways are in ``test_c2_ardupilot.py``.
 """
 
 from __future__ import annotations
@@ -56,6 +57,9 @@ class Autopilot:
     """MAVSDK in autopilot mode on a loopback port: mission, telemetry and action servers."""
 
     def __init__(self) -> None:
+        self.lock = threading.Lock()
+        self.state: tuple[float, float, float] = (LAUNCH[0], LAUNCH[1], 1.0)
+        self.landed_state = tls.LandedState.ON_GROUND
         self.port = free_udp_port()
         self.url = f"udpin://127.0.0.1:{self.port}"
         self.sdk = mavsdk.Mavsdk(
@@ -103,19 +107,39 @@ class Autopilot:
 
         self.mission.subscribe_incoming_mission(counted)
         self.direct.subscribe_message("MISSION_SET_CURRENT", set_current)
+        self.stop = threading.Event()
+        self.streamer = threading.Thread(target=self._stream, daemon=True)
+        self.streamer.start()
 
-    def publish(self, lat: float, lon: float, battery: float) -> None:
+    def _stream(self) -> None:
+        while not self.stop.wait(0.2):
+            with self.lock:
+                self._send()
+
+    def _send(self) -> None:
+        lat, lon, battery = self.state
         self.telemetry.publish_position(
             tls.Position(lat, lon, 500.0, 35.0), tls.VelocityNed(0.0, 0.0, 0.0), tls.Heading(0.0)
         )
         # MAVSDK's server side takes the remaining charge as a fraction (sent as an int8
         # percent, truncated: a hair above 0.7 arrives as 70 %); the client reports percent.
         self.telemetry.publish_battery(tls.Battery(12.0, battery + 1e-4))
+        self.telemetry.publish_extended_sys_state(tls.VtolState.UNDEFINED, self.landed_state)
+
+    def publish(self, lat: float, lon: float, battery: float) -> None:
+        """Be at ``lat, lon`` with ``battery`` from now on (sent now and streamed)."""
+        with self.lock:
+            self.state = (lat, lon, battery)
+            self._send()
 
     def landed(self, state: Any) -> None:
-        self.telemetry.publish_extended_sys_state(tls.VtolState.UNDEFINED, state)
+        with self.lock:
+            self.landed_state = state
+            self._send()
 
     def close(self) -> None:
+        self.stop.set()
+        self.streamer.join(2.0)
         self.sdk.destroy()
 
 
@@ -165,9 +189,11 @@ def test_upload_telemetry_hold_rtl_and_restore(autopilots):
         route = [3, 1, 4, 2, inst.source]
         fleet.upload(0, route)
         assert ap.uploaded.wait(8.0)
-        # (2) exactly the expected items: takeoff over the launch point, waypoints, RTL
-        takeoff, *waypoints, rtl = ap.items
-        assert [it.seq for it in ap.items] == list(range(len(route) + 1))
+        # (2) exactly the expected items: takeoff over the launch point, the planned
+        # speed, waypoints, RTL
+        takeoff, speed, *waypoints, rtl = ap.items
+        assert [it.seq for it in ap.items] == list(range(len(route) + 2))
+        assert (speed.command, speed.param1, speed.param2) == (178, 1.0, inst.speed)
         assert (takeoff.command, takeoff.frame, takeoff.current) == (22, 3, 1)
         assert (takeoff.x, takeoff.y, takeoff.z) == (
             round(frame.lat * 1e7),
@@ -184,16 +210,23 @@ def test_upload_telemetry_hold_rtl_and_restore(autopilots):
         # the mission is started: the vehicle is armed and switched to mission mode
         wait_for(lambda: "MISSION" in ap.modes and ap.arms == [True])
 
-        # (3) the vehicle reached the second waypoint: items 0..2 done, flying to item 3
+        # (3) the vehicle reached the second waypoint: items 0..3 done, flying to item 4
+        assert ap.set_current == [(0, 1)]  # the current item is always set
+        for _ in range(4):
+            ap.mission.set_current_item_complete()
         lon, lat = lonlat_of(inst, route[1])
         ap.publish(lat, lon, 0.70)
-        for _ in range(3):
-            ap.mission.set_current_item_complete()
         tel = collect(
-            fleet, lambda t, reached: len(reached) >= 2 and t.battery < 0.99 and t.mode == "mission"
+            fleet,
+            lambda t, reached: (
+                len(reached) >= 2
+                and t.battery is not None
+                and t.battery < 0.99
+                and t.mode == "mission"
+            ),
         )
         assert tel.uav == 0 and tel.capacity == 900.0
-        assert tel.reached == route[:2]
+        assert sorted(tel.reached) == sorted(route[:2])
         assert np.hypot(tel.x - inst.coords[route[1]][0], tel.y - inst.coords[route[1]][1]) < 0.5
         assert tel.battery == pytest.approx(0.70)
         assert all(t.reached == [] for t in fleet.advance(0.1))  # reported once only
@@ -244,19 +277,19 @@ def test_a_reupload_in_flight_starts_the_new_mission_at_its_first_node(autopilot
         fleet.upload(0, [3, 1, 4, 2, inst.source])
         assert ap.uploaded.wait(8.0)
         wait_for(lambda: "MISSION" in ap.modes)
-        assert ap.set_current == []  # a mission started on the ground starts at item 0
+        assert ap.set_current == [(0, 1)]  # on the ground: the takeoff
         lon, lat = lonlat_of(inst, 1)
         ap.landed(tls.LandedState.IN_AIR)
         ap.publish(lat, lon, 0.7)
-        for _ in range(3):
+        for _ in range(4):
             ap.mission.set_current_item_complete()
         collect(fleet, lambda t, reached: len(reached) >= 2)
         ap.uploaded.clear()
         fleet.upload(0, [2, 4, inst.source])
         assert ap.uploaded.wait(8.0)
-        assert [it.command for it in ap.items] == [16, 16, 20]  # no takeoff in flight
-        wait_for(lambda: ap.set_current)
-        assert ap.set_current == [(0, 2)]  # the first waypoint, after the new upload
+        assert [it.command for it in ap.items] == [178, 16, 16, 20]  # no takeoff in flight
+        wait_for(lambda: len(ap.set_current) == 2)
+        assert ap.set_current[1] == (0, 2)  # the speed item, after the new upload
     finally:
         fleet.close()
 
@@ -273,13 +306,14 @@ def test_engine_flies_a_plan_on_two_vehicles(autopilots):
         for k, ap in enumerate(aps):
             if routes[k] and routes[k] != [inst.source]:
                 assert ap.uploaded.wait(8.0)
-                assert len(ap.items) == len(routes[k]) + 1  # takeoff + waypoints + RTL
+                assert len(ap.items) == len(routes[k]) + 2  # takeoff, speed, waypoints, RTL
         k = next(k for k in range(2) if len(routes[k]) > 1)
         first = routes[k][0]
         lon, lat = lonlat_of(inst, first)
         aps[k].publish(lat, lon, 1.0)  # a full battery: no "battery below model" replan
         wait_for(lambda: "MISSION" in aps[k].modes)
         aps[k].mission.set_current_item_complete()  # takeoff done
+        aps[k].mission.set_current_item_complete()  # speed done
         aps[k].mission.set_current_item_complete()  # first waypoint done
 
         def visited() -> bool:
@@ -320,7 +354,7 @@ def test_bad_options(options, words):
 def test_silent_vehicle_is_refused_at_creation():
     url = f"udpin://127.0.0.1:{free_udp_port()}"
     start = time.monotonic()
-    with pytest.raises(SwarmSearchError, match=r"UAV 0 .*no vehicle answered"):
+    with pytest.raises(SwarmSearchError, match=r"UAV 1 .*no vehicle answered"):
         make_fleet("mavlink", geo_instance(), {"connections": [url], "timeout": 1})
     assert time.monotonic() - start < 5.0
 

@@ -302,7 +302,7 @@ class _Link:
             self.flown is not None
             and self.pending is None
             and self.busy is None
-            and FLIGHT_MODES.get(st.flight_mode or "") == "mission"
+            and (FLIGHT_MODES.get(st.flight_mode or "") == "mission" or self.intent == "mission")
             and self.flown.remaining() == nodes
         )
 

@@ -212,6 +212,7 @@ class MissionEngine:
         self.lonlat: Callable[[float, float], tuple[float, float]] | None = None
         self.wall: float | None = None  # the fleet's clock at the last step (real time)
         self.deferred: str | None = None  # a replan waiting for fresh telemetry
+        self.skipped: set[int] = set()  # UAVs left out of a replan while stale
 
     # -- first plan and commands ---------------------------------------------------------------
     def initial_plan(self) -> None:
@@ -363,10 +364,11 @@ class MissionEngine:
             self._event(notice.kind, t.uav, notice.message)
         if t.stale and not was_stale:
             self._event("stale", t.uav, f"UAV {t.uav + 1}: no fresh position/battery, not planned")
-        elif was_stale and not t.stale:
+        elif was_stale and not t.stale and t.uav in self.skipped:  # plan it now
             reasons.extend([self.deferred] if self.deferred else [])
             reasons.append(f"UAV {t.uav + 1} reports again")
             self.deferred = None
+            self.skipped.discard(t.uav)
         for node in tel.reached:
             self._visit(node, t.uav)
             if node in t.route:
@@ -445,10 +447,13 @@ class MissionEngine:
             t.stale for t in self.tracks
         ):  # nobody to plan but from guesses: plan when they report
             self.deferred = reason
+            self.skipped |= {t.uav for t in self.tracks if t.stale}
             logger.info("mission %s: replan (%s) waits for fresh telemetry", self.id, reason)
             return
         for t in self.tracks:
             plannable = t.status in ("flying", "holding", "idle") and not t.stale
+            if t.stale and t.status in ("flying", "holding", "idle"):
+                self.skipped.add(t.uav)
             if plannable and t.available * (1 - self.reserve) < self.home_time(t):
                 home_now.append(t.uav)
                 plannable = False
