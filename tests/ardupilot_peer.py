@@ -113,6 +113,7 @@ class ArduCopterPeer(threading.Thread):
         self.texts: list[str] = []
         self.reached: list[int] = []
         self.uploads = 0
+        self.uploaded_raw: list[Any] = []  # the MISSION_ITEM_INT messages of the last upload
         self.refused_uploads = 0
         self.set_current: list[tuple[int, int]] = []  # (seq, uploads before it)
         self.track: list[tuple[float, float]] = []  # (north, east) once per 0.5 sim s
@@ -267,10 +268,11 @@ class ArduCopterPeer(threading.Thread):
                 self.refused_uploads += 1
                 self.send(self.mav.mission_ack_encode(*src, mav.MAV_MISSION_NO_SPACE, 0))
                 return
-            self._upload = {"count": msg.count, "items": {}}
+            self._upload = {"count": msg.count, "items": {}, "raw": {}}
             self._request_next()
         elif kind in ("MISSION_ITEM_INT", "MISSION_ITEM") and self._upload is not None:
             scale = 1e7 if kind == "MISSION_ITEM_INT" else 1.0
+            self._upload["raw"][msg.seq] = msg
             self._upload["items"][msg.seq] = Item(
                 msg.seq,
                 msg.command,
@@ -302,6 +304,7 @@ class ArduCopterPeer(threading.Thread):
             self.send(self.mav.mission_request_int_encode(*self._peer, missing[0], 0))
             return
         got = [self._upload["items"][s] for s in range(self._upload["count"])]
+        self.uploaded_raw = [self._upload["raw"][s] for s in range(self._upload["count"])]
         self._upload = None
         self.items = [self._home_item(), *got[1:]]  # item 0 is always its own home
         self.uploads += 1

@@ -213,3 +213,38 @@ def test_bad_connection_url(plan_file, capsys):
     )
     err = capsys.readouterr().err
     assert code == 2 and "cannot open connection" in err
+
+
+# -- 3. an autopilot that just booted (ArduPilot refuses uploads in its first second) -------------
+def test_upload_right_after_boot_is_retried(plan_file, capsys):
+    from ardupilot_peer import ArduCopterPeer
+
+    plan, path = plan_file
+    peer = ArduCopterPeer(free_udp_port(), refuse_uploads=2)
+    peer.start()
+    try:
+        url = f"udpin://127.0.0.1:{peer.target[1]}"
+        code = main(["upload", path, "--uav", "1", "--connection", url, "--timeout", "10"])
+        err = capsys.readouterr().err
+        assert code == 0, err
+        assert (peer.refused_uploads, peer.uploads) == (2, 1)
+        check_items(plan, 0, peer.uploaded_raw, home=True)
+    finally:
+        peer.close()
+
+
+def test_upload_refused_for_good_says_why(plan_file, capsys):
+    from ardupilot_peer import ArduCopterPeer
+
+    _, path = plan_file
+    peer = ArduCopterPeer(free_udp_port(), refuse_uploads=10**6)
+    peer.start()
+    try:
+        url = f"udpin://127.0.0.1:{peer.target[1]}"
+        code = main(["upload", path, "--uav", "1", "--connection", url, "--timeout", "1"])
+        err = capsys.readouterr().err
+        assert code == 2 and err.count("\n") == 1
+        assert "TOO_MANY_MISSION_ITEMS" in err and "first seconds after boot" in err
+        assert peer.refused_uploads >= 3  # retried, then given up
+    finally:
+        peer.close()
