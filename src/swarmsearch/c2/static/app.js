@@ -313,7 +313,8 @@ function openStream(mid, delay = 0) {
     if (msg.type === "state") onState(msg);
     else if (msg.type === "event") {
       addEvent(msg);
-      if (["lost", "planner_fallback", "down", "zone_crossing"].includes(msg.kind)) showMessage(msg.message, "info");
+      if (["refused", "no_telemetry", "start_refused"].includes(msg.kind)) showMessage(msg.message, "error");
+      else if (["lost", "planner_fallback", "down", "zone_crossing", "stale", "autopilot"].includes(msg.kind)) showMessage(msg.message, "info");
     }
   };
   ws.onerror = () => {}; // the close handler explains
@@ -539,13 +540,16 @@ function renderFleet() {
     row.dataset.battery = u.battery;
     const badge = row.querySelector(".status");
     badge.dataset.s = u.status;
-    badge.textContent = STATUS_LABEL[u.status] || u.status;
+    badge.dataset.stale = u.stale ? "1" : "";
+    // no fresh position/battery: what is shown is the last known, not planned from
+    badge.textContent = (STATUS_LABEL[u.status] || u.status) + (u.stale ? " · stale" : "");
+    badge.title = u.stale ? "no fresh telemetry: last known position and battery, not replanned" : "";
     const pct = Math.max(0, Math.min(100, u.battery * 100));
     const fill = row.querySelector(".fill");
     fill.style.width = `${pct}%`;
     fill.className = `fill${pct < 20 ? " low" : pct < 40 ? " mid" : ""}`;
     row.querySelector(".bar").setAttribute("aria-valuenow", pct.toFixed(0));
-    row.querySelector(".battxt").textContent = `${pct.toFixed(0)}% · ${(u.flight_left / 60).toFixed(1)} min`;
+    row.querySelector(".battxt").textContent = `${u.stale ? "last " : ""}${pct.toFixed(0)}% · ${(u.flight_left / 60).toFixed(1)} min`;
     const rem = remainingRoute(u).filter((n) => n !== S.inst.source).length;
     const d = done.get(u.uav) || 0;
     let home;
