@@ -322,8 +322,9 @@ def test_real_arducopter_sitl(tmp_path: Path):
     defaults = os.environ.get("SWARMSEARCH_TEST_ARDUPILOT_DEFAULTS")
     port = free_port()
     lat, lon = LAUNCH
-    cmd = [binary, "--model", "quad", "--home", f"{lat},{lon},500,0", "-I0"]
-    cmd += ["--base-port", str(port)]
+    # --base-port must come before -I (ArduPilot's SITL command line)
+    cmd = [binary, "--model", "quad", "--home", f"{lat},{lon},500,0", "--base-port", str(port)]
+    cmd += ["-I0"]
     if defaults:
         cmd += ["--defaults", defaults]
     proc = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
