@@ -155,6 +155,21 @@ def test_streams_are_asked_for_and_telemetry_is_the_vehicles(peers):
         assert tel.battery == pytest.approx(0.55)
         sx, sy = inst.coords[inst.source]
         assert math.hypot(tel.x - sx, tel.y - sy) < 1.0  # on the ground at the launch point
+        # a reboot (or a new link): the vehicle forgets the rates; they are asked for again
+        asked = {33, 1, 24, 42, 147, 245, 242}
+
+        def settled() -> bool:  # fresh, and every request sent so far answered
+            n = sum(c == 511 for c, _ in peer.commands)
+            return fleet.links[0].quiet_since is None and n % len(asked) == 0 and n > 0
+
+        wait_for(settled, GUARD, "the rates set and answered")
+        with peer.lock:
+            before = sum(c == 511 for c, _ in peer.commands)
+            peer.streams.clear()
+        wait_for(lambda: [t for t in fleet.advance(0.1) if t.x is None], GUARD, "stale telemetry")
+        wait_for(lambda: [t for t in fleet.advance(0.1) if t.x is not None], GUARD, "fresh again")
+        assert sum(c == 511 for c, _ in peer.commands) >= before + len(asked)
+        assert {33, 1, 42, 245} <= set(peer.streams)
     finally:
         fleet.close()
 

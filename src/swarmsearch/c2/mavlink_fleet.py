@@ -174,7 +174,8 @@ class Flown:
     rtl: int  # seq of the final RTL item
     coords: np.ndarray  # (len(nodes), 2) instance metres of each node
     reached: set[int] = dataclasses.field(default_factory=set)  # indices into nodes
-    confirmed: bool = False  # MISSION_CURRENT showed ``first``: its index is ours
+    set_ok: bool = False  # the vehicle accepted ``first`` as its current item
+    confirmed: bool = False  # since then MISSION_CURRENT showed our start: its index is ours
 
     def remaining(self) -> list[int]:
         """Nodes not reached yet, in route order (after the last one reached)."""
@@ -393,13 +394,17 @@ class _Link:
                 self.quiet_alerted = True
                 missing = [k for k in ("position", "battery") if not st.fresh(k, now, 1e9)]
                 what = " and ".join(missing) or "fresh position and battery"
+                if st.gps_fix is not None and st.gps_fix < 3 and "battery" not in missing:
+                    hint = f"its GPS has no 3D fix (fix type {st.gps_fix})"
+                else:
+                    hint = "check the link and the stream settings"
                 self.notices.append(
                     Notice(
                         "no_telemetry",
                         f"{self.name}: heartbeats but no {what} for {fleet.timeout:g} s after "
                         "asking for telemetry (MAV_CMD_SET_MESSAGE_INTERVAL"
                         + (", REQUEST_DATA_STREAM" if self._ardupilot() else "")
-                        + "): it cannot be planned; check the link and the stream settings",
+                        + f"): it cannot be planned; {hint}",
                     )
                 )
             vehicle = self.vehicle
@@ -414,15 +419,18 @@ class _Link:
         return bool(self.vehicle is not None and self.vehicle.is_ardupilot)
 
     def _wait(self, ready: Any, seconds: float) -> bool:
-        """Wait up to ``seconds`` for ``ready()`` (called under the lock) or a new command."""
+        """Wait up to ``seconds`` for ``ready()`` (called under the lock); ``False`` also
+        when a newer command came. Telemetry keeps being asked for meanwhile."""
         deadline = time.monotonic() + seconds
-        with self.lock:
-            while not ready():
+        while True:
+            with self.lock:
+                if ready():
+                    return True
                 left = deadline - time.monotonic()
                 if left <= 0 or self.closed or self.pending is not None:
                     return False
-                self.wake.wait(min(left, 0.1))
-        return True
+                self.wake.wait(min(left, 0.25))
+            self._housekeeping()
 
     def _fresh_state(self) -> bool:
         """Fresh enough to decide: heartbeat (armed, mode), landed state (unless the
@@ -501,12 +509,19 @@ class _Link:
         first = 1 if vehicle.is_ardupilot else 0  # the first item after home: takeoff or speed
         flown = Flown(seqs, nodes, len(items), first, rtl, inst.coords[nodes])
         with self.lock:  # the old mission's progress no longer counts
-            self.flown = None
+            previous, self.flown = self.flown, None
             self.fixes.clear()
-        vehicle.upload_mission(items)
+        try:
+            vehicle.upload_mission(items)
+        except SwarmSearchError:
+            with self.lock:  # a failed upload leaves the vehicle its old mission
+                self.flown = previous
+            raise
         with self.lock:
             self.flown = flown
         vehicle.set_current_item(flown.first)
+        with self.lock:
+            flown.set_ok = True
         armed_here = False
         try:
             if self.fleet.arm and not airborne and not self.state.armed:
@@ -589,9 +604,10 @@ class _Link:
         f = self.flown
         if f is None or not self._ours(total):
             return
-        if not f.confirmed:
-            f.confirmed = current == f.first  # from now on the index is the one we set
-            return
+        if not f.confirmed:  # from the start we set on, the index is ours
+            f.confirmed = f.set_ok and f.first <= current <= f.seqs[0]
+            if not f.confirmed:
+                return
         for i, seq in enumerate(f.seqs):
             if f.first <= seq < current:
                 self._mark(i, "mission progress")
