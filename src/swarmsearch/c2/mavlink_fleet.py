@@ -88,6 +88,8 @@ INTENT_GRACE = 5.0
 TEXT_REPEAT = 10.0
 #: Seconds the worker sleeps between housekeeping rounds (re-asking for telemetry).
 HOUSEKEEPING = 0.5
+#: A route's mission items and each node's item seq, by (takeoff, ardupilot).
+Missions = dict[tuple[bool, bool], tuple[list[Any], list[int]]]
 #: ``STATUSTEXT`` severities passed on as notices (0 emergency .. 4 warning).
 TEXT_NOTICE = 4
 
@@ -231,8 +233,8 @@ class _Link:
         self.wake = threading.Condition(self.lock)
         self.state = VehicleState()
         self.vehicle: Autopilot | None = None
-        self.pending: tuple[str, list[int]] | None = None
-        self.missions: dict[tuple[bool, bool], tuple[list[Any], list[int]]] = {}
+        # the command waiting: kind, route and (uploads) its items by (takeoff, ardupilot)
+        self.pending: tuple[str, list[int], Missions] | None = None
         self.last_command: tuple[str, list[int]] | None = None
         self.fixes: collections.deque[tuple[float, float]] = collections.deque(maxlen=200)
         self.busy: str | None = None
@@ -271,7 +273,7 @@ class _Link:
                 return
         # the items, with and without takeoff, for either autopilot: built here, on the
         # engine's thread, since pyproj's transformers must not be shared across threads
-        missions = {}
+        missions: Missions = {}
         if kind == "upload" and nodes:
             inst = self.fleet.instance
             for takeoff in (True, False):
@@ -283,9 +285,8 @@ class _Link:
             if self.closed:
                 return
             replaced = self.pending
-            self.missions = missions
             self.last_command = (kind, nodes)
-            self.pending = (kind, [int(v) for v in route])
+            self.pending = (kind, [int(v) for v in route], missions)
             going_home = kind == "rtl" or not nodes
             self.intent = "hold" if kind == "hold" else "rtl" if going_home else "mission"
             self.intent_until = math.inf
@@ -324,12 +325,12 @@ class _Link:
                     return
                 if self.pending is None:
                     continue
-                (kind, route), self.pending = self.pending, None
+                (kind, route, missions), self.pending = self.pending, None
                 self.busy = kind
             ok = False
             began = time.monotonic()
             try:
-                self._execute(kind, route)
+                self._execute(kind, route, missions)
                 self.error, ok = None, True
             except SwarmSearchError as err:
                 self.error = self._with_reason(str(err), began)
@@ -467,7 +468,7 @@ class _Link:
             said = [text for t, sev, text in self.texts if t >= since - 0.5 and sev <= TEXT_NOTICE]
         return f"{error} (autopilot: {'; '.join(dict.fromkeys(said))})" if said else error
 
-    def _execute(self, kind: str, route: list[int]) -> None:
+    def _execute(self, kind: str, route: list[int], missions: Missions) -> None:
         vehicle = self.vehicle
         assert vehicle is not None
         if not self._wait(self._fresh_state, self.fleet.timeout):
@@ -485,9 +486,9 @@ class _Link:
         elif kind == "hold":
             vehicle.hold()
         elif kind == "upload":
-            self._fly(vehicle, nodes)
+            self._fly(vehicle, nodes, missions)
 
-    def _fly(self, vehicle: Autopilot, nodes: list[int]) -> None:
+    def _fly(self, vehicle: Autopilot, nodes: list[int], missions: Missions) -> None:
         with self.lock:
             airborne = bool(self.state.airborne)
         if not airborne:
@@ -503,8 +504,7 @@ class _Link:
                     f"{', '.join(problems)}{words}; not armed"
                 )
         inst = self.fleet.instance
-        with self.lock:
-            items, seqs = self.missions[not airborne, vehicle.is_ardupilot]
+        items, seqs = missions[not airborne, vehicle.is_ardupilot]
         rtl = len(items) - 1
         first = 1 if vehicle.is_ardupilot else 0  # the first item after home: takeoff or speed
         flown = Flown(seqs, nodes, len(items), first, rtl, inst.coords[nodes])
