@@ -304,7 +304,8 @@ def test_a_restart_in_flight_keeps_flying_and_records_no_false_visit(peers):
     uploads = peer.uploads
     again = restore_fleet("mavlink", inst, saved["fleet"])
     try:
-        engine = MissionEngine("m", inst, again, planner="gb")
+        # lost_after shorter than the outage: the server's absence is no vehicle's silence
+        engine = MissionEngine("m", inst, again, planner="gb", lost_after=1.0)
         engine.restore(saved, visited)
         engine.replan("server restarted")  # what the service does: it waits for telemetry
         assert peer.uploads == uploads
@@ -316,7 +317,8 @@ def test_a_restart_in_flight_keeps_flying_and_records_no_false_visit(peers):
         wait_for(lambda: peer.set_current[-1][1] == peer.uploads, GUARD, "set current")
         assert peer.set_current[-1][0] == 1  # the new first item, after the new upload
         step_until(engine, lambda: engine.state == "completed", "the mission to complete")
-        assert not [e for e in events(engine, seen) if e["kind"] == "refused"], seen
+        kinds = [e["kind"] for e in events(engine, seen)]
+        assert "refused" not in kinds and "lost" not in kinds, seen
         track = track_xy(inst, peer)
         for node in engine.visited:
             assert distance_to_track(inst.coords[node], track) <= 5.0, node

@@ -283,15 +283,17 @@ def test_plans_across_an_exclusion_zone_raise_an_event():
 # -- unknown is unknown: stale telemetry, real-time clock (issue 18) ----------------------------
 class _BlindFleet(SimFleet):
     """A simulator whose UAVs in ``blind`` report heartbeats without position or battery,
-    and whose wall clock (``wall``, for a real-time fleet) the test sets."""
+    those in ``silent`` nothing, and whose wall clock (``wall``: a real-time fleet) the
+    test sets."""
 
     def __init__(self, *args: object, **kw: object) -> None:
         super().__init__(*args, **kw)  # type: ignore[arg-type]
         self.blind: set[int] = set()
+        self.silent: set[int] = set()  # not reported at all
         self.wall: float | None = None
 
     def advance(self, dt: float) -> list[Telemetry]:
-        out = super().advance(dt)
+        out = [t for t in super().advance(dt) if t.uav not in self.silent]
         for tel in out:
             if tel.uav in self.blind:
                 tel.x = tel.y = tel.battery = None
@@ -358,12 +360,14 @@ def test_a_real_time_clock_follows_the_fleet_across_a_restart():
     assert engine.clock == pytest.approx(4.1)
     saved, visited = engine.checkpoint(), dict(engine.visited)
     again_fleet = _BlindFleet(inst, variability=0.0, noise=0.0)
-    again_fleet.wall = 1010.0  # a 6 s outage
-    again = MissionEngine("m", inst, again_fleet)
+    again_fleet.wall = 1010.0  # a 6 s outage, longer than lost_after
+    again_fleet.silent = {0}  # not heard from yet
+    again = MissionEngine("m", inst, again_fleet, lost_after=2.0)
     again.restore(saved, visited)
     assert all(t.stale for t in again.tracks if t.status == "flying")
     again.step(0.1)
     assert again.clock == pytest.approx(10.1)
+    assert again.tracks[0].status == "flying"  # the server was away, not the UAV
 
 
 def test_the_routes_own_return_is_not_an_early_return():

@@ -213,6 +213,7 @@ class MissionEngine:
         self.wall: float | None = None  # the fleet's clock at the last step (real time)
         self.deferred: str | None = None  # a replan waiting for fresh telemetry
         self.skipped: set[int] = set()  # UAVs left out of a replan while stale
+        self.restored = False  # loaded from a checkpoint, not stepped since
 
     # -- first plan and commands ---------------------------------------------------------------
     def initial_plan(self) -> None:
@@ -311,6 +312,10 @@ class MissionEngine:
         if now is not None:  # real time: the clock follows the fleet's, outages included
             dt = max(now - self.wall, 0.0) if self.wall is not None else dt
             self.wall = now
+            if self.restored:  # the server's own outage is no silence of the vehicles
+                self.restored = False
+                for t in self.tracks:
+                    t.last_seen = max(t.last_seen, self.clock + dt)
         self.clock += dt
         reasons: list[str] = []
         seen = set()
@@ -443,11 +448,10 @@ class MissionEngine:
         positions: list[tuple[float, float] | None] = []
         remaining: list[float] = []
         home_now: list[int] = []
-        if all(t.stale for t in self.tracks if t.status in ("flying", "holding", "idle")) and any(
-            t.stale for t in self.tracks
-        ):  # nobody to plan but from guesses: plan when they report
+        candidates = [t for t in self.tracks if t.status in ("flying", "holding", "idle")]
+        if candidates and all(t.stale for t in candidates):  # only guesses: wait for reports
             self.deferred = reason
-            self.skipped |= {t.uav for t in self.tracks if t.stale}
+            self.skipped |= {t.uav for t in candidates}
             logger.info("mission %s: replan (%s) waits for fresh telemetry", self.id, reason)
             return
         for t in self.tracks:
@@ -642,5 +646,6 @@ class MissionEngine:
         self.visited = dict(visited)
         wall = saved.get("wall")
         self.wall = float(wall) if wall is not None else None
+        self.restored = True
         for t in self.tracks:  # where they are now is unknown until they report
             t.stale = t.stale or (self.wall is not None and t.status in (*AIRBORNE, "idle"))
