@@ -372,3 +372,67 @@ def test_real_arducopter_sitl(tmp_path: Path):
     finally:
         proc.terminate()
         proc.wait(10)
+
+
+# -- 5. the whole server: two vehicles, one RTL, SIGKILL mid-flight, restart ------------------
+def test_server_sigkill_mid_flight_with_two_vehicles(peers, tmp_path):
+    import signal
+
+    httpx = pytest.importorskip("httpx")
+    pytest.importorskip("uvicorn")
+    from c2support import serve
+
+    aps = [peers(timescale=4.0, battery_per_s=1e-4, boot_busy=0.0) for _ in range(2)]
+    db, port = tmp_path / "c2.db", free_port()
+    base = f"http://127.0.0.1:{port}"
+
+    def get(path: str) -> Any:
+        r = httpx.get(f"{base}{path}", timeout=10)
+        r.raise_for_status()
+        return r.json()
+
+    body = {
+        "geojson": AREA,
+        "launch": list(LAUNCH),
+        "budgets": [900, 900],
+        "spacing": 50,
+        "altitude": 35,
+        "planner": "gb",
+        "fleet": "mavlink",
+        "mavlink": {"connections": [url(p) for p in aps], "timeout": 5},
+        "start": True,
+    }
+    with serve(db, port, "--sim", "0") as proc:
+        r = httpx.post(f"{base}/api/missions", json=body, timeout=60)
+        assert r.status_code == 201, r.text
+        mid = r.json()["mission"]
+        wait_for(lambda: len(get(f"/api/missions/{mid}/visits")) >= 3, GUARD, "visits")
+        busy = max(range(2), key=lambda k: len(aps[k].reached))
+        assert httpx.post(f"{base}/api/missions/{mid}/uavs/{busy}/rtl", timeout=10).is_success
+        wait_for(lambda: aps[busy].mode == 6, GUARD, "the RTL flown")  # ArduCopter RTL
+        clock = get(f"/api/missions/{mid}")["clock"]
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(10)
+    other = 1 - busy
+    reached = len(aps[other].reached)
+    wait_for(lambda: len(aps[other].reached) > reached, GUARD, "flying on while down")
+    with serve(db, port, "--sim", "0"):
+        wait_for(
+            lambda: get(f"/api/missions/{mid}")["state"] == "completed",
+            60,
+            "the mission to complete after the restart",
+            show=lambda: str(get(f"/api/missions/{mid}")["uavs"]),
+        )
+        state = get(f"/api/missions/{mid}")
+        visits = get(f"/api/missions/{mid}/visits")
+        evs = get(f"/api/missions/{mid}/events")
+        inst = Instance.from_dict(get(f"/api/missions/{mid}/instance"))
+    kinds = [e["kind"] for e in evs]
+    assert "refused" not in kinds and "lost" not in kinds and "no_telemetry" not in kinds, evs
+    assert state["clock"] > clock
+    for v in visits:  # every visit on the track of the UAV it is credited to
+        track = track_xy(inst, aps[v["uav"]])
+        assert distance_to_track(inst.coords[v["node"]], track) <= 5.0, v
+    for ap in aps:  # one take-off and one landing each, both home
+        assert ap.texts.count("Disarming motors") == 1 and ap.landed
+        assert math.hypot(ap.north, ap.east) < 2.0

@@ -139,17 +139,21 @@ class VehicleState:
 def fleet_mode(state: VehicleState, near_home: bool | None) -> str:
     """The :data:`~swarmsearch.vehicles.protocol.MODES` entry a vehicle's telemetry means.
 
-    On the ground after having flown: ``landed`` within ``home_radius`` of the source,
-    else ``depleted`` (down away from home, out of the mission; with no position known,
-    ``landed`` only if it was last seen near home). Mission and takeoff modes fly the
+    On the ground after having flown (or disarmed there in a mission or return mode,
+    how a flight ends that was not watched, e.g. during a server restart): ``landed``
+    within ``home_radius`` of the source, else ``depleted`` (down away from home, out of
+    the mission; with no position known, ``landed`` only if it was last seen near home). Mission and takeoff modes fly the
     mission, return and land modes return, hold is hold; any other mode (manual,
     position, offboard, ...) in the air counts as ``hold`` (flying, but not our
     mission), on the ground as ``idle``.
     """
     airborne = state.airborne
-    if airborne is False and state.flown:
-        return "landed" if near_home else "depleted"
     mode = FLIGHT_MODES.get(state.flight_mode or "")
+    # disarmed on the ground in a mission or return mode: a flight ended by landing, even
+    # one not seen (a restart while it flew); before a flight it is in neither mode
+    ended = state.armed is False and mode in ("mission", "rtl")
+    if airborne is False and (state.flown or ended):
+        return "landed" if near_home else "depleted"
     if mode is not None:
         return mode
     return "hold" if airborne else "idle"
