@@ -142,8 +142,9 @@ def fleet_mode(state: VehicleState, near_home: bool | None) -> str:
     On the ground after having flown (or disarmed there in a mission or return mode,
     how a flight ends that was not watched, e.g. during a server restart): ``landed``
     within ``home_radius`` of the source, else ``depleted`` (down away from home, out of
-    the mission; with no position known, ``landed`` only if it was last seen near home). Mission and takeoff modes fly the
-    mission, return and land modes return, hold is hold; any other mode (manual,
+    the mission; with no position known, ``landed`` only if it was last seen near home).
+    Mission and takeoff modes fly the mission, return and land modes return, hold is
+    hold; any other mode (manual,
     position, offboard, ...) in the air counts as ``hold`` (flying, but not our
     mission), on the ground as ``idle``.
     """
