@@ -467,8 +467,7 @@ class _Link:
 
     def _with_reason(self, error: str, since: float) -> str:
         """``error`` with the autopilot's own words since ``since`` (waits briefly for them)."""
-        if not self._wait(lambda: any(t >= since - 0.5 for t, _, _ in self.texts), 0.5):
-            pass
+        self._wait(lambda: any(t >= since - 0.5 for t, _, _ in self.texts), 0.5)
         with self.lock:
             said = [text for t, sev, text in self.texts if t >= since - 0.5 and sev <= TEXT_NOTICE]
         return f"{error} (autopilot: {'; '.join(dict.fromkeys(said))})" if said else error
