@@ -235,7 +235,8 @@ class _Link:
         self.fleet = fleet
         self._connect = connect
         self.lock = threading.Lock()
-        self.wake = threading.Condition(self.lock)
+        self.wake = threading.Condition(self.lock)  # a command came (or closing)
+        self.heard = threading.Condition(self.lock)  # telemetry came, or a command
         self.state = VehicleState()
         self.vehicle: Autopilot | None = None
         # the command waiting: kind, route and (uploads) its items by (takeoff, ardupilot)
@@ -297,6 +298,7 @@ class _Link:
             self.intent_until = math.inf
             busy, vehicle = self.busy, self.vehicle
             self.wake.notify_all()
+            self.heard.notify_all()
         if replaced is not None:
             logger.info("%s: %s superseded by %s before it was sent", self.name, replaced[0], kind)
         if busy == "upload" and vehicle is not None:
@@ -346,7 +348,7 @@ class _Link:
             finally:
                 with self.lock:
                     self.busy = None
-                    if not ok:
+                    if not ok and self.pending is None:  # (superseded: the next one counts)
                         what = "mission start" if kind == "upload" else kind
                         self.notices.append(
                             Notice("refused", f"{self.name}: {what} failed: {self.error}")
@@ -435,7 +437,7 @@ class _Link:
                 left = deadline - time.monotonic()
                 if left <= 0 or self.closed or self.pending is not None:
                     return False
-                self.wake.wait(min(left, 0.25))
+                self.heard.wait(min(left, 0.25))
             self._housekeeping()
 
     def _fresh_state(self) -> bool:
@@ -575,7 +577,7 @@ class _Link:
                 self._status_text(now, *value)
             st.flown_landed |= st.landed_state in AIRBORNE_STATES
             st.flown_armed |= bool(st.armed)
-            self.wake.notify_all()
+            self.heard.notify_all()
 
     def _mark(self, index: int, why: str) -> None:
         f = self.flown
@@ -675,6 +677,7 @@ class _Link:
             self.pending = None
             vehicle = self.vehicle
             self.wake.notify_all()
+            self.heard.notify_all()
         if vehicle is not None:
             vehicle.cancel_upload()
         self.thread.join(self.fleet.timeout + 2.0)
