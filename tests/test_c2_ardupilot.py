@@ -375,6 +375,7 @@ def test_real_arducopter_sitl(tmp_path: Path):
 
 
 # -- 5. the whole server: two vehicles, one RTL, SIGKILL mid-flight, restart ------------------
+@pytest.mark.slow
 def test_server_sigkill_mid_flight_with_two_vehicles(peers, tmp_path):
     import signal
 
