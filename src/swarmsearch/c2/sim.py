@@ -29,9 +29,9 @@ from typing import Any
 import numpy as np
 
 from swarmsearch import flight
-from swarmsearch.c2.fleet import Telemetry
 from swarmsearch.errors import SwarmSearchError
 from swarmsearch.instance import Instance
+from swarmsearch.vehicles.protocol import Telemetry
 
 FAULTS = ("battery_drop", "lost", "return_early", "join")
 
@@ -329,6 +329,10 @@ class SimFleet:
                 v.mode, v.airborne = "landed", False
         return left - step
 
+    def now(self) -> None:
+        """``None``: simulated time is what the engine steps (no wall clock)."""
+        return None
+
     # -- persistence ---------------------------------------------------------------------------
     def snapshot(self) -> dict[str, Any]:
         return {
@@ -363,6 +367,9 @@ class SimFleet:
         fleet.vehicles = vehicles
         fleet.rng.bit_generator.state = state["rng"]
         return fleet
+
+    def close(self) -> None:
+        """Nothing to release (the protocol's ``close``)."""
 
     @property
     def depleted(self) -> list[int]:

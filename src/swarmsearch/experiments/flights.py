@@ -92,7 +92,8 @@ def fly_plan(
         battery = np.zeros(inst.n_uavs)
         for tel in fleet.advance(dt):
             count[tel.uav] += len(tel.reached)
-            battery[tel.uav] = 1.0 - tel.battery
+            # the simulator always knows its battery; an unknown one would show as unused
+            battery[tel.uav] = 1.0 - tel.battery if tel.battery is not None else np.nan
             if tel.mode == "landed" and landed[tel.uav] is None:
                 landed[tel.uav] = clock
         times.append(clock)

@@ -320,12 +320,18 @@ const CRITICAL_EVENTS = {
   step_failed: () => "Mission step failed",
   safe_action: () => "Safety action taken",
   sighting: () => "TARGET FOUND",
+  refused: (e) => `${name1(e.uav)}: command refused by the autopilot`,
+  start_refused: (e) => `${name1(e.uav)}: start refused by the autopilot`,
+  no_telemetry: (e) => `${name1(e.uav)} sends no telemetry`,
 };
 const WARNING_EVENTS = {
   battery_drop: (e) => `${name1(e.uav)} battery dropped`,
   battery_low: (e) => `${name1(e.uav)} battery below the model`,
   return_early: (e) => `${name1(e.uav)} returning on its own`,
   wind: () => "Wind changed",
+  wind_strong: () => "Wind close to the slowest UAV's airspeed",
+  stale: (e) => `${name1(e.uav)}: no fresh telemetry (not replanned)`,
+  autopilot: (e) => `${name1(e.uav)}: autopilot message`,
 };
 
 function eventKey(e) {
@@ -816,16 +822,20 @@ function renderFleet() {
     row.dataset.stale = isGrey(u.uav, u.status) ? "yes" : "no";
     const badge = row.querySelector(".status");
     badge.dataset.s = u.status;
-    badge.textContent = u.loiter !== undefined && AIRBORNE.has(u.status) && u.status !== "rtl"
+    const label = u.loiter !== undefined && AIRBORNE.has(u.status) && u.status !== "rtl"
       ? (u.status === "holding" ? "over target" : "to target")
       : STATUS_LABEL[u.status] || u.status;
     row.dataset.loiter = u.loiter !== undefined ? "yes" : "no";
+    badge.dataset.stale = u.stale ? "1" : "";
+    // no fresh position/battery: what is shown is the last known, not planned from
+    badge.textContent = label + (u.stale ? " · stale" : "");
+    badge.title = u.stale ? "no fresh telemetry: last known position and battery, not replanned" : "";
     const pct = Math.max(0, Math.min(100, u.battery * 100));
     const fill = row.querySelector(".fill");
     fill.style.width = `${pct}%`;
     fill.className = `fill${pct < 20 ? " low" : pct < 40 ? " mid" : ""}`;
     row.querySelector(".bar").setAttribute("aria-valuenow", pct.toFixed(0));
-    row.querySelector(".battxt").textContent = `${pct.toFixed(0)}% · ${(u.flight_left / 60).toFixed(1)} min`;
+    row.querySelector(".battxt").textContent = `${u.stale ? "last " : ""}${pct.toFixed(0)}% · ${(u.flight_left / 60).toFixed(1)} min`;
     const rem = remainingRoute(u).filter((n) => n !== S.inst.source).length;
     const d = done.get(u.uav) || 0;
     let home;
