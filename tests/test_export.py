@@ -20,12 +20,13 @@ import numpy as np
 import pytest
 from lxml import etree
 from pymavlink import mavwp
-from shapely.geometry import LineString, Point, Polygon, shape
+from shapely.geometry import LineString, Point, Polygon, mapping, shape
 
 from c2support import free_udp_port
-from swarmsearch import Plan, generators, geo
+from swarmsearch import Instance, Plan, generators, geo
 from swarmsearch import plan as make_plan
 from swarmsearch.cli import main
+from swarmsearch.instance import thaw
 from swarmsearch.vehicles.mission import mission_nodes
 from test_geo import geo_instance, geo_plan
 
@@ -264,8 +265,20 @@ def metres_inside(plan: Plan, a: int, b: int, zone: Polygon, step: float = 0.25)
     return length * float(np.mean([zone.contains(Point(p)) for p in points]))
 
 
+def straight_legs(budgets: list[float]) -> Instance:
+    """An instance over the area with :data:`BAND` as a zone but no airspace, as made
+    before routing existed: its legs fly straight across the band. (The band cuts the
+    area in two, so ``area`` now refuses it: see tests/test_airspace.py.)"""
+    base = geo_instance(budgets=budgets)
+    frame = thaw(base.frame)
+    frame["exclusions"] = json.loads(json.dumps(mapping(BAND)))
+    lonlat = geo.to_lonlat(base)
+    keep = [0] + [v for v in range(1, base.n) if not BAND.intersects(Point(lonlat[v]))]
+    return Instance(base.coords[keep], 0, base.speed, budgets, frame=frame)
+
+
 def test_legs_across_exclusion_zones_are_found(tmp_path, caplog):
-    plan = make_plan(geo_instance(exclusions=BAND, budgets=[1500.0, 1500.0]), "gb")
+    plan = make_plan(straight_legs([1500.0, 1500.0]), "gb")
     found = {(c.a, c.b): c for c in geo.crossings(plan.instance, dict(enumerate(plan.tours)))}
     assert found, "the east half is reached across the band"
     for k, tour in enumerate(plan.tours):
@@ -284,7 +297,7 @@ def test_legs_across_exclusion_zones_are_found(tmp_path, caplog):
 
 
 def test_plan_command_warns_about_crossings(tmp_path, caplog):
-    geo_instance(exclusions=BAND, budgets=[1500.0, 1500.0]).save(tmp_path / "i.json")
+    straight_legs([1500.0, 1500.0]).save(tmp_path / "i.json")
     argv = ["plan", str(tmp_path / "i.json"), "-a", "gb", "-o", str(tmp_path / "p.json")]
     assert main(argv) == 0
     plan = Plan.load(tmp_path / "p.json")

@@ -26,9 +26,12 @@ from typing import Any, TypeAlias
 import numpy as np
 import pyproj
 import shapely
-from shapely.geometry import MultiPolygon, Point, Polygon, mapping, shape
+from shapely import affinity
+from shapely.geometry import LineString, MultiPolygon, Point, Polygon, mapping, shape
+from shapely.ops import nearest_points
 from shapely.validation import explain_validity
 
+from swarmsearch.airspace import Airspace
 from swarmsearch.errors import InvalidInstanceError, SwarmSearchError
 from swarmsearch.instance import Instance, read_json
 
@@ -65,7 +68,17 @@ class GeoFrame:
     exclusions
         No-fly or already-searched zones as a GeoJSON geometry, or ``None``.
     spacing
-        Distance between neighbouring waypoints in metres.
+        Distance between neighbouring waypoints in metres (across track).
+    spacing_along
+        Distance between neighbouring waypoints along track, if it differs.
+    grid_angle
+        Bearing of the grid's rows in degrees clockwise from north (0: rows north-south).
+    footprint
+        The camera footprint ``(across, along)`` in metres on the ground, if known;
+        its long axis follows ``grid_angle`` (the UAV holds that heading).
+    zone_margin, fence_margin, edge_margin
+        Metres kept between legs and zones, between the fence and the area (plus the
+        launch), and between waypoints and the area's edge and the zones.
     """
 
     lat: float
@@ -74,6 +87,12 @@ class GeoFrame:
     area: Mapping[str, Any]
     exclusions: Mapping[str, Any] | None = None
     spacing: float | None = None
+    spacing_along: float | None = None
+    grid_angle: float = 0.0
+    footprint: tuple[float, float] | None = None
+    zone_margin: float | None = None
+    fence_margin: float | None = None
+    edge_margin: float | None = None
 
     @property
     def crs(self) -> str:
@@ -92,6 +111,17 @@ class GeoFrame:
             "area": dict(self.area),
             "exclusions": None if self.exclusions is None else dict(self.exclusions),
             "spacing": self.spacing,
+        } | {
+            key: list(value) if isinstance(value, tuple) else value
+            for key, value in (
+                ("spacing_along", self.spacing_along),
+                ("grid_angle", self.grid_angle or None),
+                ("footprint", self.footprint),
+                ("zone_margin", self.zone_margin),
+                ("fence_margin", self.fence_margin),
+                ("edge_margin", self.edge_margin),
+            )
+            if value is not None
         }
 
     @classmethod
@@ -111,8 +141,28 @@ class GeoFrame:
                 altitude=float(data["altitude"]),
                 area=data["area"],
                 exclusions=data.get("exclusions"),
-                spacing=None if data.get("spacing") is None else float(data["spacing"]),
+                spacing=_optional(data, "spacing"),
+                spacing_along=_optional(data, "spacing_along"),
+                grid_angle=_optional(data, "grid_angle") or 0.0,
+                footprint=(
+                    None
+                    if data.get("footprint") is None
+                    else (float(data["footprint"][0]), float(data["footprint"][1]))
+                ),
+                zone_margin=_optional(data, "zone_margin"),
+                fence_margin=_optional(data, "fence_margin"),
+                edge_margin=_optional(data, "edge_margin"),
             )
+            numbers = [frame.lat, frame.lon, frame.altitude, frame.grid_angle]
+            numbers += [v for v in (frame.spacing, frame.spacing_along) if v is not None]
+            numbers += list(frame.footprint or ())
+            numbers += [
+                v
+                for v in (frame.zone_margin, frame.fence_margin, frame.edge_margin)
+                if v is not None
+            ]
+            if not all(math.isfinite(v) and abs(v) <= 1e7 for v in numbers):
+                raise ValueError("a number is not finite or out of range")
         except (KeyError, TypeError, ValueError) as err:
             raise InvalidInstanceError(f"frame: malformed ({err!r})") from None
         if data.get("crs") != frame.crs:
@@ -140,6 +190,15 @@ class GeoFrame:
     def exclusion_geometry(self) -> Area | None:
         """The exclusion zones as a shapely geometry in longitude/latitude, if any."""
         return None if self.exclusions is None else _as_area(shape(self.exclusions), "frame")
+
+
+def _optional(data: Mapping[str, Any], key: str) -> float | None:
+    value = data.get(key)
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ValueError(f"{key} must be a number")
+    return float(value)
 
 
 def local_crs(lat: float, lon: float) -> str:
@@ -219,11 +278,14 @@ def crossings(
 ) -> list[Crossing]:
     """The legs of ``routes`` (UAV -> nodes in flight order) through the exclusion zones.
 
-    The area builder keeps waypoints out of the zones, but tours join waypoints by
-    straight legs, which may cut across a zone. With ``origins[k]`` (local metres) UAV
-    ``k`` first flies from there to its route's first node (a C2 replan). Computed in
-    the instance's local metres, the zones projected there. Empty for an instance
-    without a geographic frame or without zones.
+    The area builder keeps waypoints out of the zones; with an airspace
+    (:attr:`Instance.airspace`) every blocked leg is flown along its route
+    (:meth:`Instance.leg_route`), and the check follows that route, so it finds
+    nothing unless the airspace itself lets a leg through a zone. Without one, tours
+    join waypoints by straight legs, which may cut across a zone. With ``origins[k]``
+    (local metres) UAV ``k`` first flies from there to its route's first node (a C2
+    replan). Computed in the instance's local metres, the zones projected there. Empty
+    for an instance without a geographic frame or without zones.
     """
     if instance.frame is None:
         return []
@@ -239,13 +301,29 @@ def crossings(
         stops += [(v, tuple(coords[v])) for v in route]
         for (a, pa), (b, pb) in itertools.pairwise(stops):
             legs.append((k, a, b))
-            ends.append([pa, pb])
+            ends.append(LineString([pa, *instance.leg_route(pa, pb), pb]))
     if not legs:
         return []
-    inside = shapely.length(shapely.intersection(shapely.linestrings(np.array(ends)), zones))
+    inside = shapely.length(shapely.intersection(np.array(ends, dtype=object), zones))
     return [
         Crossing(k, a, b, float(m)) for (k, a, b), m in zip(legs, inside) if m > CROSSING_TOLERANCE
     ]
+
+
+def flown_path(instance: Instance, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The polyline a UAV flies through ``points`` (local metres, in order).
+
+    Returns ``(xy, visit)``: the points with every routed leg's via-points inserted
+    (:meth:`Instance.leg_route`), and for each whether it is one of ``points`` (a visit)
+    or a via-point (a plain waypoint, not counted as a visit).
+    """
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    out, visit = [pts[:1]], [np.ones(min(1, len(pts)), dtype=bool)]
+    for a, b in itertools.pairwise(pts):
+        via = instance.leg_route(a, b)
+        out += [via, b[None, :]]
+        visit += [np.zeros(len(via), dtype=bool), np.ones(1, dtype=bool)]
+    return np.vstack(out), np.concatenate(visit)
 
 
 def describe_crossings(found: Sequence[Crossing], shown: int = 3, number_from: int = 1) -> str:
@@ -476,31 +554,98 @@ def camera_spacing(altitude: float, hfov: float, overlap: float) -> float:
     return footprint * (1.0 - overlap / 100.0)
 
 
+def camera_footprint(altitude: float, hfov: float, vfov: float) -> tuple[float, float]:
+    """The ground footprint ``(across, along)`` in metres of a nadir camera.
+
+    ``across = 2 altitude tan(hfov / 2)`` (the image width, across track) and
+    ``along = 2 altitude tan(vfov / 2)`` (the image height, along track).
+
+    Examples
+    --------
+    >>> [round(v, 3) for v in camera_footprint(40.0, 90.0, 73.74)]
+    [80.0, 60.0]
+    """
+    if not altitude > 0:
+        raise SwarmSearchError(f"altitude: must be positive, got {altitude}")
+    for label, fov in (("hfov", hfov), ("vfov", vfov)):
+        if not 0 < fov < 180:
+            raise SwarmSearchError(f"{label}: must be between 0 and 180 degrees, got {fov}")
+    return (
+        2.0 * altitude * math.tan(math.radians(hfov) / 2.0),
+        2.0 * altitude * math.tan(math.radians(vfov) / 2.0),
+    )
+
+
+def vfov_from_sensor(hfov: float, width: float, height: float) -> float:
+    """The vertical field of view (degrees) of a sensor ``width x height`` with ``hfov``.
+
+    Examples
+    --------
+    >>> round(vfov_from_sensor(84.0, 4, 3), 2)
+    68.04
+    """
+    if not (width > 0 and height > 0 and math.isfinite(width) and math.isfinite(height)):
+        raise SwarmSearchError(f"sensor: width and height must be positive, got {width}x{height}")
+    half = math.tan(math.radians(hfov) / 2.0) * height / width
+    return math.degrees(2.0 * math.atan(half))
+
+
 def _axis(lo: float, hi: float, spacing: float) -> np.ndarray:
     """Grid positions ``spacing`` apart, centred on ``[lo, hi]``."""
     count = math.floor((hi - lo) / spacing) + 1
     return (lo + hi) / 2.0 + (np.arange(count) - (count - 1) / 2.0) * spacing
 
 
-def _cell_count(region: Area, spacing: float) -> int:
-    minx, miny, maxx, maxy = region.bounds
-    return (int((maxx - minx) // spacing) + 1) * (int((maxy - miny) // spacing) + 1)
+def _grid_frame(angle: float) -> list[float]:
+    """The affine map (shapely order) from ``(x, y)`` to grid axes ``(v, u)``.
+
+    ``u`` runs along the rows (bearing ``angle``, degrees clockwise from north), ``v``
+    across them; the map is its own inverse. At 0 it swaps nothing: ``(v, u) = (x, y)``.
+    """
+    t = math.radians(angle)
+    c, sn = math.cos(t), math.sin(t)
+    return [c, -sn, sn, c, 0.0, 0.0] if angle else [1.0, 0.0, 0.0, 1.0, 0.0, 0.0]
 
 
-def grid_points(region: Area, spacing: float) -> np.ndarray:
-    """Points of a square grid (east/north axes) strictly inside ``region``, shape ``(m, 2)``."""
+def _to_grid(xy: np.ndarray, angle: float, inverse: bool = False) -> np.ndarray:
+    t = math.radians(angle)
+    c, sn = math.cos(t), math.sin(t)
+    if not angle:
+        return xy
+    x, y = xy[:, 0], xy[:, 1]
+    if inverse:
+        return np.column_stack([c * x + sn * y, -sn * x + c * y])
+    return np.column_stack([c * x - sn * y, sn * x + c * y])
+
+
+def _cell_count(region: Area, spacing: float, along: float | None = None) -> int:
     minx, miny, maxx, maxy = region.bounds
-    xs, ys = np.meshgrid(_axis(minx, maxx, spacing), _axis(miny, maxy, spacing))
+    return (int((maxx - minx) // spacing) + 1) * (int((maxy - miny) // (along or spacing)) + 1)
+
+
+def grid_points(
+    region: Area, spacing: float, along: float | None = None, angle: float = 0.0
+) -> np.ndarray:
+    """Points of a rectangular grid strictly inside ``region``, shape ``(m, 2)``.
+
+    Rows run along bearing ``angle`` (degrees clockwise from north) ``along`` metres
+    apart within a row (default ``spacing``), rows ``spacing`` metres apart.
+    """
+    turned = affinity.affine_transform(region, _grid_frame(-angle)) if angle else region
+    minx, miny, maxx, maxy = turned.bounds
+    xs, ys = np.meshgrid(_axis(minx, maxx, spacing), _axis(miny, maxy, along or spacing))
     x, y = xs.ravel(), ys.ravel()
-    inside = shapely.contains_xy(region, x, y)
-    return np.column_stack([x[inside], y[inside]])
+    inside = shapely.contains_xy(turned, x, y)
+    return _to_grid(np.column_stack([x[inside], y[inside]]), angle)
 
 
-def _count(region: Area, spacing: float) -> tuple[int, bool]:
+def _count(
+    region: Area, spacing: float, along: float | None = None, angle: float = 0.0
+) -> tuple[int, bool]:
     """Number of grid points in ``region`` and whether it is exact (else estimated)."""
-    if _cell_count(region, spacing) > _COUNT_LIMIT:
-        return int(region.area / spacing**2), False
-    return len(grid_points(region, spacing)), True
+    if _cell_count(region, spacing, along) > _COUNT_LIMIT:
+        return int(region.area / (spacing * (along or spacing))), False
+    return len(grid_points(region, spacing, along, angle)), True
 
 
 def _suggest_spacing(region: Area, spacing: float, max_waypoints: int) -> float:
@@ -512,6 +657,134 @@ def _suggest_spacing(region: Area, spacing: float, max_waypoints: int) -> float:
             return guess
         guess *= 1.03
     return guess
+
+
+def best_grid_angle(region: Area, spacing: float, along: float | None = None) -> float:
+    """The grid bearing (whole degrees, 0-179) with the fewest waypoints in ``region``.
+
+    Ties go to the smallest angle, so the choice is deterministic.
+    """
+    counts = [len(grid_points(region, spacing, along, float(a))) for a in range(0, 180, 3)]
+    coarse = 3 * int(np.argmin(counts))
+    fine = [
+        (len(grid_points(region, spacing, along, float(a % 180))), a % 180)
+        for a in range(coarse - 2, coarse + 3)
+    ]
+    return float(min(fine)[1])
+
+
+def footprints(points: np.ndarray, footprint: tuple[float, float], angle: float) -> np.ndarray:
+    """The footprint rectangles (local metres) of a nadir camera at ``points``.
+
+    ``footprint`` is ``(across, along)``; the along side follows bearing ``angle``.
+    """
+    across, along = footprint
+    t = math.radians(angle)
+    u = np.array([math.sin(t), math.cos(t)]) * along / 2.0  # along the rows
+    v = np.array([math.cos(t), -math.sin(t)]) * across / 2.0
+    corners = np.stack([u + v, -u + v, -u - v, u - v, u + v])
+    rings = np.asarray(points, dtype=np.float64)[:, None, :] + corners[None, :, :]
+    return shapely.polygons(rings)
+
+
+def flight_base(local: Area, launch: tuple[float, float] = (0.0, 0.0)) -> Polygon | MultiPolygon:
+    """The search area's outlines (holes filled) joined to the launch point (local metres).
+
+    The fence and the flight region are this grown by a margin. Each part of the area
+    that does not hold the launch point is joined to it along the shortest segment
+    (a 2 m wide strip), so that every part can be reached.
+    """
+    parts = [Polygon(p.exterior) for p in _polygons(local)]
+    home = Point(launch)
+    links = [
+        LineString([home, nearest_points(part, home)[0]]).buffer(1.0)
+        for part in parts
+        if not part.covers(home)
+    ]
+    return shapely.union_all(parts + links)
+
+
+def fence_polygon(frame: GeoFrame, margin: float | None = None) -> Polygon | MultiPolygon:
+    """The inclusion geofence in local metres: :func:`flight_base` grown by ``margin``
+    (default the frame's ``fence_margin``, else :data:`FENCE_MARGIN`)."""
+    if margin is None:
+        margin = FENCE_MARGIN if frame.fence_margin is None else frame.fence_margin
+    local = _project(frame.area_geometry(), frame.lat, frame.lon)
+    return flight_base(local).buffer(margin)
+
+
+def flight_region(base: Area, fence_margin: float) -> Area:
+    """Where routed legs may fly: ``base`` grown by half the fence margin, simplified.
+
+    The simplification (Douglas-Peucker, tolerance ``tol``) moves the boundary by at
+    most ``tol``, so the region is grown by ``margin / 2 - tol`` first: it stays
+    inside ``base`` grown by ``margin / 2``, half the fence margin inside the fence.
+    """
+    half = fence_margin / 2.0
+    tol = min(2.0, half / 4.0) if half > 0 else 0.0
+    grown = base.buffer(half - tol, quad_segs=4) if half - tol > 0 else base
+    out = grown.simplify(tol) if tol > 0 else grown
+    return _as_area(out if out.is_valid else out.buffer(0), "flight region")
+
+
+def _polygons(geom: Any) -> list[Polygon]:
+    if geom.is_empty:
+        return []
+    if isinstance(geom, Polygon):
+        return [geom]
+    return [g for g in getattr(geom, "geoms", []) if isinstance(g, Polygon) and not g.is_empty]
+
+
+#: Default margins in metres (the CLI's defaults).
+ZONE_MARGIN = 20.0
+FENCE_MARGIN = 30.0
+MIN_EDGE_MARGIN = 5.0
+#: Largest margin accepted (metres).
+_MAX_MARGIN = 10_000.0
+#: Rounds of filling footprint gaps with extra waypoints.
+_FILL_ROUNDS = 4
+
+
+def _check_margin(value: float, label: str) -> float:
+    if not (math.isfinite(value) and 0 <= value <= _MAX_MARGIN):
+        raise SwarmSearchError(f"{label}: must be between 0 and {_MAX_MARGIN:g} m, got {value}")
+    return float(value)
+
+
+def _fill_gaps(
+    points: np.ndarray,
+    searchable: Area,
+    allowed: Area,
+    footprint: tuple[float, float],
+    angle: float,
+) -> np.ndarray:
+    """``points`` plus waypoints where their footprints leave gaps in ``searchable``.
+
+    A gap (a piece of ``searchable`` no footprint covers, larger than 0.1 % of a
+    footprint) gets a waypoint at the point of ``allowed`` nearest to it, as long as
+    that point is new (more than 1 m from every waypoint).
+    """
+    cell = footprint[0] * footprint[1]
+    for _ in range(_FILL_ROUNDS):
+        seen = shapely.union_all(footprints(points, footprint, angle)) if len(points) else None
+        gaps = searchable if seen is None else searchable.difference(seen)
+        pieces = [g for g in _polygons(gaps) if g.area > 1e-3 * cell]
+        if not pieces:
+            break
+        extra: list[np.ndarray] = []
+        for piece in pieces:
+            target = piece.representative_point()
+            spot = nearest_points(allowed, target)[0] if not allowed.contains(target) else target
+            xy = np.array([spot.x, spot.y])
+            if (allowed.contains(spot) or allowed.boundary.distance(spot) < 1e-6) and (
+                not len(points) or np.min(np.hypot(*(points - xy).T)) > 1.0
+            ):
+                if not extra or np.min(np.hypot(*(np.array(extra) - xy).T)) > 1.0:
+                    extra.append(xy)
+        if not extra:
+            break
+        points = np.vstack([points, np.array(extra)]) if len(points) else np.array(extra)
+    return points
 
 
 def area_instance(
@@ -527,6 +800,12 @@ def area_instance(
     max_launch_distance: float = 5000.0,
     name: str = "",
     meta: Mapping[str, Any] | None = None,
+    spacing_along: float | None = None,
+    footprint: tuple[float, float] | None = None,
+    grid_angle: float | str = 0.0,
+    zone_margin: float = ZONE_MARGIN,
+    fence_margin: float = FENCE_MARGIN,
+    edge_margin: float | None = None,
 ) -> Instance:
     """A geographic instance: a waypoint grid over a search area, launched from a point.
 
@@ -539,53 +818,123 @@ def area_instance(
     budgets
         Flight-time budget of each UAV in seconds.
     spacing
-        Grid spacing in metres.
+        Grid spacing in metres (between rows, across track).
     altitude
         Flight altitude in metres above the launch point (stored in the frame).
     speed
         Cruise speed in m/s.
     exclusions
-        No-fly or already-searched zones: no waypoint is put inside them.
+        No-fly zones: no waypoint inside them or within ``edge_margin``, and no leg
+        within ``zone_margin`` of them (legs are routed around, see
+        :mod:`swarmsearch.airspace`).
     max_waypoints
         Refuse grids with more waypoints than this (the message suggests a spacing).
     max_launch_distance
         Refuse launch points further than this many metres from the area.
     name, meta
         Passed to the :class:`Instance`.
+    spacing_along
+        Spacing within a row (along track), default ``spacing``.
+    footprint
+        Camera footprint ``(across, along)`` in metres, if known: gaps it leaves in
+        the searchable area (the area less the buffered zones) get extra waypoints.
+    grid_angle
+        Bearing of the rows in degrees clockwise from north, or ``"auto"`` for the
+        bearing with the fewest waypoints.
+    zone_margin
+        Metres every leg keeps from the exclusion zones.
+    fence_margin
+        Metres between the search area (plus the launch) and the geofence; legs stay
+        inside the flight region, half of it from the area.
+    edge_margin
+        Metres between waypoints and the area's edges and the zones (default half the
+        footprint's smaller side, at least 5 m; 5 m without a footprint).
 
     Raises
     ------
     SwarmSearchError
-        For a launch point that is out of range, swapped or too far, a spacing that
-        gives too many or no waypoints, or an area that vanishes under the exclusions.
+        For a launch point that is out of range, swapped, too far or inside (or within
+        ``zone_margin`` of) a zone, a spacing that gives too many or no waypoints,
+        margins that leave no searchable area, or waypoints no route reaches.
     """
     lat, lon = float(launch[0]), float(launch[1])
     _check_launch(lat, lon)
-    if not spacing > 0 or not math.isfinite(spacing):
-        raise SwarmSearchError(f"spacing: must be a positive number of metres, got {spacing}")
+    for label, value in (("spacing", spacing), ("spacing along track", spacing_along)):
+        if value is not None and (not value > 0 or not math.isfinite(value)):
+            raise SwarmSearchError(f"{label}: must be a positive number of metres, got {value}")
     if not altitude > 0:
         raise SwarmSearchError(f"altitude: must be positive, got {altitude}")
+    along = spacing if spacing_along is None else float(spacing_along)
+    if footprint is not None and not all(v > 0 and math.isfinite(v) for v in footprint):
+        raise SwarmSearchError(f"footprint: must be positive metres, got {footprint}")
+    foot = (float(spacing), along) if footprint is None else footprint
+    zone_margin = _check_margin(zone_margin, "zone margin")
+    fence_margin = _check_margin(fence_margin, "fence margin")
+    if edge_margin is None:
+        edge = MIN_EDGE_MARGIN if footprint is None else max(MIN_EDGE_MARGIN, min(foot) / 2.0)
+    else:
+        edge = edge_margin
+    edge = _check_margin(edge, "edge margin")
     distance = _check_launch_near(area, lat, lon, max_launch_distance)
     local = _project(area, lat, lon)
-    region: Any = local
-    if exclusions is not None:
-        region = local.difference(_project(exclusions, lat, lon))
-        if region.is_empty:
+    zones_local = None if exclusions is None else _project(exclusions, lat, lon)
+    if zones_local is not None:
+        if local.difference(zones_local).is_empty:
             raise SwarmSearchError("the exclusion zones cover the whole search area")
-        region = _as_area(region, "area minus exclusions")
-    count, exact = _count(region, spacing)
+        gap = zones_local.distance(Point(0.0, 0.0))
+        if gap <= zone_margin:
+            where = (
+                "inside an exclusion zone" if gap == 0 else f"{gap:.1f} m from an exclusion zone"
+            )
+            raise SwarmSearchError(
+                f"the launch point is {where}; it must be more than --zone-margin "
+                f"{zone_margin:g} m away: move the launch point or the zone"
+            )
+    base = flight_base(local)
+    region = flight_region(base, fence_margin)
+    # Zones come projected with edges split every ~10 m: simplify them (by at most
+    # 0.5 m, added to the margin) so that the visibility graph stays small.
+    simple = None if zones_local is None else zones_local.simplify(0.5)
+    airspace = Airspace.build(simple, zone_margin + (0.5 if simple is not None else 0.0), region)
+    airspace = dataclasses.replace(airspace, margin=zone_margin)
+    keep_out: Any = local.buffer(-edge) if edge > 0 else local
+    if zones_local is not None:
+        keep_out = keep_out.difference(zones_local.buffer(edge))
+    if airspace.zones:
+        keep_out = keep_out.difference(shapely.union_all(airspace.zones).buffer(0.01))
+    if keep_out.is_empty or keep_out.area <= 0:
+        raise SwarmSearchError(
+            f"the margins leave no searchable area (--edge-margin {edge:g} m from the area's "
+            f"edges and the zones, --zone-margin {zone_margin:g} m from the zones)"
+        )
+    allowed = _as_area(keep_out, "area minus margins")
+    searchable: Any = local
+    if airspace.zones:
+        searchable = local.difference(shapely.union_all(airspace.zones))
+    angle = best_grid_angle(allowed, spacing, along) if grid_angle == "auto" else float(grid_angle)
+    if not math.isfinite(angle):
+        raise SwarmSearchError(f"grid angle: must be finite, got {grid_angle}")
+    angle %= 180.0
+    count, exact = _count(allowed, spacing, along, angle)
     if count > max_waypoints:
-        better = _suggest_spacing(region, spacing, max_waypoints)
+        better = _suggest_spacing(allowed, spacing, max_waypoints)
         raise SwarmSearchError(
             f"spacing {spacing:g} m would make {'' if exact else 'about '}{count} waypoints "
-            f"over {region.area / 1e6:.3f} km², more than --max-waypoints {max_waypoints}; "
+            f"over {allowed.area / 1e6:.3f} km², more than --max-waypoints {max_waypoints}; "
             f"use a spacing of at least {better:g} m (or raise --max-waypoints)"
         )
-    points = grid_points(region, spacing)
+    points = grid_points(allowed, spacing, along, angle)
     if len(points) == 0:
         raise SwarmSearchError(
             f"spacing {spacing:g} m leaves no waypoint inside the search area "
-            f"({region.area:.0f} m²); use a smaller spacing"
+            f"({allowed.area:.0f} m² after the margins); use a smaller spacing"
+        )
+    if footprint is not None:
+        points = _fill_gaps(points, searchable, allowed, footprint, angle)
+    if len(points) > max_waypoints:
+        raise SwarmSearchError(
+            f"spacing {spacing:g} m needs {len(points)} waypoints to cover the area, more "
+            f"than --max-waypoints {max_waypoints}; use a larger spacing (or raise it)"
         )
     frame = GeoFrame(
         lat=lat,
@@ -594,15 +943,21 @@ def area_instance(
         area=mapping(area),
         exclusions=None if exclusions is None else mapping(exclusions),
         spacing=float(spacing),
+        spacing_along=None if spacing_along is None else along,
+        grid_angle=angle,
+        footprint=footprint,
+        zone_margin=zone_margin,
+        fence_margin=fence_margin,
+        edge_margin=edge,
     )
     logger.info(
         "area %.3f km², %d waypoints %g m apart, launch %.0f m from the area",
-        region.area / 1e6,
+        allowed.area / 1e6,
         len(points),
         spacing,
         distance,
     )
-    return Instance(
+    inst = Instance(
         coords=np.vstack([[0.0, 0.0], points]),
         source=0,
         speed=speed,
@@ -610,7 +965,24 @@ def area_instance(
         name=name,
         frame=_json_ready(frame.to_dict()),
         meta=meta,
+        airspace=airspace,
     )
+    _check_reachable(inst, frame)
+    return inst
+
+
+def _check_reachable(inst: Instance, frame: GeoFrame) -> None:
+    """Refuse waypoints that no route from the launch point reaches."""
+    times = inst.leg_times(inst.coords[inst.source], inst.coords, 0)
+    lost = np.flatnonzero(~np.isfinite(times))
+    if len(lost):
+        lon, lat = frame.to_lonlat(inst.coords[lost[:1]])[0]
+        raise SwarmSearchError(
+            f"{len(lost)} waypoint(s) cannot be reached from the launch point without "
+            f"crossing an exclusion zone (or its --zone-margin) or leaving the flight "
+            f"region (the first at {lat:.6f},{lon:.6f}); the zones cut the area apart: "
+            "shrink --zone-margin, or split the area and launch in each part"
+        )
 
 
 def _json_ready(value: Any) -> Any:

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 import logging
+import math
+import re
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -36,16 +38,63 @@ def _budgets(args: argparse.Namespace) -> list[float]:
     return draw_budgets(args.uavs, args.budget_min, args.budget_max, args.seed)
 
 
-def _spacing(args: argparse.Namespace) -> float:
+def _spacing(args: argparse.Namespace) -> tuple[float, float | None, tuple[float, float] | None]:
+    """``(spacing across, spacing along or None, footprint or None)`` from the options."""
     from swarmsearch import geo
 
+    camera = [f"--{k}" for k in ("hfov", "vfov", "sensor") if getattr(args, k) is not None]
     if args.spacing is not None:
-        if args.hfov is not None:
-            raise SwarmSearchError("give either --spacing or --hfov/--overlap, not both")
-        return float(args.spacing)
+        if camera:
+            raise SwarmSearchError(f"give either --spacing or {camera[0]}/--overlap, not both")
+        return float(args.spacing), None, None
     if args.hfov is None:
         raise SwarmSearchError("give --spacing M, or the camera's --hfov DEG (and --overlap PCT)")
-    return geo.camera_spacing(args.altitude, args.hfov, args.overlap)
+    if args.vfov is not None and args.sensor is not None:
+        raise SwarmSearchError("give either --vfov or --sensor, not both")
+    vfov = args.hfov
+    if args.sensor is not None:
+        vfov = geo.vfov_from_sensor(args.hfov, *args.sensor)
+    elif args.vfov is not None:
+        vfov = args.vfov
+    else:
+        logger.info("no --vfov or --sensor: assuming a square footprint")
+    front = args.overlap if args.front_overlap is None else args.front_overlap
+    for label, pct in (("--overlap", args.overlap), ("--front-overlap", front)):
+        if not 0 <= pct < 100:
+            raise SwarmSearchError(f"{label}: must be in [0, 100) percent, got {pct:g}")
+    across, along = geo.camera_footprint(args.altitude, args.hfov, vfov)
+    return across * (1 - args.overlap / 100), along * (1 - front / 100), (across, along)
+
+
+def _sensor(text: str) -> tuple[float, float]:
+    """``WxH`` (e.g. ``4x3`` or ``6000x4000``): the sensor's aspect."""
+    try:
+        width, height = (float(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT, e.g. 4x3: {text!r}") from None
+    if not (width > 0 and height > 0 and math.isfinite(width) and math.isfinite(height)):
+        raise argparse.ArgumentTypeError(f"width and height must be positive: {text!r}")
+    return width, height
+
+
+def _grid_angle(text: str) -> float | str:
+    """``auto`` or a bearing in degrees."""
+    if text.strip().lower() == "auto":
+        return "auto"
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected degrees or 'auto': {text!r}") from None
+    if not (math.isfinite(value) and -360 <= value <= 360):
+        raise argparse.ArgumentTypeError(f"must be within [-360, 360] degrees: {text!r}")
+    return value
+
+
+def _margin(text: str) -> float:
+    value = nonneg_float(text)
+    if not math.isfinite(value) or value > 10_000:
+        raise argparse.ArgumentTypeError(f"must be at most 10000 m: {text!r}")
+    return value
 
 
 def _cmd_area(args: argparse.Namespace) -> int:
@@ -56,7 +105,7 @@ def _cmd_area(args: argparse.Namespace) -> int:
         raise SwarmSearchError(f"{out}: the file name must end in .json")
     area = geo.read_area(args.area, "area")
     exclusions = geo.read_area(args.exclude, "exclusions") if args.exclude else None
-    spacing = _spacing(args)
+    spacing, along, footprint = _spacing(args)
     inst = geo.area_instance(
         area,
         geo.parse_latlon(args.launch),
@@ -65,14 +114,23 @@ def _cmd_area(args: argparse.Namespace) -> int:
         altitude=args.altitude,
         speed=args.speed,
         exclusions=exclusions,
+        spacing_along=along,
+        footprint=footprint,
+        grid_angle=args.grid_angle,
+        zone_margin=args.zone_margin,
+        fence_margin=args.fence_margin,
+        edge_margin=args.edge_margin,
         max_waypoints=args.max_waypoints,
         max_launch_distance=args.max_launch_distance,
         name=Path(args.area).stem,
         meta={"generator": "area", "area_file": Path(args.area).name, "seed": args.seed},
     )
     inst.save(out)
+    frame = geo.frame_of(inst)
+    apart = f"{spacing:.1f} m" if along is None else f"{spacing:.1f} x {along:.1f} m"
     print(
-        f"wrote {out}: {inst.n - 1} waypoints {spacing:.1f} m apart + launch point, "
+        f"wrote {out}: {inst.n - 1} waypoints {apart} apart (rows at {frame.grid_angle:g}°) "
+        "+ launch point, "
         f"{inst.n_uavs} UAVs, budgets "
         + ", ".join(f"{b / 60:.1f}" for b in inst.budgets)
         + f" min, altitude {args.altitude:g} m"
@@ -140,7 +198,17 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     """Add the ``area``, ``export`` and ``upload`` commands."""
     ar = sub.add_parser("area", help="make an instance from a GeoJSON search area")
     ar.add_argument("area", help="AREA.geojson: Polygon/MultiPolygon in longitude/latitude")
-    ar.add_argument("--launch", required=True, metavar="LAT,LON", help="launch point (source)")
+    ar.add_argument(
+        "--launch",
+        required=True,
+        metavar="LAT,LON",
+        help="launch point (source); southern/western ones as --launch -16.8,179.99 work",
+    )
+    # argparse takes "-16.8,179.99" for an option (its negative-number pattern has no
+    # comma): let this command's parser read a negative LAT,LON pair as a value.
+    ar._negative_number_matcher = re.compile(
+        r"^-\d+$|^-\d*\.\d+$|^-\d*\.?\d+\s*[,;]\s*-?\d*\.?\d+$"
+    )
     ar.add_argument("--uavs", type=positive_int, help="number of UAVs")
     ar.add_argument("--budgets", metavar="M1,M2,...", help="budget of each UAV in minutes")
     ar.add_argument("--budget-min", type=nonneg_float, default=20.0, help="minutes (default 20)")
@@ -150,8 +218,35 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     )
     ar.add_argument("--spacing", type=positive_float, help="waypoint spacing in metres")
     ar.add_argument("--hfov", type=positive_float, help="camera horizontal field of view, degrees")
-    ar.add_argument("--overlap", type=nonneg_float, default=20.0, help="footprint overlap %% (20)")
-    ar.add_argument("--exclude", metavar="ZONES.geojson", help="no-fly/already-searched zones")
+    ar.add_argument("--vfov", type=positive_float, help="camera vertical field of view, degrees")
+    ar.add_argument(
+        "--sensor", type=_sensor, metavar="WxH", help="sensor aspect instead of --vfov (4x3)"
+    )
+    ar.add_argument(
+        "--overlap", type=nonneg_float, default=20.0, help="side overlap across track %% (20)"
+    )
+    ar.add_argument(
+        "--front-overlap", type=nonneg_float, help="overlap along track %% (default --overlap)"
+    )
+    ar.add_argument(
+        "--grid-angle",
+        type=_grid_angle,
+        default=0.0,
+        metavar="DEG|auto",
+        help="bearing of the grid rows, degrees from north, or auto (fewest waypoints)",
+    )
+    ar.add_argument("--exclude", metavar="ZONES.geojson", help="no-fly zones (legs go around)")
+    ar.add_argument(
+        "--zone-margin", type=_margin, default=20.0, help="metres legs keep from zones (20)"
+    )
+    ar.add_argument(
+        "--fence-margin", type=_margin, default=30.0, help="geofence margin in metres (30)"
+    )
+    ar.add_argument(
+        "--edge-margin",
+        type=_margin,
+        help="metres waypoints keep from the area edge and zones (half the footprint, >= 5)",
+    )
     ar.add_argument("--speed", type=positive_float, default=10.0, help="m/s (default 10)")
     ar.add_argument("--max-waypoints", type=positive_int, default=5000, help="default 5000")
     ar.add_argument(

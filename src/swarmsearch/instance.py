@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 
 from swarmsearch import flight
+from swarmsearch.airspace import Airspace, Router
 from swarmsearch.errors import InvalidInstanceError, SwarmSearchError, TooLargeError
 
 #: Largest instance for which :meth:`Instance.cost_matrix` builds a dense n x n matrix
@@ -63,6 +64,7 @@ _FIELDS = (
     "waypoint_time",
     "frame",
     "meta",
+    "airspace",
 )
 
 #: Largest speed (m/s) and time (s) the loader accepts: far above any UAV, far below
@@ -107,6 +109,11 @@ class Instance:
         Optional geographic frame (how local metres map to latitude/longitude).
     meta
         Optional free-form, JSON-serialisable metadata (e.g. generator settings).
+    airspace
+        Optional no-fly zones and flight region (:class:`~swarmsearch.airspace.Airspace`
+        or its JSON form): a leg whose straight segment is blocked is flown, and timed,
+        along its shortest route around them (:meth:`leg_route`). Every node but the
+        UAVs' own start positions must lie outside the zones and inside the region.
 
     Examples
     --------
@@ -134,6 +141,7 @@ class Instance:
     takeoff_time: tuple[float, ...]
     landing_time: tuple[float, ...]
     waypoint_time: float
+    airspace: Airspace | None
 
     def __init__(
         self,
@@ -151,6 +159,7 @@ class Instance:
         takeoff_time: float | Sequence[float] | np.ndarray = 0.0,
         landing_time: float | Sequence[float] | np.ndarray = 0.0,
         waypoint_time: float = 0.0,
+        airspace: Airspace | Mapping[str, Any] | None = None,
     ) -> None:
         # All validation lives here, so every way of building an instance is checked.
         xy = _coords(coords)
@@ -190,6 +199,7 @@ class Instance:
             ("takeoff_time", _per_uav(takeoff_time, len(fleet), "takeoff_time", 0.0)),
             ("landing_time", _per_uav(landing_time, len(fleet), "landing_time", 0.0)),
             ("waypoint_time", _seconds(waypoint_time, "waypoint_time")),
+            ("airspace", _airspace(airspace, xy, s, begin)),
         )
         for field, value in values:
             object.__setattr__(self, field, value)
@@ -248,9 +258,36 @@ class Instance:
     def leg_times(self, a: np.ndarray, b: np.ndarray, k: int | None = None) -> np.ndarray:
         """Seconds UAV ``k`` takes to fly straight legs ``a[i] -> b[i]`` (points in metres).
 
-        ``k`` may be omitted when every UAV flies at the same speed.
+        ``k`` may be omitted when every UAV flies at the same speed. With an
+        airspace, a blocked leg is timed along its route (:meth:`leg_route`): the sum
+        of its sub-legs' times (inf when no route exists).
         """
-        return flight.leg_times(a, b, self.speeds[self._uav(k)], self.wind)
+        speed = self.speeds[self._uav(k)]
+        if self.airspace is None:
+            return flight.leg_times(a, b, speed, self.wind)
+        return self._router.leg_times(a, b, speed, self.wind)
+
+    def leg_route(
+        self, a: Sequence[float] | np.ndarray, b: Sequence[float] | np.ndarray
+    ) -> np.ndarray:
+        """Via-points ``(m, 2)`` (metres) of the leg from point ``a`` to point ``b``.
+
+        Empty when the straight leg is free (always without an airspace). The route is
+        the same for every UAV and wind (the shortest in length).
+
+        Raises
+        ------
+        InvalidInstanceError
+            When no route avoids the zones.
+        """
+        if self.airspace is None:
+            return np.empty((0, 2))
+        return self._router.route(a, b)
+
+    @cached_property
+    def _router(self) -> Router:
+        assert self.airspace is not None
+        return Router(self.airspace)
 
     def time_between(
         self, a: Sequence[float] | np.ndarray, b: Sequence[float] | np.ndarray, k: int | None = None
@@ -358,6 +395,12 @@ class Instance:
                 f"{self.n**2 * 8 / 2**30:.1f} GiB; this method is limited to {DENSE_LIMIT} nodes"
             )
         matrix = self.leg_times(self.coords[:, None, :], self.coords[None, :, :], k)
+        if self.airspace is not None and not np.all(np.isfinite(matrix)):
+            i, j = (int(v[0]) for v in np.nonzero(~np.isfinite(matrix)))
+            raise InvalidInstanceError(
+                f"airspace: node {j} cannot be reached from node {i} without crossing a "
+                "no-fly zone or leaving the flight region"
+            )
         if self.waypoint_time:
             matrix += self.waypoint_time
             matrix[:, self.source] -= self.waypoint_time
@@ -433,6 +476,8 @@ class Instance:
             out["frame"] = thaw(self.frame)
         if self.meta is not None:
             out["meta"] = thaw(self.meta)
+        if self.airspace is not None:
+            out["airspace"] = self.airspace.to_dict()
         return out
 
     @classmethod
@@ -463,6 +508,7 @@ class Instance:
             takeoff_time=data.get("takeoff_time", 0.0),
             landing_time=data.get("landing_time", 0.0),
             waypoint_time=data.get("waypoint_time", 0.0),
+            airspace=data.get("airspace"),
         )
 
     def save(self, path: str | Path) -> None:
@@ -651,6 +697,16 @@ def _wind(value: Any, speeds: tuple[float, ...]) -> tuple[float, float]:
             f"({slowest:g} m/s): it could not fly every leg"
         )
     return (wx + 0.0, wy + 0.0)
+
+
+def _airspace(value: Any, xy: np.ndarray, source: int, starts: tuple[int, ...]) -> Airspace | None:
+    if value is None:
+        return None
+    space = value if isinstance(value, Airspace) else Airspace.from_dict(value)
+    # UAVs in flight (residual instances) may start anywhere; every other node is checked.
+    fixed = np.setdiff1d(np.arange(len(xy)), [v for v in starts if v != source])
+    space.check_points(xy[fixed], "nodes", fixed)
+    return space
 
 
 def _index(value: Any, n: int, field: str) -> int:

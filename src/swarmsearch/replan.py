@@ -142,5 +142,6 @@ def residual_instance(
         takeoff_time=takeoff,
         landing_time=[instance.landing_time[k] for k in planned],
         waypoint_time=instance.waypoint_time,
+        airspace=instance.airspace,
     )
     return Residual(residual, tuple(node_ids), tuple(planned), tuple(stranded))

@@ -1,0 +1,235 @@
+"""Legs routed around no-fly zones (``swarmsearch.airspace`` and the instance's airspace).
+
+Routes are checked independently: against shapely on the raw zones (no leg enters a
+zone, every leg keeps the margin) and against a brute-force shortest path (networkx on
+the full visibility graph of every zone vertex, visibility tested with shapely).
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+
+import networkx as nx
+import numpy as np
+import pytest
+import shapely
+from shapely.geometry import LineString, MultiPolygon, Point, Polygon, box
+
+from swarmsearch import Instance, geo
+from swarmsearch import plan as make_plan
+from swarmsearch.airspace import Airspace, Router
+from swarmsearch.cli import main
+from swarmsearch.errors import InvalidInstanceError, SwarmSearchError
+from test_geo import AREA, LAUNCH, geo_instance, write
+
+#: A band across the middle of the test area that stops 300 m short of its south edge.
+SHORT_BAND = shapely.geometry.shape(
+    {
+        "type": "Polygon",
+        "coordinates": [
+            [[8.5470, 47.3727], [8.5482, 47.3727], [8.5482, 47.3815], [8.5470, 47.3815]]
+            + [[8.5470, 47.3727]]
+        ],
+    }
+)
+
+
+def star(cx: float, cy: float, r: float, m: int, seed: int) -> Polygon:
+    rng = np.random.default_rng(seed)
+    ang = np.linspace(0, 2 * np.pi, m, endpoint=False)
+    rad = r * (1 + 0.35 * np.sin(3 * ang + rng.uniform(0, 6)))
+    return Polygon(np.column_stack([cx + rad * np.cos(ang), cy + rad * np.sin(ang)]))
+
+
+def scene(seed: int) -> tuple[list[Polygon], np.ndarray]:
+    """Three non-convex zones in a 600 m square and 25 free points."""
+    rng = np.random.default_rng(seed)
+    zones = [star(*rng.uniform(100, 500, 2), rng.uniform(30, 60), 12, seed + i) for i in range(3)]
+    grown = shapely.union_all(zones).buffer(12.0)
+    pts = rng.uniform(0, 600, (200, 2))
+    pts = pts[~shapely.contains_xy(grown, pts[:, 0], pts[:, 1])][:25]
+    return zones, pts
+
+
+def brute_force(airspace: Airspace, a: np.ndarray, b: np.ndarray) -> float:
+    """Shortest a-b length on the full visibility graph, visibility by shapely."""
+    free_of = shapely.union_all(airspace.zones).buffer(-1e-3, join_style="mitre")
+    nodes = [tuple(a), tuple(b)] + [tuple(p) for z in airspace.zones for p in z.exterior.coords]
+    nodes = [p for p in dict.fromkeys(nodes) if not free_of.contains(Point(p))]
+    graph = nx.Graph()
+    for p, q in itertools.combinations(nodes, 2):
+        if not LineString([p, q]).intersects(free_of):
+            graph.add_edge(p, q, weight=float(np.hypot(p[0] - q[0], p[1] - q[1])))
+    return float(nx.shortest_path_length(graph, tuple(a), tuple(b), weight="weight"))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_routes_avoid_zones_and_are_shortest(seed):
+    zones, pts = scene(seed)
+    airspace = Airspace.build(MultiPolygon(zones), margin=10.0)
+    router = Router(airspace)
+    raw = MultiPolygon(zones)
+    times = router.leg_times(pts[:, None, :], pts[None, :, :], 1.0, (0.0, 0.0))
+    routed = 0
+    for i, j in itertools.combinations(range(len(pts)), 2):
+        via = router.route(pts[i], pts[j])
+        line = LineString([pts[i], *via, pts[j]])
+        assert line.distance(raw) >= 10.0 - 1e-6  # the margin, chords of arcs included
+        assert times[i, j] == pytest.approx(line.length, rel=1e-12)
+        if len(via):
+            routed += 1
+            assert times[i, j] == pytest.approx(brute_force(airspace, pts[i], pts[j]), rel=1e-9)
+        else:
+            assert times[i, j] == np.hypot(*(pts[j] - pts[i]))
+    assert routed > 10
+
+
+def test_region_keeps_legs_inside():
+    # An L-shaped region: the leg between the arms' ends goes round the inner corner.
+    region = Polygon([(0, 0), (100, 0), (100, 20), (20, 20), (20, 100), (0, 100)])
+    router = Router(Airspace(zones=(), region=region))
+    via = router.route([90.0, 10.0], [10.0, 90.0])
+    assert via.tolist() == [[20.0, 20.0]]
+    assert region.buffer(1e-6).covers(LineString([[90.0, 10.0], *via, [10.0, 90.0]]))
+    # a point outside the region cannot be reached
+    assert np.isinf(router.leg_times([[90.0, 10.0]], [[90.0, 90.0]], 1.0, (0.0, 0.0))[0])
+
+
+def zoned_instance(**kw: object) -> Instance:
+    zones, pts = scene(0)
+    airspace = Airspace.build(MultiPolygon(zones), margin=10.0)
+    return Instance(
+        np.vstack([[0.0, 0.0], pts]), 0, 10.0, [3000.0, 2500.0], airspace=airspace, **kw
+    )
+
+
+def test_times_agree_to_the_last_bit_in_wind():
+    inst = zoned_instance(wind=(3.0, -2.0), waypoint_time=2.0)
+    matrix = inst.cost_matrix()
+    straight = inst.replace(airspace=None).cost_matrix()
+    assert np.all(matrix >= straight - 1e-9) and np.any(matrix > straight + 1.0)
+    rng = np.random.default_rng(0)
+    for i, j in rng.integers(0, inst.n, (60, 2)):
+        if i == j:
+            continue
+        assert matrix[i, j] == inst.arc_cost(0, int(i), int(j))
+        assert inst.travel_time(int(i), int(j)) == inst.path_time([i, j])
+    tour = [0, *rng.permutation(np.arange(1, inst.n))[:10].tolist(), 0]
+    arcs = sum(matrix[a, b] for a, b in itertools.pairwise(tour))
+    assert inst.tour_time(0, tour) == pytest.approx(arcs, rel=1e-12)
+    # the windy time of a routed leg is the sum of its sub-legs' windy times
+    for i, j in itertools.combinations(range(1, 8), 2):
+        via = inst.leg_route(inst.coords[i], inst.coords[j])
+        line = np.vstack([inst.coords[i], via, inst.coords[j]])
+        parts = inst.replace(airspace=None).leg_times(line[:-1], line[1:])
+        assert inst.travel_time(i, j) == pytest.approx(float(parts.sum()), rel=1e-12)
+
+
+def test_airspace_json_round_trip_and_digest(tmp_path):
+    inst = zoned_instance()
+    inst.save(tmp_path / "i.json")
+    again = Instance.load(tmp_path / "i.json")
+    assert again.digest == inst.digest
+    assert np.array_equal(again.cost_matrix(), inst.cost_matrix())
+    # without an airspace nothing changes: no field, the same digest as before
+    plain = inst.replace(airspace=None)
+    assert "airspace" not in plain.to_dict()
+    assert plain.digest == Instance(plain.coords, 0, 10.0, [3000.0, 2500.0]).digest
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"margin": -1}, "airspace.margin"),
+        ({"margin": float("nan")}, "airspace.margin"),
+        ({"zones": [[[0, 0], [1, 0]]]}, "at least 3"),
+        ({"zones": [[[0, 0], [1, 0], [1, 1e300], [0, 0]]]}, "finite numbers within"),
+        ({"zones": [[[0, 0], [2, 2], [2, 0], [0, 2], [0, 0]]]}, "invalid polygon"),
+        ({"zones": "no"}, "must be a list"),
+        ({"bogus": 1}, "unknown field 'bogus'"),
+        ({"zones": [[[-5, -5], [5, -5], [5, 5], [-5, 5], [-5, -5]]]}, r"nodes\[0\] lies inside"),
+    ],
+)
+def test_airspace_validation(change, message):
+    data = zoned_instance().to_dict()
+    data["airspace"] = {**data["airspace"], **change}
+    with pytest.raises(InvalidInstanceError, match=message):
+        Instance.from_dict(json.loads(json.dumps(data)) if "nan" not in str(change) else data)
+
+
+def test_unreachable_node_is_reported():
+    wall = Airspace(
+        zones=(Polygon([(40, -100), (60, -100), (60, 100), (40, 100)]),),
+        region=box(-10, -50, 110, 50),
+    )
+    inst = Instance([[0, 0], [100, 0], [10, 0]], 0, 10.0, [100.0], airspace=wall)
+    with pytest.raises(InvalidInstanceError, match="node 1 cannot be reached from node 0"):
+        inst.cost_matrix()
+    with pytest.raises(InvalidInstanceError, match="no route"):
+        inst.leg_route(inst.coords[0], inst.coords[1])
+
+
+# -- geographic instances ----------------------------------------------------------------------
+def test_area_routes_around_a_zone_and_no_crossing_fires():
+    inst = geo_instance(exclusions=SHORT_BAND, budgets=[2400.0, 2400.0])
+    assert inst.airspace is not None and len(inst.airspace.zones) == 1
+    plan = make_plan(inst, "gb")
+    assert plan.is_feasible() and plan.coverage > 0.9
+    tours = dict(enumerate(plan.tours))
+    assert geo.crossings(inst, tours) == []
+    # the same tours flown straight would cross the band
+    frame = geo.frame_of(inst)
+    band = shapely.transform(SHORT_BAND, frame.from_lonlat)
+    detours, closest = 0, np.inf
+    for tour in plan.tours:
+        path, visit = geo.flown_path(inst, inst.coords[list(tour)])
+        assert visit.sum() == len(tour)
+        detours += int((~visit).sum())
+        line = LineString(path)
+        assert line.intersection(band).length == 0.0
+        closest = min(closest, line.distance(band))
+    assert detours > 0 and closest >= 20.0 - 1e-6
+
+
+def test_band_across_the_area_is_refused(tmp_path, capsys):
+    band = {
+        "type": "Polygon",
+        "coordinates": [
+            [[8.5470, 47.3685], [8.5482, 47.3685], [8.5482, 47.3815], [8.5470, 47.3815]]
+            + [[8.5470, 47.3685]]
+        ],
+    }
+    area, zones = write(tmp_path / "a.geojson", AREA), write(tmp_path / "z.geojson", band)
+    out = tmp_path / "i.json"
+    argv = ["area", str(area), "--launch", "47.369,8.539", "--uavs", "2", "--spacing", "80"]
+    code = main([*argv, "--exclude", str(zones), "-o", str(out)])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and "cannot be reached from the launch" in err
+    assert not out.exists()
+
+
+def test_launch_inside_a_zone_is_refused(tmp_path, capsys):
+    zone = box(LAUNCH[1] - 0.001, LAUNCH[0] - 0.001, LAUNCH[1] + 0.001, LAUNCH[0] + 0.001)
+    area = write(tmp_path / "a.geojson", AREA)
+    zones = write(tmp_path / "z.geojson", shapely.geometry.mapping(zone))
+    out = tmp_path / "i.json"
+    argv = ["area", str(area), "--launch", "47.369,8.539", "--uavs", "2", "--spacing", "80"]
+    code = main([*argv, "--exclude", str(zones), "-o", str(out)])
+    err = capsys.readouterr().err
+    assert code == 2 and "launch point is inside an exclusion zone" in err
+    assert not out.exists()
+
+
+def test_margins_leaving_nothing_are_refused(tmp_path, capsys):
+    area = write(tmp_path / "a.geojson", AREA)
+    out = tmp_path / "i.json"
+    argv = ["area", str(area), "--launch", "47.369,8.539", "--uavs", "2", "--spacing", "80"]
+    code = main([*argv, "--edge-margin", "700", "-o", str(out)])
+    err = capsys.readouterr().err
+    assert code == 2 and "margins leave no searchable area" in err and not out.exists()
+
+
+def test_area_instance_rejects_bad_margins():
+    with pytest.raises(SwarmSearchError, match="zone margin"):
+        geo_instance(zone_margin=float("inf"))
