@@ -18,6 +18,7 @@ from pathlib import Path
 import geojson as geojson_lib
 import numpy as np
 import pytest
+import shapely
 from lxml import etree
 from pymavlink import mavwp
 from shapely.geometry import LineString, Point, Polygon, mapping, shape
@@ -144,13 +145,19 @@ def test_qgc_plan_read_by_mavsdk(plan, exported, mission_raw, k):
 
 
 def test_qgc_fence_holds_every_flight(plan, exported):
+    frame = geo.frame_of(plan.instance)
+    area = shapely.transform(frame.area_geometry(), frame.from_lonlat)
     for k in (0, 1):
         doc = json.loads((exported["qgc"] / f"search-uav{k + 1}.plan").read_text())
         (fence,) = doc["geoFence"]["polygons"]
-        assert fence["inclusion"] is True
-        holder = Polygon([(lon, lat) for lat, lon in fence["polygon"]]).buffer(1e-6)
-        tour = geo.to_lonlat(plan.instance, plan.tours[k])
+        assert fence["inclusion"] is True and len(fence["polygon"]) <= 60
+        ring = frame.from_lonlat(np.array([(lon, lat) for lat, lon in fence["polygon"]]))
+        holder = Polygon(ring)
+        tour = plan.instance.coords[list(plan.tours[k])]
         assert holder.covers(LineString(tour))
+        # the fence keeps --fence-margin (30 m) around the area and the launch point
+        assert holder.covers(area.buffer(30.0 - 1e-6))
+        assert holder.exterior.distance(Point(0.0, 0.0)) >= 30.0 - 1e-6
 
 
 # -- GeoJSON ---------------------------------------------------------------------------------
@@ -192,10 +199,16 @@ def test_kml_lines_and_area(plan, exported):
     ns = {"k": KML}
     lines = root.findall(".//k:Placemark/k:LineString/k:coordinates", ns)
     assert len(lines) == 2  # UAV 3 stays home
+    # heights are flown above the launch point: no KML mode says that, so the tracks
+    # are drawn on the ground and the description says the height
+    modes = root.findall(".//k:Placemark/k:LineString/k:altitudeMode", ns)
+    assert {m.text for m in modes} == {"clampToGround"}
     for k, line in enumerate(lines):
         coords = parse_coords(line.text)
-        assert np.all(coords[:, 2] == geo.frame_of(plan.instance).altitude)
+        assert np.all(coords[:, 2] == 0.0)
         assert_positions(plan, coords[:, :2], list(plan.tours[k]))
+    described = root.findall(".//k:Placemark/k:description", ns)
+    assert all("45 m above the launch point" in d.text for d in described)
     styles = {
         s.get("id"): s.findtext("k:LineStyle/k:color", namespaces=ns)
         for s in root.iter(f"{{{KML}}}Style")

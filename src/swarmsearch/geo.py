@@ -688,20 +688,17 @@ def footprints(points: np.ndarray, footprint: tuple[float, float], angle: float)
 
 
 def flight_base(local: Area, launch: tuple[float, float] = (0.0, 0.0)) -> Polygon | MultiPolygon:
-    """The search area's outlines (holes filled) joined to the launch point (local metres).
+    """Where a search may fly before margins: each part of the search area joined to
+    the launch point by its convex hull with it (local metres).
 
-    The fence and the flight region are this grown by a margin. Each part of the area
-    that does not hold the launch point is joined to it along the shortest segment
-    (a 2 m wide strip), so that every part can be reached.
+    The fence and the flight region are this grown by a margin. Hulls fill bays and
+    holes (a leg may cross them, as a straight leg would); keep a UAV out of a bay or
+    hole with an exclusion zone.
     """
-    parts = [Polygon(p.exterior) for p in _polygons(local)]
     home = Point(launch)
-    links = [
-        LineString([home, nearest_points(part, home)[0]]).buffer(1.0)
-        for part in parts
-        if not part.covers(home)
-    ]
-    return shapely.union_all(parts + links)
+    return shapely.union_all(
+        [Polygon(p.exterior).union(home).convex_hull for p in _polygons(local)]
+    )
 
 
 def fence_polygon(frame: GeoFrame, margin: float | None = None) -> Polygon | MultiPolygon:

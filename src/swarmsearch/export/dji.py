@@ -4,8 +4,13 @@ A KMZ is a zip holding ``wpmz/template.kml`` (the editable template) and
 ``wpmz/waylines.wpml`` (what the aircraft executes), both KML 2.2 with DJI's WPML
 extension namespace. Heights are relative to the take-off point; after the last
 waypoint the aircraft goes home (``finishAction goHome``), and on a lost RC link it
-goes back too. The aircraft model is :data:`DRONE` (Mavic 3 Enterprise); DJI Pilot 2
-asks to convert a mission made for another model.
+goes back too, at :data:`RTH_HEIGHT` above the take-off point at least (or the flight
+altitude if higher). The aircraft model is :data:`DRONE` (Mavic 3 Enterprise) with its
+camera :data:`PAYLOAD`; DJI Pilot 2 asks to convert a mission made for another model.
+
+Via-points of routed legs (around no-fly zones) are plain waypoints; every visited
+waypoint gets an action group that takes a photo on arrival, and the first one also
+points the gimbal straight down (-90°).
 """
 
 from __future__ import annotations
@@ -18,8 +23,9 @@ import zipfile
 import numpy as np
 
 from swarmsearch.export._common import geo_frame, uav_name
+from swarmsearch.geo import flown_path
 from swarmsearch.plan import Plan
-from swarmsearch.vehicles.mission import flying_uavs, mission_nodes
+from swarmsearch.vehicles.mission import flying_uavs, mission_points
 
 KML_NS = "http://www.opengis.net/kml/2.2"
 WPML_NS = "http://www.dji.com/wpmz/1.0.2"
@@ -27,6 +33,10 @@ WPML_NS = "http://www.dji.com/wpmz/1.0.2"
 DRONE = (77, 0)
 #: Height in metres the aircraft climbs to before flying to the first waypoint.
 TAKEOFF_SECURITY_HEIGHT = 20.0
+#: ``(payloadEnumValue, payloadPositionIndex)``: 66 is the Mavic 3E camera, on the main gimbal.
+PAYLOAD = (66, 0)
+#: Lowest return-to-home height in metres above the take-off point.
+RTH_HEIGHT = 60.0
 TURN_MODE = "toPointAndStopWithDiscontinuityCurvature"
 
 
@@ -47,7 +57,7 @@ def _num(value: float) -> str:
     return f"{value:.6g}" if abs(value) < 1e6 else f"{value:.1f}"
 
 
-def _mission_config(doc: ET.Element, speed: float) -> None:
+def _mission_config(doc: ET.Element, speed: float, altitude: float = RTH_HEIGHT) -> None:
     config = _w(doc, "missionConfig")
     _w(config, "flyToWaylineMode", "safely")
     _w(config, "finishAction", "goHome")
@@ -55,9 +65,13 @@ def _mission_config(doc: ET.Element, speed: float) -> None:
     _w(config, "executeRCLostAction", "goBack")
     _w(config, "takeOffSecurityHeight", _num(TAKEOFF_SECURITY_HEIGHT))
     _w(config, "globalTransitionalSpeed", _num(speed))
+    _w(config, "globalRTHHeight", _num(max(RTH_HEIGHT, altitude)))
     drone = _w(config, "droneInfo")
     _w(drone, "droneEnumValue", DRONE[0])
     _w(drone, "droneSubEnumValue", DRONE[1])
+    payload = _w(config, "payloadInfo")
+    _w(payload, "payloadEnumValue", PAYLOAD[0])
+    _w(payload, "payloadPositionIndex", PAYLOAD[1])
 
 
 def _document(author: bool) -> tuple[ET.Element, ET.Element]:
@@ -83,7 +97,7 @@ def template_kml(plan: Plan, k: int) -> ET.Element:
     frame = geo_frame(plan)
     speed, h = plan.instance.speed, frame.altitude
     root, doc = _document(author=True)
-    _mission_config(doc, speed)
+    _mission_config(doc, speed, h)
     folder = _k(doc, "Folder")
     _w(folder, "templateType", "waypoint")
     _w(folder, "templateId", 0)
@@ -98,7 +112,10 @@ def template_kml(plan: Plan, k: int) -> ET.Element:
     _w(heading, "waypointHeadingMode", "followWayline")
     _w(folder, "globalWaypointTurnMode", TURN_MODE)
     _w(folder, "globalUseStraightLine", 1)
-    for i, (lon, lat) in enumerate(_lonlat(plan, k)):
+    param = _w(folder, "payloadParam")
+    _w(param, "payloadPositionIndex", PAYLOAD[1])
+    lonlat, visits = _lonlat(plan, k)
+    for i, (lon, lat) in enumerate(lonlat):
         mark = _point(folder, lon, lat, i)
         _w(mark, "height", _num(h))
         for flag in (
@@ -109,25 +126,64 @@ def template_kml(plan: Plan, k: int) -> ET.Element:
             "useStraightLine",
         ):
             _w(mark, flag, 1)
+        _actions(mark, i, visits)
     return root
+
+
+def _actions(mark: ET.Element, i: int, visits: np.ndarray) -> None:
+    """The camera actions of waypoint ``i``: a photo at a visit (none at a via-point);
+    the first visit points the gimbal down first."""
+    if not visits[i]:
+        return
+    group = _w(mark, "actionGroup")
+    _w(group, "actionGroupId", i)
+    _w(group, "actionGroupStartIndex", i)
+    _w(group, "actionGroupEndIndex", i)
+    _w(group, "actionGroupMode", "sequence")
+    _w(_w(group, "actionTrigger"), "actionTriggerType", "reachPoint")
+    steps = ["takePhoto"]
+    if i == int(np.argmax(visits)):
+        steps.insert(0, "gimbalRotate")
+    for n, func in enumerate(steps):
+        action = _w(group, "action")
+        _w(action, "actionId", n)
+        _w(action, "actionActuatorFunc", func)
+        param = _w(action, "actionActuatorFuncParam")
+        if func == "gimbalRotate":
+            for tag, value in (
+                ("gimbalHeadingYawBase", "aircraft"),
+                ("gimbalRotateMode", "absoluteAngle"),
+                ("gimbalPitchRotateEnable", 1),
+                ("gimbalPitchRotateAngle", -90),
+                ("gimbalRollRotateEnable", 0),
+                ("gimbalRollRotateAngle", 0),
+                ("gimbalYawRotateEnable", 0),
+                ("gimbalYawRotateAngle", 0),
+                ("gimbalRotateTimeEnable", 0),
+                ("gimbalRotateTime", 0),
+            ):
+                _w(param, tag, value)
+        _w(param, "payloadPositionIndex", PAYLOAD[1])
 
 
 def waylines_wpml(plan: Plan, k: int) -> ET.Element:
     """The ``waylines.wpml`` of UAV ``k``."""
     frame = geo_frame(plan)
     speed, h = plan.instance.speed, frame.altitude
-    nodes = mission_nodes(plan, k)
     root, doc = _document(author=False)
-    _mission_config(doc, speed)
+    _mission_config(doc, speed, h)
     folder = _k(doc, "Folder")
     _w(folder, "templateId", 0)
     _w(folder, "executeHeightMode", "relativeToStartPoint")
     _w(folder, "waylineId", 0)
-    distance = plan.instance.path_time(nodes) * speed
+    inst = plan.instance
+    path, _ = flown_path(inst, inst.coords[np.asarray(plan.tours[k], dtype=np.intp)])
+    distance = float(np.sum(np.hypot(*np.diff(path, axis=0).T)))
     _w(folder, "distance", _num(distance))
-    _w(folder, "duration", _num(distance / speed))
+    _w(folder, "duration", _num(float(plan.tour_times[k])))
     _w(folder, "autoFlightSpeed", _num(speed))
-    for i, (lon, lat) in enumerate(_lonlat(plan, k)):
+    lonlat, visits = _lonlat(plan, k)
+    for i, (lon, lat) in enumerate(lonlat):
         mark = _point(folder, lon, lat, i)
         _w(mark, "executeHeight", _num(h))
         _w(mark, "waypointSpeed", _num(speed))
@@ -137,13 +193,15 @@ def waylines_wpml(plan: Plan, k: int) -> ET.Element:
         _w(turn, "waypointTurnMode", TURN_MODE)
         _w(turn, "waypointTurnDampingDist", 0)
         _w(mark, "useStraightLine", 1)
+        _actions(mark, i, visits)
     return root
 
 
-def _lonlat(plan: Plan, k: int) -> list[tuple[float, float]]:
+def _lonlat(plan: Plan, k: int) -> tuple[list[tuple[float, float]], np.ndarray]:
+    """UAV ``k``'s waypoints (via-points included) in lon/lat and which are visits."""
     frame = geo_frame(plan)
-    nodes = np.asarray(mission_nodes(plan, k), dtype=np.intp)
-    return [(float(lon), float(lat)) for lon, lat in frame.to_lonlat(plan.instance.coords[nodes])]
+    points, visits = mission_points(plan, k)
+    return [(float(lon), float(lat)) for lon, lat in frame.to_lonlat(points)], visits
 
 
 def _xml(root: ET.Element) -> bytes:

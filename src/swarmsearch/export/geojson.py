@@ -1,10 +1,13 @@
 """GeoJSON (RFC 7946) for GIS tools: one FeatureCollection with the search area, the
-exclusion zones, the launch point, every waypoint and one ``LineString`` per UAV.
+exclusion zones, the geofence, the launch point, every waypoint and one track per UAV.
 
-Every feature has a ``role`` property (``area``, ``exclusion``, ``launch``,
-``waypoint``, ``tour``); waypoints carry their ``node`` and the ``uav`` (from 1) that
-visits them (``null`` if none), tours their ``uav``, ``nodes`` and times. A UAV
-that stays home has no tour feature.
+Every feature has a ``role`` property (``area``, ``exclusion``, ``fence``,
+``fence-exclusion``, ``launch``, ``waypoint``, ``tour``); waypoints carry their ``node``
+and the ``uav`` (from 1) that visits them (``null`` if none), tours their ``uav``,
+``nodes``, the number of ``via_points`` (routed legs) and times. A track is the flown
+path, via-points included, a ``LineString`` or, where it crosses the antimeridian, a
+``MultiLineString`` cut there (RFC 7946 3.1.9); rings are counter-clockwise (holes
+clockwise, 3.1.6). A UAV that stays home has no tour feature.
 """
 
 from __future__ import annotations
@@ -14,7 +17,7 @@ from typing import Any
 
 from shapely.geometry import mapping
 
-from swarmsearch.export._common import colour, geo_frame, tour_lonlat
+from swarmsearch.export._common import colour, fence, geo_frame, oriented, track_parts
 from swarmsearch.plan import Plan
 from swarmsearch.vehicles.mission import flying_uavs
 
@@ -35,10 +38,13 @@ def feature_collection(plan: Plan) -> dict[str, Any]:
     """The GeoJSON FeatureCollection of a plan."""
     frame = geo_frame(plan)
     inst = plan.instance
-    features = [_feature(_lists(mapping(frame.area_geometry())), role="area")]
+    features = [_feature(_lists(mapping(oriented(frame.area_geometry()))), role="area")]
     excluded = frame.exclusion_geometry()
     if excluded is not None:
-        features.append(_feature(_lists(mapping(excluded)), role="exclusion"))
+        features.append(_feature(_lists(mapping(oriented(excluded))), role="exclusion"))
+    inside, outside = fence(plan)
+    for role, polys in (("fence", inside), ("fence-exclusion", outside)):
+        features += [_feature(_lists(mapping(p)), role=role) for p in polys]
     features.append(
         _feature(
             {"type": "Point", "coordinates": [frame.lon, frame.lat]},
@@ -66,12 +72,19 @@ def feature_collection(plan: Plan) -> dict[str, Any]:
         )
     for k in flying_uavs(plan):
         tour = plan.tours[k]
+        parts = [p.tolist() for p in track_parts(plan, k)]
+        line = (
+            {"type": "LineString", "coordinates": parts[0]}
+            if len(parts) == 1
+            else {"type": "MultiLineString", "coordinates": parts}
+        )
         features.append(
             _feature(
-                {"type": "LineString", "coordinates": tour_lonlat(plan, k).tolist()},
+                line,
                 role="tour",
                 uav=k + 1,
                 nodes=list(tour),
+                via_points=sum(len(p) for p in parts) - len(tour) - 2 * (len(parts) - 1),
                 flight_time_s=float(plan.tour_times[k]),
                 budget_s=float(inst.budgets[k]),
                 altitude=frame.altitude,

@@ -1,5 +1,12 @@
 """KML for Google Earth: the search area, exclusion zones, the launch point and one
-coloured ``LineString`` per flying UAV, all in one file."""
+coloured track per flying UAV, all in one file.
+
+A track is the flown path, via-points of routed legs included, cut at the antimeridian
+(a ``MultiGeometry`` of ``LineString`` pieces where it crosses 180°). Heights are flown
+relative to the launch point, which no KML altitude mode expresses, and the launch
+point's ground elevation is unknown: tracks are drawn ``clampToGround`` (where the UAV
+is over the ground, not a made-up height) and their description says the height.
+"""
 
 from __future__ import annotations
 
@@ -9,7 +16,7 @@ from collections.abc import Sequence
 import numpy as np
 from shapely.geometry import Polygon
 
-from swarmsearch.export._common import colour, geo_frame, polygons, tour_lonlat
+from swarmsearch.export._common import colour, geo_frame, polygons, track_parts
 from swarmsearch.plan import Plan
 from swarmsearch.vehicles.mission import flying_uavs
 
@@ -80,13 +87,17 @@ def kml_document(plan: Plan, name: str) -> ET.ElementTree:
             mark,
             "description",
             f"{len(tour) - 2} waypoints, {plan.tour_times[k] / 60:.1f} of "
-            f"{plan.instance.budgets[k] / 60:.1f} min",
+            f"{plan.instance.budgets[k] / 60:.1f} min, flown {frame.altitude:g} m above "
+            "the launch point (drawn on the ground)",
         )
         _el(mark, "styleUrl", f"#uav{k + 1}")
-        line = _el(mark, "LineString")
-        _el(line, "tessellate", "1")
-        _el(line, "altitudeMode", "relativeToGround")
-        _el(line, "coordinates", _coords(tour_lonlat(plan, k), frame.altitude))
+        parts = track_parts(plan, k)
+        holder = _el(mark, "MultiGeometry") if len(parts) > 1 else mark
+        for part in parts:
+            line = _el(holder, "LineString")
+            _el(line, "tessellate", "1")
+            _el(line, "altitudeMode", "clampToGround")
+            _el(line, "coordinates", _coords(part, 0.0))
     ET.register_namespace("", KML_NS)
     return ET.ElementTree(root)
 

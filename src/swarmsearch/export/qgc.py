@@ -2,7 +2,9 @@
 
 The mission is :func:`~swarmsearch.vehicles.mission.uav_mission` (takeoff, one
 ``NAV_WAYPOINT`` per node at the frame's altitude relative to launch, RTL) written as
-``SimpleItem``s; the geofence is one inclusion polygon (see
+``SimpleItem``s (via-points of routed legs are plain waypoints); the geofence is the
+inclusion polygon of the search area joined to the launch point and grown by the fence
+margin, and one exclusion polygon per zone (see
 :func:`swarmsearch.export._common.fence`); there are no rally points.
 """
 
@@ -11,6 +13,8 @@ from __future__ import annotations
 import json
 import math
 from typing import Any
+
+from shapely.geometry import Polygon
 
 from swarmsearch.export._common import fence, geo_frame, uav_name
 from swarmsearch.plan import Plan
@@ -52,9 +56,16 @@ def simple_item(item: MissionItem) -> dict[str, Any]:
     }
 
 
+def _fence_polygon(poly: Polygon, inclusion: bool) -> dict[str, Any]:
+    # QGC vertices are [lat, lon], without repeating the first one.
+    ring = list(poly.exterior.coords)[:-1]
+    return {"inclusion": inclusion, "version": 1, "polygon": [[lat, lon] for lon, lat in ring]}
+
+
 def plan_document(plan: Plan, k: int) -> dict[str, Any]:
     """The ``.plan`` JSON document of UAV ``k``."""
     frame = geo_frame(plan)
+    inside, outside = fence(plan)
     speed = plan.instance.speed
     return {
         "fileType": "Plan",
@@ -74,15 +85,8 @@ def plan_document(plan: Plan, k: int) -> dict[str, Any]:
         "geoFence": {
             "version": 2,
             "circles": [],
-            "polygons": [
-                {
-                    "inclusion": True,
-                    "version": 1,
-                    # QGC vertices are [lat, lon], without repeating the first one.
-                    "polygon": [[lat, lon] for lon, lat in list(p.exterior.coords)[:-1]],
-                }
-                for p in fence(plan)
-            ],
+            "polygons": [_fence_polygon(p, True) for p in inside]
+            + [_fence_polygon(p, False) for p in outside],
         },
         "rallyPoints": {"version": 2, "points": []},
     }

@@ -12,7 +12,7 @@ import dataclasses
 import numpy as np
 
 from swarmsearch.errors import SwarmSearchError
-from swarmsearch.geo import GeoFrame, frame_of
+from swarmsearch.geo import GeoFrame, flown_path, frame_of
 from swarmsearch.plan import Plan
 
 #: MAVLink commands and frames used here.
@@ -23,6 +23,10 @@ MAV_FRAME_GLOBAL = 0
 MAV_FRAME_GLOBAL_RELATIVE_ALT = 3
 MAV_FRAME_MISSION = 2
 MAV_MISSION_TYPE_MISSION = 0
+
+#: Most mission items an autopilot stores: PX4 keeps 2,000 on NuttX boards (dataman);
+#: a longer mission is refused before any file or upload.
+MAX_MISSION_ITEMS = 2000
 
 
 @dataclasses.dataclass(frozen=True)
@@ -71,6 +75,26 @@ def mission_nodes(plan: Plan, k: int) -> list[int]:
     return tour
 
 
+def mission_points(plan: Plan, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """Every position UAV ``k`` flies to, in local metres, and which are visits.
+
+    The tour's nodes without the source at either end (:func:`mission_nodes`), with the
+    via-points of every routed leg inserted (:func:`swarmsearch.geo.flown_path`) - the
+    legs from the launch point and back to it included, so a return-to-launch from the
+    last point flies a free straight leg. Via-points are plain waypoints (``visit``
+    False): they are not counted as visits and get no camera action.
+    """
+    mission_nodes(plan, k)  # checks k
+    inst = plan.instance
+    tour = list(plan.tours[k])
+    path, visit = flown_path(inst, inst.coords[np.asarray(tour, dtype=np.intp)])
+    lo = 1 if tour[0] == inst.source else 0
+    hi = len(path) - 1 if tour[-1] == inst.source else len(path)
+    if hi <= lo:
+        return np.empty((0, 2)), np.zeros(0, dtype=bool)
+    return path[lo:hi], visit[lo:hi]
+
+
 def home_item(frame: GeoFrame, seq: int = 0) -> MissionItem:
     """The home position (launch point) as an absolute-frame waypoint at ground level."""
     return MissionItem(
@@ -79,20 +103,22 @@ def home_item(frame: GeoFrame, seq: int = 0) -> MissionItem:
 
 
 def uav_mission(plan: Plan, k: int) -> list[MissionItem]:
-    """UAV ``k``'s mission: takeoff over the launch point, one waypoint per node, RTL.
+    """UAV ``k``'s mission: takeoff over the launch point, one waypoint per node (and
+    per via-point of a routed leg, :func:`mission_points`), RTL.
 
     Altitudes are relative to the launch point (``MAV_FRAME_GLOBAL_RELATIVE_ALT``).
 
     Raises
     ------
     SwarmSearchError
-        If the instance has no geographic frame or UAV ``k`` stays home in this plan.
+        If the instance has no geographic frame, UAV ``k`` stays home in this plan, or
+        the mission is longer than :data:`MAX_MISSION_ITEMS`.
     """
     frame = frame_of(plan.instance)
     nodes = mission_nodes(plan, k)
     if not nodes:
         raise SwarmSearchError(f"UAV {k + 1} stays home in this plan: it has no waypoints")
-    lonlat = frame.to_lonlat(plan.instance.coords[np.asarray(nodes, dtype=np.intp)])
+    lonlat = frame.to_lonlat(mission_points(plan, k)[0])
     h = frame.altitude
     items = [
         MissionItem(
@@ -119,6 +145,12 @@ def uav_mission(plan: Plan, k: int) -> list[MissionItem]:
     items.append(
         MissionItem(seq=len(items), command=MAV_CMD_NAV_RETURN_TO_LAUNCH, frame=MAV_FRAME_MISSION)
     )
+    if len(items) + 1 > MAX_MISSION_ITEMS:  # + 1: the home item of ArduPilot and WPL files
+        raise SwarmSearchError(
+            f"UAV {k + 1}'s mission has {len(items) + 1} items, more than the "
+            f"{MAX_MISSION_ITEMS} an autopilot stores (PX4 on NuttX boards): plan with more "
+            "UAVs or shorter budgets, or split the area, so that each tour is shorter"
+        )
     return items
 
 
