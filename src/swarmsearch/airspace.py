@@ -36,6 +36,7 @@ shrunk by :data:`EPS` so that a leg along an edge or through a vertex of a buffe
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import logging
 import math
 from collections.abc import Mapping, Sequence
@@ -549,3 +550,19 @@ class Router:
     def size(self) -> tuple[int, int]:
         """``(vertices, edges)`` of the visibility graph."""
         return len(self.vertices), self.edges
+
+
+def flown_path(instance: Any, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The polyline a UAV flies through ``points`` (local metres, in order).
+
+    Returns ``(xy, visit)``: the points with every routed leg's via-points inserted
+    (:meth:`Instance.leg_route`), and for each whether it is one of ``points`` (a visit)
+    or a via-point (a plain waypoint, not counted as a visit).
+    """
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    out, visit = [pts[:1]], [np.ones(min(1, len(pts)), dtype=bool)]
+    for a, b in itertools.pairwise(pts):
+        via = instance.leg_route(a, b)
+        out += [via, b[None, :]]
+        visit += [np.zeros(len(via), dtype=bool), np.ones(1, dtype=bool)]
+    return np.vstack(out), np.concatenate(visit)

@@ -31,7 +31,7 @@ from shapely.geometry import LineString, MultiPolygon, Point, Polygon, mapping, 
 from shapely.ops import nearest_points
 from shapely.validation import explain_validity
 
-from swarmsearch.airspace import Airspace
+from swarmsearch.airspace import Airspace, flown_path  # noqa: F401 (re-exported)
 from swarmsearch.errors import InvalidInstanceError, SwarmSearchError
 from swarmsearch.instance import Instance, read_json
 
@@ -310,22 +310,6 @@ def crossings(
     ]
 
 
-def flown_path(instance: Instance, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The polyline a UAV flies through ``points`` (local metres, in order).
-
-    Returns ``(xy, visit)``: the points with every routed leg's via-points inserted
-    (:meth:`Instance.leg_route`), and for each whether it is one of ``points`` (a visit)
-    or a via-point (a plain waypoint, not counted as a visit).
-    """
-    pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-    out, visit = [pts[:1]], [np.ones(min(1, len(pts)), dtype=bool)]
-    for a, b in itertools.pairwise(pts):
-        via = instance.leg_route(a, b)
-        out += [via, b[None, :]]
-        visit += [np.zeros(len(via), dtype=bool), np.ones(1, dtype=bool)]
-    return np.vstack(out), np.concatenate(visit)
-
-
 def describe_crossings(found: Sequence[Crossing], shown: int = 3, number_from: int = 1) -> str:
     """One line about ``found``, worst legs first.
 
@@ -597,10 +581,11 @@ def _axis(lo: float, hi: float, spacing: float) -> np.ndarray:
 
 
 def _grid_frame(angle: float) -> list[float]:
-    """The affine map (shapely order) from ``(x, y)`` to grid axes ``(v, u)``.
+    """The rotation (shapely's affine order) from local ``(x, y)`` to grid axes ``(v, u)``.
 
-    ``u`` runs along the rows (bearing ``angle``, degrees clockwise from north), ``v``
-    across them; the map is its own inverse. At 0 it swaps nothing: ``(v, u) = (x, y)``.
+    ``u = x sin(angle) + y cos(angle)`` runs along the rows (bearing ``angle``, degrees
+    clockwise from north) and ``v = x cos(angle) - y sin(angle)`` across them; at 0
+    ``(v, u) = (x, y)``. :func:`_to_grid` with ``inverse`` maps grid points back.
     """
     t = math.radians(angle)
     c, sn = math.cos(t), math.sin(t)
@@ -608,6 +593,7 @@ def _grid_frame(angle: float) -> list[float]:
 
 
 def _to_grid(xy: np.ndarray, angle: float, inverse: bool = False) -> np.ndarray:
+    """Points to grid axes (as :func:`_grid_frame`), or back with ``inverse``."""
     t = math.radians(angle)
     c, sn = math.cos(t), math.sin(t)
     if not angle:
@@ -631,12 +617,12 @@ def grid_points(
     Rows run along bearing ``angle`` (degrees clockwise from north) ``along`` metres
     apart within a row (default ``spacing``), rows ``spacing`` metres apart.
     """
-    turned = affinity.affine_transform(region, _grid_frame(-angle)) if angle else region
+    turned = affinity.affine_transform(region, _grid_frame(angle)) if angle else region
     minx, miny, maxx, maxy = turned.bounds
     xs, ys = np.meshgrid(_axis(minx, maxx, spacing), _axis(miny, maxy, along or spacing))
     x, y = xs.ravel(), ys.ravel()
     inside = shapely.contains_xy(turned, x, y)
-    return _to_grid(np.column_stack([x[inside], y[inside]]), angle)
+    return _to_grid(np.column_stack([x[inside], y[inside]]), angle, inverse=True)
 
 
 def _count(
@@ -659,17 +645,65 @@ def _suggest_spacing(region: Area, spacing: float, max_waypoints: int) -> float:
     return guess
 
 
-def best_grid_angle(region: Area, spacing: float, along: float | None = None) -> float:
-    """The grid bearing (whole degrees, 0-179) with the fewest waypoints in ``region``.
+def _cells(points: np.ndarray, spacing: float, along: float, angle: float) -> np.ndarray:
+    """The grid cells (``spacing`` across by ``along``) centred on ``points``."""
+    return footprints(points, (spacing, along), angle)
 
-    Ties go to the smallest angle, so the choice is deterministic.
+
+def cover_points(
+    allowed: Area, searchable: Area, spacing: float, along: float | None, angle: float
+) -> np.ndarray:
+    """Waypoints of a grid that covers ``searchable`` up to its edges.
+
+    Every grid cell that meets ``searchable`` gets a waypoint: its centre if that lies in
+    ``allowed`` (the area less the margins), else the point of ``allowed`` nearest to
+    it; waypoints closer than a third of the spacing to an earlier one are dropped.
     """
-    counts = [len(grid_points(region, spacing, along, float(a))) for a in range(0, 180, 3)]
-    coarse = 3 * int(np.argmin(counts))
-    fine = [
-        (len(grid_points(region, spacing, along, float(a % 180))), a % 180)
-        for a in range(coarse - 2, coarse + 3)
-    ]
+    along = along or spacing
+    reach = searchable.buffer(math.hypot(spacing, along) / 2.0)
+    points = grid_points(reach, spacing, along, angle)
+    if len(points) == 0:
+        return points
+    meets = shapely.intersects(_cells(points, spacing, along, angle), searchable)
+    points = points[meets]
+    inside = shapely.contains_xy(allowed, points[:, 0], points[:, 1])
+    outer = points[~inside]
+    if len(outer):
+        ends = shapely.get_coordinates(
+            shapely.shortest_line(allowed, shapely.points(outer))
+        ).reshape(-1, 2, 2)[:, 0]
+        points = np.vstack([points[inside], ends])
+    keep: list[int] = []
+    tree_pts = points
+    close = min(spacing, along) / 3.0
+    for i in np.argsort(~np.r_[inside[inside], np.zeros(len(outer), dtype=bool)], kind="stable"):
+        if keep and np.min(np.hypot(*(tree_pts[keep] - tree_pts[i]).T)) < close:
+            continue
+        keep.append(int(i))
+    return tree_pts[sorted(keep)]
+
+
+def best_grid_angle(
+    region: Area, spacing: float, along: float | None = None, searchable: Area | None = None
+) -> float:
+    """The grid bearing (whole degrees, 0-179) with the fewest waypoints.
+
+    Without ``searchable``: the fewest grid points in ``region``; with it: the fewest
+    grid cells meeting ``searchable`` (what :func:`cover_points` places). Ties go to
+    the smallest angle, so the choice is deterministic.
+    """
+    along = along or spacing
+
+    def count(a: float) -> int:
+        if searchable is None:
+            return len(grid_points(region, spacing, along, a))
+        reach = searchable.buffer(math.hypot(spacing, along) / 2.0)
+        pts = grid_points(reach, spacing, along, a)
+        return int(np.count_nonzero(shapely.intersects(_cells(pts, spacing, along, a), searchable)))
+
+    counts = [count(float(a)) for a in range(0, 180, 5)]
+    coarse = 5 * int(np.argmin(counts))
+    fine = [(count(float(a % 180)), a % 180) for a in range(coarse - 3, coarse + 4)]
     return float(min(fine)[1])
 
 
@@ -908,7 +942,10 @@ def area_instance(
     searchable: Any = local
     if airspace.zones:
         searchable = local.difference(shapely.union_all(airspace.zones))
-    angle = best_grid_angle(allowed, spacing, along) if grid_angle == "auto" else float(grid_angle)
+    if grid_angle == "auto":
+        angle = best_grid_angle(allowed, spacing, along, searchable if footprint else None)
+    else:
+        angle = float(grid_angle)
     if not math.isfinite(angle):
         raise SwarmSearchError(f"grid angle: must be finite, got {grid_angle}")
     angle %= 180.0
@@ -920,7 +957,10 @@ def area_instance(
             f"over {allowed.area / 1e6:.3f} km², more than --max-waypoints {max_waypoints}; "
             f"use a spacing of at least {better:g} m (or raise --max-waypoints)"
         )
-    points = grid_points(allowed, spacing, along, angle)
+    if footprint is not None:
+        points = cover_points(allowed, searchable, spacing, along, angle)
+    else:
+        points = grid_points(allowed, spacing, along, angle)
     if len(points) == 0:
         raise SwarmSearchError(
             f"spacing {spacing:g} m leaves no waypoint inside the search area "

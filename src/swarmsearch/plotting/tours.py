@@ -6,6 +6,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from swarmsearch.airspace import flown_path
 from swarmsearch.plan import Plan
 
 if TYPE_CHECKING:
@@ -47,13 +48,20 @@ def plot_plan(plan: Plan, ax: Axes | None = None, *, title: str | None = None) -
         label="not visited",
         zorder=1,
     )
+    if inst.airspace is not None:
+        for i, zone in enumerate(inst.airspace.zones):
+            ring = np.asarray(zone.exterior.coords)
+            label = f"no-fly zone + {inst.airspace.margin:g} m" if i == 0 else None
+            ax.fill(ring[:, 0], ring[:, 1], color="tab:red", alpha=0.2, lw=0, label=label)
     colours = plt.get_cmap("tab10" if len(plan.tours) <= 10 else "tab20")
     for k, tour in enumerate(plan.tours):
         pts = xy[list(tour)]
+        # the flown track: routed legs go round the no-fly zones through via-points
+        track, _ = flown_path(inst, pts)
         colour = colours(k % colours.N)
         minutes = f"{plan.tour_times[k] / 60:.1f}/{inst.budgets[k] / 60:.1f} min"
         label = f"UAV {k + 1}: {len(set(tour))} nodes, {minutes}"
-        ax.plot(pts[:, 0], pts[:, 1], "-", color=colour, lw=1.2, label=label, zorder=2)
+        ax.plot(track[:, 0], track[:, 1], "-", color=colour, lw=1.2, label=label, zorder=2)
         ax.scatter(pts[:, 0], pts[:, 1], s=small, color=colour, zorder=3)
     src = xy[inst.source]
     ax.scatter([src[0]], [src[1]], s=140, marker="*", c="black", label="source s", zorder=4)
