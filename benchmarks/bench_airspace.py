@@ -14,8 +14,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import statistics
+import subprocess
+import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -82,6 +86,33 @@ def check_routes(inst: Instance, zones: MultiPolygon, sample: int = 400) -> floa
     return float(closest)
 
 
+COLD_CHILD = """
+import sys, time
+sys.path.insert(0, sys.argv[1])
+from bench_airspace import scene, one_run
+zones, pts = scene(0)
+print(one_run(zones, pts, (0.0, 0.0))["seconds"])
+"""
+
+
+def cold_starts() -> tuple[float, float]:
+    """Matrix seconds in a fresh process with an empty numba cache (kernels compiled),
+    then in a second fresh process (kernels loaded from that cache)."""
+    out = []
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        for _ in range(2):
+            run = subprocess.run(
+                [sys.executable, "-c", COLD_CHILD, str(Path(__file__).parent)],
+                env=env,
+                capture_output=True,
+                text=True,
+                check=True,
+            )
+            out.append(float(run.stdout.strip().splitlines()[-1]))
+    return out[0], out[1]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5)
@@ -117,12 +148,17 @@ def main() -> None:
             )
     worst = max(r["median_s"] for r in rows)
     print(f"worst median {worst:.3f} s (target < {TARGET_S:g} s)")
+    compile_s, cached_s = cold_starts()
+    print(f"fresh process: {compile_s:.2f} s with numba compiling, {cached_s:.2f} s from its cache")
     if args.write:
         record = {
             "machine": platform.platform(),
             "python": platform.python_version(),
+            "load_average_1min": os.getloadavg()[0],
             "target_s": TARGET_S,
             "rows": rows,
+            "fresh_process_compiling_s": compile_s,
+            "fresh_process_cached_s": cached_s,
         }
         RESULTS.mkdir(exist_ok=True)
         (RESULTS / "airspace.json").write_text(json.dumps(record, indent=2) + "\n")
@@ -143,7 +179,14 @@ def main() -> None:
             f"| {r['min_clearance_m']:.2f} |"
             for r in rows
         ]
-        lines += ["", f"Worst median {worst:.3f} s; target < {TARGET_S:g} s."]
+        lines += [
+            "",
+            f"Worst median {worst:.3f} s; target < {TARGET_S:g} s.",
+            "",
+            "The segment tests and min-plus steps are numba kernels (`cache=True`): the very",
+            f"first matrix in an environment also compiles them ({compile_s:.2f} s here, once);",
+            f"a fresh process that loads them from the cache took {cached_s:.2f} s.",
+        ]
         (RESULTS / "airspace.md").write_text("\n".join(lines) + "\n")
 
 

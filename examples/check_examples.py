@@ -197,7 +197,7 @@ def main() -> None:
                 f"| {r['example']} | {r['waypoints']} | {r['grid_angle']:g}° | "
                 f"{r['coverage_plan']:.1%} | {r['via_points']} | {r['legs_inside_zones']} "
                 f"({r['metres_inside_zones']:.1f} m) | {r['min_distance_m']:.1f} m | "
-                f"{r['footprint_coverage_all']:.1%} / {r['footprint_coverage_visited']:.1%} | "
+                f"{r['footprint_coverage_all']:.2%} / {r['footprint_coverage_visited']:.2%} | "
                 f"{'ok' if r['fence_ok'] else 'FAILED'} ({r['fence_inclusion_polygons']} "
                 f"inclusion polygon(s)) | {r['routing_s']:.2f} s |"
             )

@@ -233,3 +233,23 @@ def test_margins_leaving_nothing_are_refused(tmp_path, capsys):
 def test_area_instance_rejects_bad_margins():
     with pytest.raises(SwarmSearchError, match="zone margin"):
         geo_instance(zone_margin=float("inf"))
+
+
+def test_residual_instance_keeps_the_airspace_and_routes_from_the_position():
+    from swarmsearch.replan import residual_instance
+
+    inst = zoned_instance()
+    first = inst.airspace.zones[0]
+    # a UAV in flight right beside the first zone, on the far side from its next node
+    near = np.asarray(first.exterior.coords[0]) + 1.0 * (
+        np.asarray(first.exterior.coords[0]) - np.asarray(first.centroid.coords[0])
+    ) / np.hypot(*(np.asarray(first.exterior.coords[0]) - np.asarray(first.centroid.coords[0])))
+    res = residual_instance(inst, [1, 2], [tuple(near), None], [2000.0, 0.0])
+    assert res.instance.airspace is inst.airspace  # the same router, not rebuilt
+    start = res.instance.starts[0]
+    matrix = res.instance.cost_matrix()
+    for j in range(res.instance.n):
+        via = res.instance.leg_route(res.instance.coords[start], res.instance.coords[j])
+        line = LineString([res.instance.coords[start], *via, res.instance.coords[j]])
+        assert line.intersection(MultiPolygon(scene(0)[0])).length == 0.0
+        assert matrix[start, j] >= np.hypot(*(res.instance.coords[j] - near)) / 10.0 - 1e-9

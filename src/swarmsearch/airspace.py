@@ -165,6 +165,11 @@ class Airspace:
             out = [orient(Polygon(p.exterior), 1.0) for p in _polygons(grown)]
         return cls(zones=tuple(out), region=region, margin=float(margin))
 
+    @cached_property
+    def router(self) -> Router:
+        """The :class:`Router` of this airspace, built on first use and kept."""
+        return Router(self)
+
     # -- point tests ---------------------------------------------------------------------
     def inside_zone(self, xy: np.ndarray) -> np.ndarray:
         """For each point ``(m, 2)``, the index of the zone whose interior holds it, or -1."""

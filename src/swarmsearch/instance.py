@@ -284,10 +284,12 @@ class Instance:
             return np.empty((0, 2))
         return self._router.route(a, b)
 
-    @cached_property
+    @property
     def _router(self) -> Router:
+        # Built once per airspace and shared by every instance made from it (replace,
+        # residual instances): the visibility graph does not depend on the nodes.
         assert self.airspace is not None
-        return Router(self.airspace)
+        return self.airspace.router
 
     def time_between(
         self, a: Sequence[float] | np.ndarray, b: Sequence[float] | np.ndarray, k: int | None = None
