@@ -15,6 +15,8 @@ local frame):
 * fence checks - from the exported ``.plan``: every track and the launch inside the
   inclusion polygons, the area 30 m inside them, one exclusion polygon per zone, no
   polygon wider than 180° of longitude (cut at the antimeridian);
+* waypoints: the smallest distance of any waypoint to the area's edges (holes
+  included) or a zone, against ``--edge-margin``;
 * routing time - the full cost matrix (visibility graph and every blocked leg).
 
 With ``--write`` the table goes to examples/README.md.
@@ -95,7 +97,8 @@ def check(name: str, spec: dict, workdir: Path) -> dict:
     if main(["export", str(plan_path), "-f", "qgc", "-o", str(workdir / name)]) != 0:
         raise RuntimeError(f"{name}: export failed")
     zones = local(load_geometry(HERE / spec["exclude"]), crs)
-    area = local(load_geometry(HERE / spec["area"]), crs)
+    # parts that meet at the antimeridian are one area on the ground: merge them
+    area = local(load_geometry(HERE / spec["area"]), crs).buffer(1e-6)
     tracks = []
     for tour in result.tours:
         if len(set(tour)) > 1:
@@ -122,6 +125,13 @@ def check(name: str, spec: dict, workdir: Path) -> dict:
         footprint_rects(inst.coords[[v for v in result.visited if v != 0]], across, along, bearing)
     )
     cover_all = searchable.intersection(every).area / searchable.area
+    points = shapely.points(inst.coords[1:])
+    edge_gap = float(
+        min(
+            shapely.distance(area.boundary, points).min(),
+            shapely.distance(zones, points).min(),
+        )
+    )
     cover_plan = searchable.intersection(seen).area / searchable.area
     fences = []
     fence_ok = True
@@ -161,6 +171,8 @@ def check(name: str, spec: dict, workdir: Path) -> dict:
         "metres_inside_zones": float(inside),
         "min_distance_m": float(closest),
         "footprint_coverage_all": float(cover_all),
+        "edge_margin_m": float(frame["edge_margin"]),
+        "closest_waypoint_to_edge_or_zone_m": edge_gap,
         "footprint_coverage_visited": float(cover_plan),
         "fence_ok": bool(fence_ok),
         "fence_inclusion_polygons": max(fences) if fences else 0,
@@ -188,13 +200,16 @@ def main() -> None:
             "`python examples/check_examples.py --write` with",
             f"`{' '.join(COMMON)}` (see its docstring for how each figure is checked):",
             "",
-            "| example | waypoints | rows at | plan coverage | via-points | legs in zones "
+            "| example | waypoints (closest to an edge or zone / edge margin) | rows at "
+            "| plan coverage | via-points | legs in zones "
             "| closest leg to a zone | footprint coverage (all / visited) | fence | routing |",
             "|---|---|---|---|---|---|---|---|---|---|",
         ]
         for r in rows:
             lines.append(
-                f"| {r['example']} | {r['waypoints']} | {r['grid_angle']:g}° | "
+                f"| {r['example']} | {r['waypoints']} "
+                f"({r['closest_waypoint_to_edge_or_zone_m']:.1f} / {r['edge_margin_m']:.1f} m) | "
+                f"{r['grid_angle']:g}° | "
                 f"{r['coverage_plan']:.1%} | {r['via_points']} | {r['legs_inside_zones']} "
                 f"({r['metres_inside_zones']:.1f} m) | {r['min_distance_m']:.1f} m | "
                 f"{r['footprint_coverage_all']:.2%} / {r['footprint_coverage_visited']:.2%} | "

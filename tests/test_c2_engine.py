@@ -257,11 +257,14 @@ def test_hundred_simulated_missions_with_faults(capsys):
 def test_plans_across_an_exclusion_zone_raise_an_event():
     """Every plan version whose legs fly through a zone says so (and which legs) in an event."""
     from swarmsearch import geo
-    from test_export import BAND
+    from test_export import straight_legs
     from test_geo import geo_instance
 
-    for zones, expected in ((BAND, True), (None, False)):
-        inst = geo_instance(exclusions=zones, budgets=[1500.0, 1500.0])
+    # An instance whose legs fly straight across a zone (no airspace: made before
+    # routing existed; a routed instance never crosses, see tests/test_airspace.py).
+    for crossing, expected in ((True, True), (False, False)):
+        budgets = [1500.0, 1500.0]
+        inst = straight_legs(budgets) if crossing else geo_instance(budgets=budgets)
         engine = MissionEngine("m", inst, SimFleet(inst, seed=0), planner="gb")
         engine.initial_plan()
         engine.start()

@@ -51,6 +51,9 @@ def test_example_flies_clear_of_zones_and_covers_the_area(checked, name):
     assert row["min_distance_m"] >= 20.0 - 1e-6  # --zone-margin
     assert row["footprint_coverage_all"] >= 0.98
     assert row["fence_ok"]
+    # waypoints keep --edge-margin (half the footprint's smaller side) from edges and zones;
+    # the projections of the test and the package differ by far less than 1 cm
+    assert row["closest_waypoint_to_edge_or_zone_m"] >= row["edge_margin_m"] - 0.01
 
 
 def test_hillside_is_routed_around_the_corridor(checked):

@@ -348,6 +348,12 @@ class Router:
         self.airspace = airspace
         polys = _obstacle_rings(airspace)
         self._obs = _shrunk_edges(polys)
+        if self._obs.union is not None:
+            shapely.prepare(self._obs.union)
+        region = airspace.region
+        self._region = None if region is None else region.buffer(EPS, join_style="mitre")
+        if self._region is not None:
+            shapely.prepare(self._region)
         verts, prev, nxt = [], [], []
         # Oriented rings have the obstacle on their left (outer rings counter-clockwise,
         # holes clockwise): a left turn is a vertex where the obstacle is convex.
@@ -373,7 +379,9 @@ class Router:
         """Points inside an obstacle or outside the region (no leg can start there)."""
         if len(xy) == 0:
             return np.zeros(0, dtype=bool)
-        bad = self.airspace.outside_region(xy)
+        bad = np.zeros(len(xy), dtype=bool)
+        if self._region is not None:
+            bad |= ~shapely.contains_xy(self._region, xy[:, 0], xy[:, 1])
         if self._obs.union is not None:
             bad |= shapely.contains_xy(self._obs.union, xy[:, 0], xy[:, 1])
         return bad

@@ -928,9 +928,12 @@ def area_instance(
     simple = None if zones_local is None else zones_local.simplify(0.5)
     airspace = Airspace.build(simple, zone_margin + (0.5 if simple is not None else 0.0), region)
     airspace = dataclasses.replace(airspace, margin=zone_margin)
-    keep_out: Any = local.buffer(-edge) if edge > 0 else local
+    # Buffers round corners with chords inside the circle (16 per quarter): grow the
+    # distance so that even the chords keep the margin.
+    reach = edge / math.cos(math.pi / 64.0)
+    keep_out: Any = local.buffer(-reach) if edge > 0 else local
     if zones_local is not None:
-        keep_out = keep_out.difference(zones_local.buffer(edge))
+        keep_out = keep_out.difference(zones_local.buffer(reach))
     if airspace.zones:
         keep_out = keep_out.difference(shapely.union_all(airspace.zones).buffer(0.01))
     if keep_out.is_empty or keep_out.area <= 0:
