@@ -566,7 +566,7 @@ def vfov_from_sensor(hfov: float, width: float, height: float) -> float:
     Examples
     --------
     >>> round(vfov_from_sensor(84.0, 4, 3), 2)
-    68.04
+    68.06
     """
     if not (width > 0 and height > 0 and math.isfinite(width) and math.isfinite(height)):
         raise SwarmSearchError(f"sensor: width and height must be positive, got {width}x{height}")
