@@ -34,6 +34,7 @@ from shapely.validation import explain_validity
 from swarmsearch.airspace import Airspace, flown_path  # noqa: F401 (re-exported)
 from swarmsearch.errors import InvalidInstanceError, SwarmSearchError
 from swarmsearch.instance import Instance, read_json
+from swarmsearch.terrain import Terrain, read_dem
 
 logger = logging.getLogger("swarmsearch")
 
@@ -79,6 +80,12 @@ class GeoFrame:
     zone_margin, fence_margin, edge_margin
         Metres kept between legs and zones, between the fence and the area (plus the
         launch), and between waypoints and the area's edge and the zones.
+    terrain
+        Ground elevations from a DEM (:class:`swarmsearch.terrain.Terrain`'s JSON form):
+        with it ``altitude`` is above the ground under each waypoint, else above the
+        launch point.
+    clearance
+        Metres a leg must keep above the ground between waypoints (with a terrain).
     """
 
     lat: float
@@ -93,6 +100,8 @@ class GeoFrame:
     zone_margin: float | None = None
     fence_margin: float | None = None
     edge_margin: float | None = None
+    terrain: Mapping[str, Any] | None = None
+    clearance: float | None = None
 
     @property
     def crs(self) -> str:
@@ -107,7 +116,7 @@ class GeoFrame:
             "crs": self.crs,
             "origin": {"lat": self.lat, "lon": self.lon},
             "altitude": self.altitude,
-            "altitude_reference": "launch",
+            "altitude_reference": "launch" if self.terrain is None else "ground",
             "area": dict(self.area),
             "exclusions": None if self.exclusions is None else dict(self.exclusions),
             "spacing": self.spacing,
@@ -120,6 +129,8 @@ class GeoFrame:
                 ("zone_margin", self.zone_margin),
                 ("fence_margin", self.fence_margin),
                 ("edge_margin", self.edge_margin),
+                ("clearance", self.clearance),
+                ("terrain", self.terrain),
             )
             if value is not None
         }
@@ -152,7 +163,11 @@ class GeoFrame:
                 zone_margin=_optional(data, "zone_margin"),
                 fence_margin=_optional(data, "fence_margin"),
                 edge_margin=_optional(data, "edge_margin"),
+                terrain=data.get("terrain"),
+                clearance=_optional(data, "clearance"),
             )
+            if frame.terrain is not None:
+                frame.terrain_model()  # validates it
             numbers = [frame.lat, frame.lon, frame.altitude, frame.grid_angle]
             numbers += [v for v in (frame.spacing, frame.spacing_along) if v is not None]
             numbers += list(frame.footprint or ())
@@ -170,6 +185,19 @@ class GeoFrame:
                 f"frame: crs {data.get('crs')!r} does not match the origin ({frame.crs!r})"
             )
         return frame
+
+    def terrain_model(self) -> Terrain | None:
+        """The terrain, if the frame has one."""
+        return None if self.terrain is None else Terrain.from_dict(self.terrain)
+
+    def heights(self, xy: np.ndarray) -> np.ndarray:
+        """Flight height above the launch point at local points ``(m, 2)``: the altitude,
+        plus the ground under the point less the launch's with a terrain."""
+        xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+        terrain = self.terrain_model()
+        if terrain is None:
+            return np.full(len(xy), self.altitude)
+        return self.altitude + (terrain.ground(xy) - terrain.launch)
 
     def to_lonlat(self, xy: np.ndarray) -> np.ndarray:
         """Local metres ``(m, 2)`` to ``(m, 2)`` longitude/latitude degrees."""
@@ -837,6 +865,8 @@ def area_instance(
     zone_margin: float = ZONE_MARGIN,
     fence_margin: float = FENCE_MARGIN,
     edge_margin: float | None = None,
+    dem: str | Path | None = None,
+    clearance: float = 20.0,
 ) -> Instance:
     """A geographic instance: a waypoint grid over a search area, launched from a point.
 
@@ -880,6 +910,11 @@ def area_instance(
     edge_margin
         Metres between waypoints and the area's edges and the zones (default half the
         footprint's smaller side, at least 5 m; 5 m without a footprint).
+    dem
+        A GeoTIFF elevation model (any CRS): ``altitude`` is then above the ground
+        under each waypoint (:mod:`swarmsearch.terrain`); it must cover the fence.
+    clearance
+        Metres legs must keep above the ground between waypoints (with a ``dem``).
 
     Raises
     ------
@@ -976,10 +1011,22 @@ def area_instance(
             f"spacing {spacing:g} m needs {len(points)} waypoints to cover the area, more "
             f"than --max-waypoints {max_waypoints}; use a larger spacing (or raise it)"
         )
+    terrain = None
+    if dem is not None:
+        clearance = _check_margin(clearance, "clearance")
+        bounds = base.buffer(fence_margin).bounds
+        inverse = _transformers(lat, lon)[1]
+
+        def back(xy: np.ndarray) -> np.ndarray:
+            return np.column_stack(inverse.transform(xy[:, 0], xy[:, 1]))
+
+        terrain = read_dem(dem, back, bounds).to_dict()
     frame = GeoFrame(
         lat=lat,
         lon=lon,
         altitude=float(altitude),
+        terrain=terrain,
+        clearance=None if dem is None else clearance,
         area=mapping(area),
         exclusions=None if exclusions is None else mapping(exclusions),
         spacing=float(spacing),

@@ -120,6 +120,8 @@ def _cmd_area(args: argparse.Namespace) -> int:
         zone_margin=args.zone_margin,
         fence_margin=args.fence_margin,
         edge_margin=args.edge_margin,
+        dem=args.dem,
+        clearance=args.clearance,
         max_waypoints=args.max_waypoints,
         max_launch_distance=args.max_launch_distance,
         name=Path(args.area).stem,
@@ -133,8 +135,11 @@ def _cmd_area(args: argparse.Namespace) -> int:
         "+ launch point, "
         f"{inst.n_uavs} UAVs, budgets "
         + ", ".join(f"{b / 60:.1f}" for b in inst.budgets)
-        + f" min, altitude {args.altitude:g} m"
+        + f" min, altitude {args.altitude:g} m above "
+        + ("the ground (DEM)" if frame.terrain is not None else "the launch point")
     )
+    if frame.terrain is None:
+        print("(no --dem: heights are above the launch point, not above the ground below)")
     return 0
 
 
@@ -152,7 +157,45 @@ def _cmd_export(args: argparse.Namespace) -> int:
     if idle:
         print(f"({idle} UAV(s) stay home in this plan: no mission file for them)")
     warn_crossings(plan, None)
+    warn_terrain(plan, None)
     return 0
+
+
+def warn_terrain(plan: Plan, uav: int | None = None) -> None:
+    """Warn about legs (of every UAV, or of UAV ``uav``) closer to the ground than the
+    frame's clearance (instances made with ``--dem`` only)."""
+    if plan.instance.frame is None or plan.instance.frame.get("terrain") is None:
+        return
+    import numpy as np
+
+    from swarmsearch import geo, terrain
+    from swarmsearch.vehicles.mission import flying_uavs, mission_points
+
+    frame = geo.frame_of(plan.instance)
+    model = frame.terrain_model()
+    assert model is not None
+    minimum = frame.clearance if frame.clearance is not None else 0.0
+    low = []
+    for k in flying_uavs(plan):
+        if uav is not None and k != uav:
+            continue
+        inner = mission_points(plan, k)[0]
+        points = np.vstack([[0.0, 0.0], inner, [0.0, 0.0]])
+        heights = model.launch + np.r_[frame.altitude, frame.heights(inner), frame.altitude]
+        low += terrain.clearance(model, points, heights, k, minimum)
+    if low:
+        worst = min(low, key=lambda leg: leg.clearance)
+        logger.warning(
+            "%d leg(s) pass closer than --clearance %g m to the ground between waypoints "
+            "(worst: UAV %d, %.1f m above it, between mission points %d and %d): raise "
+            "--altitude or check the terrain before flying",
+            len(low),
+            minimum,
+            worst.uav + 1,
+            worst.clearance,
+            worst.a,
+            worst.b,
+        )
 
 
 def warn_crossings(plan: Plan, uav: int | None = None) -> None:
@@ -180,6 +223,7 @@ def _cmd_upload(args: argparse.Namespace) -> int:
     k = args.uav - 1
     items = vehicles.uav_mission(plan, k)
     warn_crossings(plan, k)
+    warn_terrain(plan, k)
     vehicle = vehicles.connect(args.connection, args.timeout)
     try:
         if getattr(vehicle, "is_ardupilot", False):
@@ -246,6 +290,14 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
         "--edge-margin",
         type=_margin,
         help="metres waypoints keep from the area edge and zones (half the footprint, >= 5)",
+    )
+    ar.add_argument(
+        "--dem",
+        metavar="FILE.tif",
+        help="GeoTIFF elevation model (any CRS): --altitude is then above the ground below",
+    )
+    ar.add_argument(
+        "--clearance", type=_margin, default=20.0, help="metres above ground between waypoints"
     )
     ar.add_argument("--speed", type=positive_float, default=10.0, help="m/s (default 10)")
     ar.add_argument("--max-waypoints", type=positive_int, default=5000, help="default 5000")

@@ -115,11 +115,12 @@ def template_kml(plan: Plan, k: int) -> ET.Element:
     param = _w(folder, "payloadParam")
     _w(param, "payloadPositionIndex", PAYLOAD[1])
     lonlat, visits = _lonlat(plan, k)
+    heights = frame.heights(mission_points(plan, k)[0])  # above the take-off point
     for i, (lon, lat) in enumerate(lonlat):
         mark = _point(folder, lon, lat, i)
-        _w(mark, "height", _num(h))
+        _w(mark, "height", _num(float(heights[i])))
+        _w(mark, "useGlobalHeight", int(frame.terrain is None))
         for flag in (
-            "useGlobalHeight",
             "useGlobalSpeed",
             "useGlobalHeadingParam",
             "useGlobalTurnParam",
@@ -183,9 +184,10 @@ def waylines_wpml(plan: Plan, k: int) -> ET.Element:
     _w(folder, "duration", _num(float(plan.tour_times[k])))
     _w(folder, "autoFlightSpeed", _num(speed))
     lonlat, visits = _lonlat(plan, k)
+    heights = frame.heights(mission_points(plan, k)[0])
     for i, (lon, lat) in enumerate(lonlat):
         mark = _point(folder, lon, lat, i)
-        _w(mark, "executeHeight", _num(h))
+        _w(mark, "executeHeight", _num(float(heights[i])))
         _w(mark, "waypointSpeed", _num(speed))
         heading = _w(mark, "waypointHeadingParam")
         _w(heading, "waypointHeadingMode", "followWayline")

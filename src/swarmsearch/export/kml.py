@@ -2,10 +2,12 @@
 coloured track per flying UAV, all in one file.
 
 A track is the flown path, via-points of routed legs included, cut at the antimeridian
-(a ``MultiGeometry`` of ``LineString`` pieces where it crosses 180°). Heights are flown
-relative to the launch point, which no KML altitude mode expresses, and the launch
-point's ground elevation is unknown: tracks are drawn ``clampToGround`` (where the UAV
-is over the ground, not a made-up height) and their description says the height.
+(a ``MultiGeometry`` of ``LineString`` pieces where it crosses 180°). With a terrain
+(``area --dem``) the tracks are ``absolute``: the ground elevations of the DEM plus the
+flown heights, what the UAV flies. Without one, heights are flown relative to the launch
+point, which no KML altitude mode expresses, and the launch point's ground elevation is
+unknown: tracks are drawn ``clampToGround`` (where the UAV is over the ground, not a
+made-up height) and their description says the height.
 """
 
 from __future__ import annotations
@@ -64,6 +66,7 @@ def _polygon(parent: ET.Element, name: str, style: str, poly: Polygon) -> None:
 def kml_document(plan: Plan, name: str) -> ET.ElementTree:
     """The KML document of a whole plan."""
     frame = geo_frame(plan)
+    terrain = frame.terrain_model()
     root = ET.Element(f"{{{KML_NS}}}kml")
     doc = _el(root, "Document")
     _el(doc, "name", name)
@@ -88,7 +91,11 @@ def kml_document(plan: Plan, name: str) -> ET.ElementTree:
             "description",
             f"{len(tour) - 2} waypoints, {plan.tour_times[k] / 60:.1f} of "
             f"{plan.instance.budgets[k] / 60:.1f} min, flown {frame.altitude:g} m above "
-            "the launch point (drawn on the ground)",
+            + (
+                "the launch point (drawn on the ground)"
+                if terrain is None
+                else "the ground (DEM), drawn at those heights above sea level"
+            ),
         )
         _el(mark, "styleUrl", f"#uav{k + 1}")
         parts = track_parts(plan, k)
@@ -96,8 +103,17 @@ def kml_document(plan: Plan, name: str) -> ET.ElementTree:
         for part in parts:
             line = _el(holder, "LineString")
             _el(line, "tessellate", "1")
-            _el(line, "altitudeMode", "clampToGround")
-            _el(line, "coordinates", _coords(part, 0.0))
+            if terrain is None:
+                _el(line, "altitudeMode", "clampToGround")
+                _el(line, "coordinates", _coords(part, 0.0))
+            else:
+                amsl = terrain.launch + frame.heights(frame.from_lonlat(part))
+                text = " ".join(
+                    f"{float(lon)!r},{float(lat)!r},{float(z):.2f}"
+                    for (lon, lat), z in zip(part, amsl, strict=True)
+                )
+                _el(line, "altitudeMode", "absolute")
+                _el(line, "coordinates", text)
     ET.register_namespace("", KML_NS)
     return ET.ElementTree(root)
 

@@ -17,6 +17,7 @@ from typing import Any
 from shapely.geometry import Polygon
 
 from swarmsearch.export._common import fence, geo_frame, uav_name
+from swarmsearch.geo import GeoFrame
 from swarmsearch.plan import Plan
 from swarmsearch.vehicles.mission import MissionItem, flying_uavs, uav_mission
 
@@ -56,6 +57,11 @@ def simple_item(item: MissionItem) -> dict[str, Any]:
     }
 
 
+def _launch_amsl(frame: GeoFrame) -> float:
+    terrain = frame.terrain_model()
+    return 0 if terrain is None else round(terrain.launch, 2)
+
+
 def _fence_polygon(poly: Polygon, inclusion: bool) -> dict[str, Any]:
     # QGC vertices are [lat, lon], without repeating the first one.
     ring = list(poly.exterior.coords)[:-1]
@@ -78,8 +84,9 @@ def plan_document(plan: Plan, k: int) -> dict[str, Any]:
             "cruiseSpeed": speed,
             "hoverSpeed": speed,
             "globalPlanAltitudeMode": 1,
-            # Ground altitude (AMSL) of the launch point is unknown: 0, as QGC does offline.
-            "plannedHomePosition": [frame.lat, frame.lon, 0],
+            # Ground altitude (AMSL) of the launch point: from the DEM, else unknown (0,
+            # as QGC does offline).
+            "plannedHomePosition": [frame.lat, frame.lon, _launch_amsl(frame)],
             "items": [simple_item(it) for it in uav_mission(plan, k)],
         },
         "geoFence": {

@@ -118,7 +118,9 @@ def uav_mission(plan: Plan, k: int) -> list[MissionItem]:
     nodes = mission_nodes(plan, k)
     if not nodes:
         raise SwarmSearchError(f"UAV {k + 1} stays home in this plan: it has no waypoints")
-    lonlat = frame.to_lonlat(mission_points(plan, k)[0])
+    points = mission_points(plan, k)[0]
+    lonlat = frame.to_lonlat(points)
+    heights = frame.heights(points)  # above the launch point (ground-following with a DEM)
     h = frame.altitude
     items = [
         MissionItem(
@@ -131,7 +133,7 @@ def uav_mission(plan: Plan, k: int) -> list[MissionItem]:
             alt=h,
         )
     ]
-    for lon, lat in lonlat:
+    for (lon, lat), alt in zip(lonlat, heights, strict=True):
         items.append(
             MissionItem(
                 seq=len(items),
@@ -139,7 +141,7 @@ def uav_mission(plan: Plan, k: int) -> list[MissionItem]:
                 param4=float("nan"),
                 lat=float(lat),
                 lon=float(lon),
-                alt=h,
+                alt=float(alt),
             )
         )
     items.append(
