@@ -256,7 +256,7 @@ class Instance:
         return int(k)
 
     def leg_times(self, a: np.ndarray, b: np.ndarray, k: int | None = None) -> np.ndarray:
-        """Seconds UAV ``k`` takes to fly straight legs ``a[i] -> b[i]`` (points in metres).
+        """Seconds UAV ``k`` takes to fly legs ``a[i] -> b[i]`` (points in metres).
 
         ``k`` may be omitted when every UAV flies at the same speed. With an
         airspace, a blocked leg is timed along its route (:meth:`leg_route`): the sum
