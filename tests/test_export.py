@@ -18,15 +18,17 @@ from pathlib import Path
 import geojson as geojson_lib
 import numpy as np
 import pytest
+import shapely
 from lxml import etree
 from pymavlink import mavwp
-from shapely.geometry import LineString, Point, Polygon, shape
+from shapely.geometry import LineString, Point, Polygon, mapping, shape
 
 from c2support import free_udp_port
 from needs import unavailable
-from swarmsearch import Plan, generators, geo
+from swarmsearch import Instance, Plan, generators, geo
 from swarmsearch import plan as make_plan
 from swarmsearch.cli import main
+from swarmsearch.instance import thaw
 from swarmsearch.vehicles.mission import mission_nodes
 from test_geo import geo_instance, geo_plan
 
@@ -153,13 +155,19 @@ def test_qgc_plan_read_by_mavsdk(plan, exported, mission_raw, k):
 
 
 def test_qgc_fence_holds_every_flight(plan, exported):
+    frame = geo.frame_of(plan.instance)
+    area = shapely.transform(frame.area_geometry(), frame.from_lonlat)
     for k in (0, 1):
         doc = json.loads((exported["qgc"] / f"search-uav{k + 1}.plan").read_text())
         (fence,) = doc["geoFence"]["polygons"]
-        assert fence["inclusion"] is True
-        holder = Polygon([(lon, lat) for lat, lon in fence["polygon"]]).buffer(1e-6)
-        tour = geo.to_lonlat(plan.instance, plan.tours[k])
+        assert fence["inclusion"] is True and len(fence["polygon"]) <= 60
+        ring = frame.from_lonlat(np.array([(lon, lat) for lat, lon in fence["polygon"]]))
+        holder = Polygon(ring)
+        tour = plan.instance.coords[list(plan.tours[k])]
         assert holder.covers(LineString(tour))
+        # the fence keeps --fence-margin (30 m) around the area and the launch point
+        assert holder.covers(area.buffer(30.0 - 1e-6))
+        assert holder.exterior.distance(Point(0.0, 0.0)) >= 30.0 - 1e-6
 
 
 # -- GeoJSON ---------------------------------------------------------------------------------
@@ -201,10 +209,16 @@ def test_kml_lines_and_area(plan, exported):
     ns = {"k": KML}
     lines = root.findall(".//k:Placemark/k:LineString/k:coordinates", ns)
     assert len(lines) == 2  # UAV 3 stays home
+    # heights are flown above the launch point: no KML mode says that, so the tracks
+    # are drawn on the ground and the description says the height
+    modes = root.findall(".//k:Placemark/k:LineString/k:altitudeMode", ns)
+    assert {m.text for m in modes} == {"clampToGround"}
     for k, line in enumerate(lines):
         coords = parse_coords(line.text)
-        assert np.all(coords[:, 2] == geo.frame_of(plan.instance).altitude)
+        assert np.all(coords[:, 2] == 0.0)
         assert_positions(plan, coords[:, :2], list(plan.tours[k]))
+    described = root.findall(".//k:Placemark/k:description", ns)
+    assert all("45 m above the launch point" in d.text for d in described)
     styles = {
         s.get("id"): s.findtext("k:LineStyle/k:color", namespaces=ns)
         for s in root.iter(f"{{{KML}}}Style")
@@ -274,8 +288,20 @@ def metres_inside(plan: Plan, a: int, b: int, zone: Polygon, step: float = 0.25)
     return length * float(np.mean([zone.contains(Point(p)) for p in points]))
 
 
+def straight_legs(budgets: list[float]) -> Instance:
+    """An instance over the area with :data:`BAND` as a zone but no airspace, as made
+    before routing existed: its legs fly straight across the band. (The band cuts the
+    area in two, so ``area`` now refuses it: see tests/test_airspace.py.)"""
+    base = geo_instance(budgets=budgets)
+    frame = thaw(base.frame)
+    frame["exclusions"] = json.loads(json.dumps(mapping(BAND)))
+    lonlat = geo.to_lonlat(base)
+    keep = [0] + [v for v in range(1, base.n) if not BAND.intersects(Point(lonlat[v]))]
+    return Instance(base.coords[keep], 0, base.speed, budgets, frame=frame)
+
+
 def test_legs_across_exclusion_zones_are_found(tmp_path, caplog):
-    plan = make_plan(geo_instance(exclusions=BAND, budgets=[1500.0, 1500.0]), "gb")
+    plan = make_plan(straight_legs([1500.0, 1500.0]), "gb")
     found = {(c.a, c.b): c for c in geo.crossings(plan.instance, dict(enumerate(plan.tours)))}
     assert found, "the east half is reached across the band"
     for k, tour in enumerate(plan.tours):
@@ -294,7 +320,7 @@ def test_legs_across_exclusion_zones_are_found(tmp_path, caplog):
 
 
 def test_plan_command_warns_about_crossings(tmp_path, caplog):
-    geo_instance(exclusions=BAND, budgets=[1500.0, 1500.0]).save(tmp_path / "i.json")
+    straight_legs([1500.0, 1500.0]).save(tmp_path / "i.json")
     argv = ["plan", str(tmp_path / "i.json"), "-a", "gb", "-o", str(tmp_path / "p.json")]
     assert main(argv) == 0
     plan = Plan.load(tmp_path / "p.json")

@@ -2,9 +2,11 @@
 
 The mission is :func:`~swarmsearch.vehicles.mission.uav_mission` (takeoff, the UAV's
 planned airspeed as ``DO_CHANGE_SPEED``, one ``NAV_WAYPOINT`` per node at the frame's
-altitude relative to launch, RTL) written as ``SimpleItem``s; the mission's
-``cruiseSpeed`` and ``hoverSpeed`` are that airspeed too. The geofence is one inclusion
-polygon (see :func:`swarmsearch.export._common.fence`); there are no rally points.
+altitude relative to launch, RTL) written as ``SimpleItem``s (via-points of routed legs
+are plain waypoints); the mission's ``cruiseSpeed`` and ``hoverSpeed`` are that airspeed
+too. The geofence is the inclusion polygon of the search area joined to the launch point
+and grown by the fence margin, and one exclusion polygon per zone (see
+:func:`swarmsearch.export._common.fence`); there are no rally points.
 """
 
 from __future__ import annotations
@@ -13,7 +15,10 @@ import json
 import math
 from typing import Any
 
+from shapely.geometry import Polygon
+
 from swarmsearch.export._common import fence, geo_frame, uav_name, uav_speed
+from swarmsearch.geo import GeoFrame
 from swarmsearch.plan import Plan
 from swarmsearch.vehicles.mission import MissionItem, flying_uavs, uav_mission
 
@@ -53,9 +58,21 @@ def simple_item(item: MissionItem) -> dict[str, Any]:
     }
 
 
+def _launch_amsl(frame: GeoFrame) -> float:
+    terrain = frame.terrain_model()
+    return 0 if terrain is None else round(terrain.launch, 2)
+
+
+def _fence_polygon(poly: Polygon, inclusion: bool) -> dict[str, Any]:
+    # QGC vertices are [lat, lon], without repeating the first one.
+    ring = list(poly.exterior.coords)[:-1]
+    return {"inclusion": inclusion, "version": 1, "polygon": [[lat, lon] for lon, lat in ring]}
+
+
 def plan_document(plan: Plan, k: int) -> dict[str, Any]:
     """The ``.plan`` JSON document of UAV ``k``."""
     frame = geo_frame(plan)
+    inside, outside = fence(plan)
     speed = uav_speed(plan, k)  # the same as the mission's DO_CHANGE_SPEED item
     return {
         "fileType": "Plan",
@@ -68,22 +85,16 @@ def plan_document(plan: Plan, k: int) -> dict[str, Any]:
             "cruiseSpeed": speed,
             "hoverSpeed": speed,
             "globalPlanAltitudeMode": 1,
-            # Ground altitude (AMSL) of the launch point is unknown: 0, as QGC does offline.
-            "plannedHomePosition": [frame.lat, frame.lon, 0],
+            # Ground altitude (AMSL) of the launch point: from the DEM, else unknown (0,
+            # as QGC does offline).
+            "plannedHomePosition": [frame.lat, frame.lon, _launch_amsl(frame)],
             "items": [simple_item(it) for it in uav_mission(plan, k)],
         },
         "geoFence": {
             "version": 2,
             "circles": [],
-            "polygons": [
-                {
-                    "inclusion": True,
-                    "version": 1,
-                    # QGC vertices are [lat, lon], without repeating the first one.
-                    "polygon": [[lat, lon] for lon, lat in list(p.exterior.coords)[:-1]],
-                }
-                for p in fence(plan)
-            ],
+            "polygons": [_fence_polygon(p, True) for p in inside]
+            + [_fence_polygon(p, False) for p in outside],
         },
         "rallyPoints": {"version": 2, "points": []},
     }
