@@ -133,7 +133,7 @@ def test_bad_objective() -> None:
 def test_time_limit_alone_gives_a_feasible_plan() -> None:
     inst = generators.grid(10, 10, 1000, 1000, rng=2, budget_min=3, budget_max=5)
     p = plan(inst, "swarm", time_limit=0.2)
-    assert p.is_feasible() and p.info["objective"] == "coverage"
+    assert p.is_feasible() and p.info["objective"] == "latency"
 
 
 @pytest.mark.parametrize("method, module", [("pyvrp", "pyvrp"), ("ortools", "ortools")])

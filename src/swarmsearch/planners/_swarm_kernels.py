@@ -1,23 +1,35 @@
 """Numba kernels of the ``swarm`` planner: moves, local search and the ILS loop.
 
-The search state is a tuple ``st = (tours, lens, times, cum, tour_of, pos)``:
+The search state is a tuple ``st = (tours, lens, times, cum, tour_of, pos, rcum, psum, xcum)``:
 
 * ``tours[k, :lens[k]]`` is tour ``k`` from its start node to the source;
-* ``times[k]`` its flight time and ``cum[k, p]`` the time from the start to position ``p``;
+* ``times[k]`` its flight time and ``cum[k, p]`` the time from the start to position ``p``
+  (UAV ``k``'s own arc costs);
 * ``tour_of[v]`` the tour holding node ``v`` (``-1`` unvisited, ``-2`` fixed: the source and
-  the start nodes, which are never moved) and ``pos[v]`` its position there.
+  the start nodes, which are never moved) and ``pos[v]`` its position there;
+* ``rcum[k, p]`` the time of the first ``p`` arcs of tour ``k`` flown backwards
+  (``sum c[t_q, t_{q-1}]``): with ``cum`` it prices a reversed segment in O(1) when legs
+  are asymmetric (wind, or the waypoint overhead, which the source does not have);
+* ``psum[k, p]`` the score at positions ``0 .. p`` of tour ``k`` (what follows ``p`` is how
+  much score a delay at ``p`` postpones: the latency objective's insertion cost);
+* ``xcum[c, k, p]`` like ``cum`` but in UAV class ``c``'s arc costs (only with more than one
+  class: a tail exchanged between UAVs of different speeds is priced in the new owner's
+  costs).
 
-The problem is a tuple ``pb = (cost, budgets, nb, score, starts, source, dirty, mark)``:
-the dense flight-time matrix, the budgets, the ``k`` nearest neighbours of every node
-(sorted), the score that is maximised (0 for nodes that do not count), the start node of
-each UAV, the source, and two scratch flag arrays for the don't-look bits: a local-search
-round only examines the ``dirty`` nodes, and every applied move ``mark``s the nodes whose
-tour neighbours changed, which become the dirty nodes of the next round.
+The problem is a tuple ``pb = (cost, budgets, nb, score, starts, source, dirty, mark, cls)``:
+the stack of dense arc-cost matrices, one per UAV class (``cost[cls[k], i, j]`` is UAV
+``k``'s cost of arc ``(i, j)``, asymmetric in wind), the budgets, the ``k`` nearest
+neighbours of every node (sorted), the score that is maximised (0 for nodes that do not
+count), the start node of each UAV, the source, two scratch flag arrays for the don't-look
+bits (a local-search round only examines the ``dirty`` nodes, and every applied move
+``mark``s the nodes whose tour neighbours changed, which become the dirty nodes of the
+next round) and each UAV's class.
 
-Every move is evaluated in O(1) from ``cost`` and ``cum``; candidate moves come from the
-neighbour lists, so a pass over all nodes costs O(n k). A move is applied by rewriting the
-tours it touches and recomputing their times from scratch (O(tour length)), so no rounding
-error accumulates: the budget test ``times[k] <= budgets[k]`` is exact in our sums.
+Every move is evaluated in O(1) from ``cost``, ``cum`` and ``rcum``; candidate moves come
+from the neighbour lists, so a pass over all nodes costs O(n k). A move is applied by
+rewriting the tours it touches and recomputing their times from scratch (O(tour length)),
+so no rounding error accumulates: the budget test ``times[k] <= budgets[k]`` is exact in
+our sums.
 """
 
 # numba kernels can only use numba's own legacy np.random state (seeded per batch):
@@ -37,19 +49,40 @@ EPS = 1e-9
 @njit(cache=True)
 def refresh(st, pb, k):
     """Recompute ``times``, ``cum``, ``tour_of`` and ``pos`` of tour ``k``."""
-    tours, lens, times, cum, tour_of, pos = st
-    cost = pb[0]
+    tours, lens, times, cum, tour_of, pos, rcum, psum, xcum = st
+    cost, score = pb[0], pb[3]
+    g = pb[8][k]
     length = lens[k]
     t = 0.0
+    r = 0.0
+    sc = score[tours[k, 0]]
     cum[k, 0] = 0.0
+    rcum[k, 0] = 0.0
+    psum[k, 0] = sc
+    a = tours[k, 0]
     for p in range(1, length):
-        t += cost[tours[k, p - 1], tours[k, p]]
+        b = tours[k, p]
+        t += cost[g, a, b]
+        r += cost[g, b, a]
+        sc += score[b]
         cum[k, p] = t
+        rcum[k, p] = r
+        psum[k, p] = sc
+        tour_of[b] = k
+        pos[b] = p
+        a = b
     times[k] = t
-    for p in range(1, length - 1):
-        v = tours[k, p]
-        tour_of[v] = k
-        pos[v] = p
+    # the source (and a start node) are fixed, not on the tour in tour_of
+    s = tours[k, length - 1]
+    tour_of[s] = -2
+    n_cls = cost.shape[0]
+    if n_cls > 1:
+        for h in range(n_cls):
+            t = 0.0
+            xcum[h, k, 0] = 0.0
+            for p in range(1, length):
+                t += cost[h, tours[k, p - 1], tours[k, p]]
+                xcum[h, k, p] = t
 
 
 @njit(cache=True)
@@ -70,6 +103,9 @@ def copy_state(src, dst):
     dst[3][...] = src[3]
     dst[4][...] = src[4]
     dst[5][...] = src[5]
+    dst[6][...] = src[6]
+    dst[7][...] = src[7]
+    dst[8][...] = src[8]
 
 
 @njit(cache=True)
@@ -88,6 +124,33 @@ def score_of(st, pb):
 def time_of(st):
     """Total flight time of the tours."""
     return st[2].sum()
+
+
+@njit(cache=True)
+def latency_of(st, pb, overhead):
+    """Score-weighted mean arrival time over the visited nodes that count (0 if none).
+
+    A node is reached ``overhead`` (the waypoint time) before its ``cum`` entry, which
+    includes the overhead spent there.
+    """
+    tours, lens, cum = st[0], st[1], st[3]
+    score = pb[3]
+    total, weight = 0.0, 0.0
+    for k in range(len(lens)):
+        for p in range(1, lens[k] - 1):
+            w = score[tours[k, p]]
+            if w > 0.0:
+                total += w * (cum[k, p] - overhead)
+                weight += w
+    return total / weight if weight > 0.0 else 0.0
+
+
+@njit(cache=True)
+def secondary_of(st, pb, mode, overhead):
+    """The second key of the ranking: total flight time (mode 0) or mean latency (mode 1)."""
+    if mode == 1:
+        return latency_of(st, pb, overhead)
+    return time_of(st)
 
 
 @njit(cache=True)
@@ -116,64 +179,112 @@ def _remove_span(st, pb, k, lo, hi):
 
 
 @njit(cache=True)
-def position_in(st, pb, v, k):
+def position_in(tour_of, pos, lens, starts, s, v, k):
     """Position of node ``v`` in tour ``k`` (the first one for the source-start), or -1."""
-    lens, tour_of, pos = st[1], st[4], st[5]
     if tour_of[v] == k:
         return pos[v]
-    if v == pb[4][k]:
+    if v == starts[k]:
         return 0
-    if v == pb[5]:
+    if v == s:
         return lens[k] - 1
     return -1
 
 
 # -- insertion ------------------------------------------------------------------------------
 @njit(cache=True)
-def _try_insert(st, pb, u, k, p, best_d, best_k, best_p):
-    tours, times = st[0], st[2]
-    cost, budgets = pb[0], pb[1]
+def _try_insert(tours, times, cost, budgets, cls, u, k, p, best_d, best_k, best_p):
+    g = cls[k]
     a = tours[k, p - 1]
     b = tours[k, p]
-    d = cost[a, u] + cost[u, b] - cost[a, b]
+    d = cost[g, a, u] + cost[g, u, b] - cost[g, a, b]
     if d < best_d and times[k] + d <= budgets[k]:
         return d, k, p
     return best_d, best_k, best_p
 
 
 @njit(cache=True)
-def best_insertion(st, pb, u):
-    """Cheapest feasible insertion of ``u`` next to one of its neighbours: (cost, tour, pos)."""
-    lens, tour_of, pos = st[1], st[4], st[5]
-    nb, starts, s = pb[2], pb[4], pb[5]
+def _try_insert_latency(st, pb, u, k, p, best_d, best_k, best_p, lat):
+    """Like :func:`_try_insert`, ranked by added score-weighted arrival times (times ``lat``):
+    ``u``'s own arrival, and the delay of every later node's arrival."""
+    tours, lens, times, cum, psum = st[0], st[1], st[2], st[3], st[7]
+    cost, budgets, score = pb[0], pb[1], pb[3]
+    g = pb[8][k]
+    a = tours[k, p - 1]
+    b = tours[k, p]
+    d = cost[g, a, u] + cost[g, u, b] - cost[g, a, b]
+    later = psum[k, lens[k] - 1] - psum[k, p - 1]
+    key = lat * (score[u] * (cum[k, p - 1] + cost[g, a, u]) + d * later)
+    if key < best_d and times[k] + d <= budgets[k]:
+        return key, k, p
+    return best_d, best_k, best_p
+
+
+@njit(cache=True)
+def best_insertion(st, pb, u, lat=0.0):
+    """Cheapest feasible insertion of ``u`` next to one of its neighbours: (cost, tour, pos).
+
+    The cost is the added flight time, or with ``lat > 0`` the added score-weighted arrival
+    times (times ``lat``).
+    """
+    tours, lens, times, tour_of, pos = st[0], st[1], st[2], st[4], st[5]
+    cost, budgets, nb, starts, s, cls = pb[0], pb[1], pb[2], pb[4], pb[5], pb[8]
+    n_tours = len(lens)
+    bd, bk, bp = np.inf, -1, -1
+    if lat > 0.0:
+        for k in range(n_tours):
+            if lens[k] == 2:
+                bd, bk, bp = _try_insert_latency(st, pb, u, k, 1, bd, bk, bp, lat)
+        for w in nb[u]:
+            k = tour_of[w]
+            if k >= 0:
+                bd, bk, bp = _try_insert_latency(st, pb, u, k, pos[w], bd, bk, bp, lat)
+                bd, bk, bp = _try_insert_latency(st, pb, u, k, pos[w] + 1, bd, bk, bp, lat)
+            elif k == -2:
+                for q in range(n_tours):
+                    if w == s and lens[q] > 2:
+                        bd, bk, bp = _try_insert_latency(st, pb, u, q, lens[q] - 1, bd, bk, bp, lat)
+                    if w == starts[q] and lens[q] > 2:
+                        bd, bk, bp = _try_insert_latency(st, pb, u, q, 1, bd, bk, bp, lat)
+        return bd, bk, bp
+    return _best_insertion_time(
+        tours, lens, times, tour_of, pos, cost, budgets, nb, starts, s, cls, u
+    )
+
+
+@njit(cache=True)
+def _best_insertion_time(tours, lens, times, tour_of, pos, cost, budgets, nb, starts, s, cls, u):
+    """:func:`best_insertion` by added flight time, from the arrays one by one (fast)."""
     n_tours = len(lens)
     bd, bk, bp = np.inf, -1, -1
     for k in range(n_tours):
         if lens[k] == 2:
-            bd, bk, bp = _try_insert(st, pb, u, k, 1, bd, bk, bp)
+            bd, bk, bp = _try_insert(tours, times, cost, budgets, cls, u, k, 1, bd, bk, bp)
     for w in nb[u]:
         k = tour_of[w]
         if k >= 0:
-            bd, bk, bp = _try_insert(st, pb, u, k, pos[w], bd, bk, bp)
-            bd, bk, bp = _try_insert(st, pb, u, k, pos[w] + 1, bd, bk, bp)
+            bd, bk, bp = _try_insert(tours, times, cost, budgets, cls, u, k, pos[w], bd, bk, bp)
+            bd, bk, bp = _try_insert(tours, times, cost, budgets, cls, u, k, pos[w] + 1, bd, bk, bp)
         elif k == -2:
             for q in range(n_tours):
                 if w == s and lens[q] > 2:
-                    bd, bk, bp = _try_insert(st, pb, u, q, lens[q] - 1, bd, bk, bp)
+                    bd, bk, bp = _try_insert(
+                        tours, times, cost, budgets, cls, u, q, lens[q] - 1, bd, bk, bp
+                    )
                 if w == starts[q] and lens[q] > 2:
-                    bd, bk, bp = _try_insert(st, pb, u, q, 1, bd, bk, bp)
+                    bd, bk, bp = _try_insert(tours, times, cost, budgets, cls, u, q, 1, bd, bk, bp)
     return bd, bk, bp
 
 
 @njit(cache=True)
-def insert_all(st, pb, noise, ratio_eps, alpha=1.0):
-    """Insert unvisited nodes greedily by ``score ** alpha`` per added second until none fits.
+def insert_all(st, pb, noise, ratio_eps, alpha=1.0, lat=0.0):
+    """Insert unvisited nodes greedily by ``score ** alpha`` per added cost until none fits.
 
-    ``noise`` in [0, 1) scales each ratio by a random factor in ``[1 - noise, 1]``.
-    Returns the number of nodes inserted.
+    The cost is the added flight time, or with ``lat > 0`` the added score-weighted
+    arrival times (:func:`best_insertion`). ``noise`` in [0, 1) scales each ratio by a
+    random factor in ``[1 - noise, 1]``. Returns the number of nodes inserted.
     """
-    tour_of = st[4]
-    score = pb[3]
+    tours, lens, times, tour_of, pos = st[0], st[1], st[2], st[4], st[5]
+    cost, budgets, nb, score, starts, s, cls = pb[0], pb[1], pb[2], pb[3], pb[4], pb[5], pb[8]
     n = len(tour_of)
     count = 0
     while True:
@@ -181,7 +292,12 @@ def insert_all(st, pb, noise, ratio_eps, alpha=1.0):
         for u in range(n):
             if tour_of[u] != -1 or score[u] <= 0.0:
                 continue
-            d, k, p = best_insertion(st, pb, u)
+            if lat > 0.0:
+                d, k, p = best_insertion(st, pb, u, lat)
+            else:
+                d, k, p = _best_insertion_time(
+                    tours, lens, times, tour_of, pos, cost, budgets, nb, starts, s, cls, u
+                )
             if k < 0:
                 continue
             r = (score[u] if alpha == 1.0 else score[u] ** alpha) / (max(d, 0.0) + ratio_eps)
@@ -199,7 +315,7 @@ def insert_all(st, pb, noise, ratio_eps, alpha=1.0):
 def replace_pass(st, pb):
     """Swap an unvisited node for a visited one when it scores more, or as much but shorter."""
     tours, lens, times, tour_of, pos = st[0], st[1], st[2], st[4], st[5]
-    cost, budgets, nb, score = pb[0], pb[1], pb[2], pb[3]
+    cost, budgets, nb, score, cls = pb[0], pb[1], pb[2], pb[3], pb[8]
     count = 0
     for u in range(len(tour_of)):
         if tour_of[u] != -1 or score[u] <= 0.0:
@@ -216,8 +332,8 @@ def replace_pass(st, pb):
                 w = tours[k, p]
                 if score[u] < score[w]:
                     continue
-                a, b = tours[k, p - 1], tours[k, p + 1]
-                d = cost[a, u] + cost[u, b] - cost[a, w] - cost[w, b]
+                a, b, g = tours[k, p - 1], tours[k, p + 1], cls[k]
+                d = cost[g, a, u] + cost[g, u, b] - cost[g, a, w] - cost[g, w, b]
                 if times[k] + d > budgets[k]:
                     continue
                 if score[u] > score[w] or d < -EPS:
@@ -252,8 +368,9 @@ def _reverse(st, pb, k, lo, hi):
 @njit(cache=True)
 def two_opt(st, pb, k):
     """2-opt on tour ``k``: new arcs (a, c) with ``c`` a neighbour of ``a``."""
-    tours, lens = st[0], st[1]
-    cost, nb = pb[0], pb[2]
+    tours, lens, cum, tour_of, pos, rcum = st[0], st[1], st[3], st[4], st[5], st[6]
+    cost, nb, starts, s = pb[0], pb[2], pb[4], pb[5]
+    g = pb[8][k]
     count = 0
     i = 0
     dirty = pb[6]
@@ -263,19 +380,22 @@ def two_opt(st, pb, k):
             i += 1
             continue
         for c in nb[a]:
-            j = position_in(st, pb, c, k)
+            j = position_in(tour_of, pos, lens, starts, s, c, k)
             if j < 0:
                 continue
             if i + 1 < j <= lens[k] - 2:
                 d = tours[k, j + 1]
-                delta = cost[a, c] + cost[b, d] - cost[a, b] - cost[c, d]
+                delta = cost[g, a, c] + cost[g, b, d] - cost[g, a, b] - cost[g, c, d]
+                # the reversed segment b..c flown backwards (asymmetric legs)
+                delta += (rcum[k, j] - rcum[k, i + 1]) - (cum[k, j] - cum[k, i + 1])
                 if delta < -EPS:
                     _reverse(st, pb, k, i + 1, j)
                     count += 1
                     break
             elif j + 1 < i:
                 e = tours[k, j + 1]
-                delta = cost[c, a] + cost[e, b] - cost[c, e] - cost[a, b]
+                delta = cost[g, c, a] + cost[g, e, b] - cost[g, c, e] - cost[g, a, b]
+                delta += (rcum[k, i] - rcum[k, j + 1]) - (cum[k, i] - cum[k, j + 1])
                 if delta < -EPS:
                     _reverse(st, pb, k, j + 1, i)
                     count += 1
@@ -323,24 +443,42 @@ def _move_segment(st, pb, a, i, m, b, j, rev, buf):
 
 
 @njit(cache=True)
-def _eval_target(st, pb, a, i, m, gain, b, j, best):
-    """Time change of moving segment (a, i, m) before position j of tour b (best so far)."""
-    tours, lens, times = st[0], st[1], st[2]
-    cost, budgets = pb[0], pb[1]
+def _segment_cost(tours, cost, a, i, m, g, backwards):
+    """Time of segment positions ``i..i+m-1`` of tour ``a`` in class ``g``'s arc costs."""
+    t = 0.0
+    for p in range(i, i + m - 1):
+        u, w = tours[a, p], tours[a, p + 1]
+        t += cost[g, w, u] if backwards else cost[g, u, w]
+    return t
+
+
+@njit(cache=True)
+def _eval_target(tours, lens, times, cost, budgets, cls, a, i, m, gain, inner, b, j, best):
+    """Time change of moving segment (a, i, m) before position j of tour b (best so far).
+
+    ``gain`` is what tour ``a`` saves, the segment's own arcs included; ``inner`` are the
+    segment's arcs flown forwards and backwards in tour ``a``'s costs. The segment is
+    inserted forwards or backwards, priced in tour ``b``'s costs. (The arrays come one
+    by one: the state tuples are large to pass to a hot function.)
+    """
     if j < 1 or j > lens[b] - 1:
         return best
     if a == b and i <= j <= i + m:
         return best
+    g = cls[b]
+    inner_f, inner_b = inner
+    if g != cls[a]:
+        inner_f = _segment_cost(tours, cost, a, i, m, g, False)
+        inner_b = _segment_cost(tours, cost, a, i, m, g, True)
     v, e = tours[a, i], tours[a, i + m - 1]
     x, y = tours[b, j - 1], tours[b, j]
-    fwd = cost[x, v] + cost[e, y] - cost[x, y]
-    bwd = cost[x, e] + cost[v, y] - cost[x, y]
+    fwd = cost[g, x, v] + cost[g, e, y] - cost[g, x, y] + inner_f
+    bwd = cost[g, x, e] + cost[g, v, y] - cost[g, x, y] + inner_b
     ins = min(fwd, bwd)
     delta = ins - gain
     if delta >= best[0]:
         return best
-    # between tours, tour b also flies the segment's own arcs
-    new_b = times[b] + delta if a == b else times[b] + ins + st[3][a, i + m - 1] - st[3][a, i]
+    new_b = times[b] + delta if a == b else times[b] + ins
     if new_b > budgets[b]:
         return best
     return (delta, float(b), float(j), 1.0 if bwd < fwd else 0.0)
@@ -349,8 +487,8 @@ def _eval_target(st, pb, a, i, m, gain, b, j, best):
 @njit(cache=True)
 def relocate(st, pb, buf):
     """Or-opt within and between tours: move a segment of 1-3 nodes next to a neighbour."""
-    tours, lens, tour_of, pos = st[0], st[1], st[4], st[5]
-    cost, nb, starts, s = pb[0], pb[2], pb[4], pb[5]
+    tours, lens, times, cum, tour_of, pos, rcum = st[0], st[1], st[2], st[3], st[4], st[5], st[6]
+    cost, budgets, nb, starts, s, cls = pb[0], pb[1], pb[2], pb[4], pb[5], pb[8]
     n_tours = len(lens)
     dirty = pb[6]
     count = 0
@@ -365,20 +503,30 @@ def relocate(st, pb, buf):
             if i + m - 1 > lens[a] - 2:
                 break
             e = tours[a, i + m - 1]
-            p, q = tours[a, i - 1], tours[a, i + m]
-            gain = cost[p, v] + cost[e, q] - cost[p, q]
+            p, q, g = tours[a, i - 1], tours[a, i + m], cls[a]
+            inner = (cum[a, i + m - 1] - cum[a, i], rcum[a, i + m - 1] - rcum[a, i])
+            gain = cost[g, p, v] + cost[g, e, q] - cost[g, p, q] + inner[0]
             best = (-EPS, -1.0, -1.0, 0.0)
             for w in nb[v]:
                 b = tour_of[w]
                 if b >= 0:
-                    best = _eval_target(st, pb, a, i, m, gain, b, pos[w], best)
-                    best = _eval_target(st, pb, a, i, m, gain, b, pos[w] + 1, best)
+                    for j in (pos[w], pos[w] + 1):
+                        best = _eval_target(
+                            tours, lens, times, cost, budgets, cls, a, i, m, gain, inner, b, j,
+                            best,
+                        )  # fmt: skip
                 elif b == -2:
                     for c in range(n_tours):
                         if w == s:
-                            best = _eval_target(st, pb, a, i, m, gain, c, lens[c] - 1, best)
+                            best = _eval_target(
+                                tours, lens, times, cost, budgets, cls, a, i, m, gain, inner, c,
+                                lens[c] - 1, best,
+                            )  # fmt: skip
                         if w == starts[c]:
-                            best = _eval_target(st, pb, a, i, m, gain, c, 1, best)
+                            best = _eval_target(
+                                tours, lens, times, cost, budgets, cls, a, i, m, gain, inner, c,
+                                1, best,
+                            )  # fmt: skip
             if best[1] >= 0:
                 _move_segment(st, pb, a, i, m, int(best[1]), int(best[2]), best[3] > 0.5, buf)
                 count += 1
@@ -390,7 +538,7 @@ def relocate(st, pb, buf):
 def swap(st, pb):
     """Exchange two nodes of different tours so that one lands next to its neighbour."""
     tours, lens, times, tour_of, pos = st[0], st[1], st[2], st[4], st[5]
-    cost, budgets, nb = pb[0], pb[1], pb[2]
+    cost, budgets, nb, cls = pb[0], pb[1], pb[2], pb[8]
     dirty = pb[6]
     count = 0
     for v in range(len(tour_of)):
@@ -410,8 +558,9 @@ def swap(st, pb):
                 w = tours[b, j]
                 pv, nv = tours[a, i - 1], tours[a, i + 1]
                 pw, nw = tours[b, j - 1], tours[b, j + 1]
-                da = cost[pv, w] + cost[w, nv] - cost[pv, v] - cost[v, nv]
-                db = cost[pw, v] + cost[v, nw] - cost[pw, w] - cost[w, nw]
+                ga, gb = cls[a], cls[b]
+                da = cost[ga, pv, w] + cost[ga, w, nv] - cost[ga, pv, v] - cost[ga, v, nv]
+                db = cost[gb, pw, v] + cost[gb, v, nw] - cost[gb, pw, w] - cost[gb, w, nw]
                 if da + db < -EPS and times[a] + da <= budgets[a] and times[b] + db <= budgets[b]:
                     tours[a, i], tours[b, j] = w, v
                     refresh(st, pb, a)
@@ -447,8 +596,8 @@ def _exchange_tails(st, pb, a, i, b, j, buf):
 @njit(cache=True)
 def two_opt_star(st, pb, buf):
     """Exchange the tails of two tours (both end at the source), joining neighbours."""
-    tours, lens, times, cum, tour_of, pos = st
-    cost, budgets, nb, s = pb[0], pb[1], pb[2], pb[5]
+    tours, lens, times, cum, tour_of, pos, xcum = st[0], st[1], st[2], st[3], st[4], st[5], st[8]
+    cost, budgets, nb, s, cls = pb[0], pb[1], pb[2], pb[5], pb[8]
     n_tours = len(lens)
     count = 0
     for a in range(n_tours):
@@ -470,8 +619,14 @@ def two_opt_star(st, pb, buf):
                     else:
                         continue
                     pw = tours[b, j - 1]
-                    new_a = cum[a, i] + cost[v, w] + times[b] - cum[b, j]
-                    new_b = cum[b, j - 1] + cost[pw, nxt] + times[a] - cum[a, i + 1]
+                    ga, gb = cls[a], cls[b]
+                    if ga == gb:
+                        tail_b, tail_a = times[b] - cum[b, j], times[a] - cum[a, i + 1]
+                    else:  # each tail priced in its new owner's costs
+                        tail_b = xcum[ga, b, lens[b] - 1] - xcum[ga, b, j]
+                        tail_a = xcum[gb, a, lens[a] - 1] - xcum[gb, a, i + 1]
+                    new_a = cum[a, i] + cost[ga, v, w] + tail_b
+                    new_b = cum[b, j - 1] + cost[gb, pw, nxt] + tail_a
                     if (
                         new_a + new_b < times[a] + times[b] - EPS
                         and new_a <= budgets[a]
@@ -571,7 +726,7 @@ def ruin_random(st, pb, target):
 def ruin_worst(st, pb, target, noise):
     """Remove the ``target`` visited nodes of least score per second saved (noisy)."""
     tours, tour_of, pos = st[0], st[4], st[5]
-    cost, score = pb[0], pb[3]
+    cost, score, cls = pb[0], pb[3], pb[8]
     visited = np.flatnonzero(tour_of >= 0)
     if len(visited) == 0:
         return
@@ -579,8 +734,8 @@ def ruin_worst(st, pb, target, noise):
     for idx in range(len(visited)):
         v = visited[idx]
         k, p = tour_of[v], pos[v]
-        a, b = tours[k, p - 1], tours[k, p + 1]
-        saved = cost[a, v] + cost[v, b] - cost[a, b]
+        a, b, g = tours[k, p - 1], tours[k, p + 1], cls[k]
+        saved = cost[g, a, v] + cost[g, v, b] - cost[g, a, b]
         ratio[idx] = score[v] / (max(saved, 0.0) + 1e-9) * (1.0 - noise * np.random.random())
     order = np.argsort(ratio)
     for idx in order[: min(target, len(visited))]:
@@ -647,62 +802,75 @@ def better(score_a, time_a, score_b, time_b):
 
 
 @njit(cache=True)
-def ils_batch(cur, best, cand, pb, buf, n_iter, seed, temp, weight, need, params, stats):
+def ils_batch(cur, best, cand, pb, buf, n_iter, seed, temp0, weight, need, params, stats):
     """Run ``n_iter`` ruin-and-recreate iterations from ``cur``, recording ``best``.
 
     A candidate is ``cur`` ruined (:func:`ruin`), recreated with noisy greedy insertion
     (optionally after a random :func:`seed_insert`) and improved by :func:`local_search`.
-    A candidate that beats ``best`` (:func:`better`) becomes ``best`` and ``cur``; any
-    other replaces ``cur`` under a simulated-annealing test on ``weight * score - time`` at
-    temperature ``temp``; candidates scoring less than ``need`` are rejected (``need`` =
-    the full score for the cover-all objectives). After ``params[8]`` iterations without
-    a new best, ``cur`` restarts from ``best``.
+    Solutions rank by score, then by the secondary key (:func:`secondary_of`: total time,
+    or mean latency with ``params[15] = 1``). A candidate that beats ``best``
+    (:func:`better`) becomes ``best`` and ``cur``; any other replaces ``cur`` under a
+    simulated-annealing test on ``weight * score - secondary``; candidates scoring less
+    than ``need`` are rejected (``need`` = the full score for the cover-all objectives and
+    the latency phase). After ``params[8]`` iterations without a new best, ``cur``
+    restarts from ``best``.
+
+    The temperature follows the iteration count only, never the clock: it falls linearly
+    from ``temp0`` to 0 over ``params[14]`` iterations, then reheats (``stats[1]`` counts
+    the iterations of the whole search), so the search at iteration ``i`` is the same
+    whatever time limit was given.
 
     ``params`` = (max_remove, max_string, noise, ratio_eps, max_rounds, ruin fraction,
-    p_random, p_worst, restart, alpha_lo, alpha_hi, p_tour, max_tour, p_seed): recreate
-    ranks insertions by ``score ** alpha / added time``, ``alpha`` uniform in
-    [alpha_lo, alpha_hi]. ``stats[0]`` counts the iterations since the last new best or
-    restart (it carries over between batches).
-    Returns the number of iterations that improved ``best``.
+    p_random, p_worst, restart, alpha_lo, alpha_hi, p_tour, max_tour, p_seed, cycle, mode,
+    waypoint overhead, latency insertion scale): recreate ranks insertions by
+    ``score ** alpha / added cost``, ``alpha`` uniform in [alpha_lo, alpha_hi], the cost
+    being added time, or in mode 1 added score-weighted arrival times times the scale.
+    ``stats[0]`` counts the iterations since the last new best or restart (it carries over
+    between batches). Returns the number of iterations that improved ``best``.
     """
     np.random.seed(seed)
     mark = pb[7]
     max_remove, max_string = int(params[0]), int(params[1])
     noise, ratio_eps, max_rounds = params[2], params[3], int(params[4])
     frac, p_random, p_worst, restart = params[5], params[6], params[7], params[8]
-    cur_score, cur_time = score_of(cur, pb), time_of(cur)
-    best_score, best_time = score_of(best, pb), time_of(best)
+    cycle, mode, overhead = max(int(params[14]), 1), int(params[15]), params[16]
+    lat = params[17] if mode == 1 else 0.0
+    cur_score, cur_sec = score_of(cur, pb), secondary_of(cur, pb, mode, overhead)
+    best_score, best_sec = score_of(best, pb), secondary_of(best, pb, mode, overhead)
     gains = 0
     for _ in range(n_iter):
         if stats[0] >= restart:
             copy_state(best, cur)
-            cur_score, cur_time = best_score, best_time
+            cur_score, cur_sec = best_score, best_sec
             stats[0] = 0
+        temp = temp0 * (1.0 - (stats[1] % cycle) / cycle)
         stats[0] += 1
+        stats[1] += 1
         copy_state(cur, cand)
         mark[:] = 0
         ruin(cand, pb, max_remove, max_string, frac, p_random, p_worst, params[11], params[12])
         if np.random.random() < params[13]:
             seed_insert(cand, pb, 10)
         alpha = params[9] + (params[10] - params[9]) * np.random.random()
-        insert_all(cand, pb, noise, ratio_eps, alpha)
+        insert_all(cand, pb, noise, ratio_eps, alpha, lat)
         local_search(cand, pb, buf, ratio_eps, max_rounds)
-        sc, tm = score_of(cand, pb), time_of(cand)
+        sc = score_of(cand, pb)
         if sc < need:
             continue
-        if better(sc, tm, best_score, best_time):
+        sec = secondary_of(cand, pb, mode, overhead)
+        if better(sc, sec, best_score, best_sec):
             # a new best is always taken, even when the annealing test on
-            # ``weight * score - time`` would reject it (a node worth more time than
+            # ``weight * score - secondary`` would reject it (a node worth more time than
             # ``weight``): the search ranks by score first
             copy_state(cand, best)
-            best_score, best_time = sc, tm
+            best_score, best_sec = sc, sec
             gains += 1
             stats[0] = 0
             copy_state(cand, cur)
-            cur_score, cur_time = sc, tm
+            cur_score, cur_sec = sc, sec
             continue
-        delta = weight * (sc - cur_score) - (tm - cur_time)
+        delta = weight * (sc - cur_score) - (sec - cur_sec)
         if delta >= 0.0 or (temp > 0.0 and np.random.random() < math.exp(delta / temp)):
             copy_state(cand, cur)
-            cur_score, cur_time = sc, tm
+            cur_score, cur_sec = sc, sec
     return gains

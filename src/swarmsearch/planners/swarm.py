@@ -2,7 +2,10 @@
 
 The problem is the Team Orienteering Problem with one budget per UAV and optional start
 nodes: K paths, path ``k`` from ``starts[k]`` to the source within ``B(k)`` seconds,
-maximising the total score of the distinct nodes visited.
+maximising the total score of the distinct nodes visited. Costs are the instance's
+flight model (:meth:`~swarmsearch.instance.Instance.cost_matrix`): per-UAV airspeeds (one
+matrix per class of UAVs with the same speed) and wind (legs asymmetric), waypoint
+overheads in the arc costs; take-off and landing come off the budgets at the front door.
 
 Design
 ------
@@ -16,7 +19,9 @@ Design
    intra-tour 2-opt; or-opt of segments of 1-3 nodes within and between tours;
    inter-tour swap; and 2-opt* (two tours exchange their tails, which is always valid
    since all tours end at the source). The shortening moves minimise total flight time,
-   which frees budget for the next insertions.
+   which frees budget for the next insertions. Every move is priced in the costs of the
+   UAV that flies the result, with reversed segments flown backwards (prefix sums of the
+   forward and of the backward arc costs keep that O(1) in wind).
 3. **Iterated local search.** Each iteration ruins the current solution and recreates
    it, then runs the local search. Ruin (1 to ``min(30, max(8, n/4))`` nodes, at most
    40 % of the visited ones, at least 8): strings of consecutive nodes near a random node
@@ -28,28 +33,46 @@ Design
    becomes the best and the current solution, whatever its extra flight time. Any other
    replaces the current solution under a simulated-annealing test on
    ``weight * score - time`` (a node of mean score is worth two nearest-neighbour
-   flights), cooling linearly from ``TEMPERATURE`` (higher for unequal scores); after
-   ``RESTART`` iterations without a new best the search restarts from the best. The
-   best solution, ranked by score then time, is what is returned.
-4. **Neighbour lists.** Every move joins a node to one of its ``k`` nearest neighbours
-   (``k = 30``; 60 up to 200 nodes), and every move is evaluated in O(1) from prefix
-   times, so a pass costs O(n k). The kernels (:mod:`swarmsearch.planners._swarm_kernels`)
-   are numba-compiled with ``cache=True``: the first call in a fresh environment compiles
-   them (several seconds, once; see :func:`warmup`), later processes load the cache.
+   flights); after ``RESTART`` iterations without a new best the search restarts from
+   the best. The best solution, ranked by score then time, is what is returned.
+4. **Anytime schedule.** The temperature depends on the iteration count only: it falls
+   linearly from ``TEMPERATURE`` (higher for unequal scores) to 0 over ``CYCLE``
+   iterations, then reheats. Nothing in the search depends on the time limit, so the
+   best-so-far after ``i`` iterations is the same whatever limit was given; the limit
+   only says when to stop. ``info["trace"]`` lists ``[seconds, score, latency]`` at every
+   new best (seconds since the call began; latency as below, in the planner's view), and
+   the ``progress`` option, a callable, is called with the same three numbers.
+5. **Neighbour lists.** Every move joins a node to one of its ``k`` nearest neighbours
+   (``k = 30``; 60 up to 200 nodes; by the round-trip cost ``c(i, j) + c(j, i)`` of the
+   first UAV class), and every move is evaluated in O(1) from prefix times, so a pass
+   costs O(n k). The kernels (:mod:`swarmsearch.planners._swarm_kernels`) are
+   numba-compiled with ``cache=True``: the first call in a fresh environment compiles
+   them (tens of seconds, once); ``swarmsearch warmup`` does it ahead of use. A call that
+   has to compile logs a warning and reports ``info["compile_time"]``; that time counts
+   against its ``time_limit`` like any other set-up.
 
-Objectives: ``coverage`` (default) maximises score. ``total-time`` and ``makespan`` must
-cover every node: a coverage search with unit scores runs until it visits every node,
-then ``total-time`` keeps searching on total time with full coverage required, and
-``makespan`` bisects on a common cap on the tour times (each probe warm-starts from the
-best plan cut down to the cap). If no plan covering everything is found — provably
-impossible when some node is out of every UAV's reach — they raise
-:class:`~swarmsearch.errors.InfeasibleError`, or with ``fallback=True`` return the
-maximum-coverage plan and say so in ``info``.
+Objectives: ``latency`` (default) maximises score, then minimises the score-weighted mean
+arrival time (with scores as the probability that the person is there, the expected time
+to find them): a coverage search until every node a UAV can reach is visited, then a
+latency search that keeps that score (recreate inserts by added score-weighted arrival
+time, candidates rank by latency), so no UAV idles while another flies a long tour. If
+the coverage search never visits every reachable node, the plan is the coverage plan
+(``info["latency_phase"]`` is false). ``coverage`` maximises score, ties broken by total
+time. ``total-time`` and ``makespan`` must cover every node: a coverage search with unit
+scores runs until it visits every node, then ``total-time`` keeps searching on total time
+with full coverage required, and ``makespan`` bisects on a common cap on the tour times
+(each probe warm-starts from the best plan cut down to the cap). If no plan covering
+everything is found — provably impossible when some node is out of every UAV's reach —
+they raise :class:`~swarmsearch.errors.InfeasibleError`, or with ``fallback=True`` return
+the maximum-coverage plan and say so in ``info``.
 
-Time limit: the clock is checked after every local-search round of the seeds and
-between batches of iterations (sized to about a fifth of the time left from a cautious
-per-iteration estimate), so the run ends within a few per cent of ``time_limit`` plus
-the fixed set-up (cost matrix, neighbour lists, GB/DP: ~0.05 s on 600 nodes).
+Time limit: it bounds the whole call, set-up included (kernel compile or cache load, cost
+matrices, neighbour lists, GB/DP, polishing the seeds): the clock is checked after every
+set-up step, after every local-search round of the seeds and between batches of
+iterations (sized to about a fifth of the time left from a cautious per-iteration
+estimate). Only the cost matrix and neighbour lists cannot be cut short (~0.05 s on 600
+nodes, seconds at 10,000). The cover-all objectives split the limit between their phases
+(0.4 for the coverage phase; makespan probes share the rest).
 
 Determinism: with ``iterations`` the search runs exactly that many iterations (per search
 phase) in fixed batches whose random seeds come from ``rng``, so the plan depends only on
@@ -61,6 +84,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -73,7 +97,7 @@ from swarmsearch.planners.registry import Output, register
 
 logger = logging.getLogger("swarmsearch")
 
-OBJECTIVES = ("coverage", "total-time", "makespan")
+OBJECTIVES = ("latency", "coverage", "total-time", "makespan")
 
 #: Neighbour-list length, and on instances of at most ``INSERTION_SEED_NODES`` nodes.
 NEIGHBOURS, SMALL_NEIGHBOURS = 30, 60
@@ -98,16 +122,26 @@ ALPHA = (1.0, 2.0)
 #: Random spread of the insertion ratios during recreate.
 NOISE = 0.2
 #: Starting temperature of the acceptance test, in nearest-neighbour flights, for equal
-#: scores and for unequal scores (weighted instances need more diversification).
+#: scores and for unequal scores (weighted instances need more diversification), and in
+#: the latency phase (on the mean latency).
 TEMPERATURE = (0.5, 4.0)
+LATENCY_TEMPERATURE = 0.5
+#: Iterations over which the temperature falls from its start to 0 before it reheats.
+CYCLE = 2000
 #: Largest number of local-search rounds after a ruin step.
 MAX_ROUNDS = 50
 #: Greedy insertion from empty tours is a seed up to this many nodes (it costs O(n^2 k)).
 INSERTION_SEED_NODES = 200
 #: Makespan bisection: at most this many probes.
 MAKESPAN_PROBES = 8
+#: Longest best-so-far trace kept in ``info`` (older points are thinned out).
+TRACE_POINTS = 1000
 
-State = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+State = tuple[
+    np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+    np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+]  # fmt: skip
+Progress = Callable[[float, float, float], Any]
 
 
 @dataclasses.dataclass
@@ -123,6 +157,7 @@ class _Context:
     weight: float
     params: np.ndarray
     stats: np.ndarray
+    cls: np.ndarray
 
     @property
     def weighted(self) -> bool:
@@ -134,6 +169,42 @@ class _Context:
     def full(self) -> float:
         """Score of visiting every node that counts."""
         return float(self.weights.sum())
+
+    def arc_time(self, k: int, tour: list[int]) -> float:
+        """UAV ``k``'s sum of arc costs along ``tour`` (what the kernels call its time)."""
+        idx = np.asarray(tour, dtype=np.intp)
+        return float(self.pb[0][self.cls[k]][idx[:-1], idx[1:]].sum()) if len(idx) > 1 else 0.0
+
+    def uav_cost(self, k: int) -> np.ndarray:
+        """UAV ``k``'s arc-cost matrix."""
+        return self.pb[0][self.cls[k]]
+
+
+@dataclasses.dataclass
+class _Run:
+    """One call: its clock, its best-so-far trace and the caller's progress callback."""
+
+    began: float
+    time_limit: float | None
+    progress: Progress | None
+    trace: list[list[float]] = dataclasses.field(default_factory=list)
+
+    def deadline(self, share: float = 1.0) -> float:
+        """When the share ``share`` of the time limit has passed since the call began."""
+        return self.began + share * (self.time_limit if self.time_limit is not None else 0.0)
+
+    def record(self, ctx: _Context, st: State) -> None:
+        """Note the best-so-far: ``[seconds, score, latency]``, and tell the caller."""
+        score = kern.score_of(st, ctx.pb)
+        latency = kern.latency_of(st, ctx.pb, ctx.params[16])
+        if self.trace and self.trace[-1][1:] == [score, latency]:
+            return
+        point = [time.perf_counter() - self.began, score, latency]
+        self.trace.append(point)
+        if len(self.trace) > TRACE_POINTS:
+            del self.trace[1:-1:2]
+        if self.progress is not None:
+            self.progress(*point)
 
 
 def _neighbours(cost: np.ndarray, k: int) -> np.ndarray:
@@ -149,15 +220,36 @@ def _neighbours(cost: np.ndarray, k: int) -> np.ndarray:
     return np.ascontiguousarray(cand[rows, order], dtype=np.int64)
 
 
-def _context(instance: Instance, weights: np.ndarray, budgets: np.ndarray) -> _Context:
-    cost = np.array(instance.cost_matrix(), dtype=np.float64)
+def _cost_stack(instance: Instance) -> tuple[np.ndarray, np.ndarray]:
+    """The arc-cost matrices of the UAV classes, stacked, and each UAV's class index."""
+    firsts = instance.uav_classes()
+    heads = sorted(set(firsts))
+    cls = np.array([heads.index(f) for f in firsts], dtype=np.int64)
+    if len(heads) == 1:
+        cost = np.array(instance.cost_matrix(heads[0]), dtype=np.float64)[None]
+    else:
+        cost = np.stack([instance.cost_matrix(h) for h in heads]).astype(np.float64)
+    return cost, cls
+
+
+def _context(
+    instance: Instance,
+    weights: np.ndarray,
+    budgets: np.ndarray,
+    costs: tuple[np.ndarray, np.ndarray] | None = None,
+) -> _Context:
+    cost, cls = costs if costs is not None else _cost_stack(instance)
     k = SMALL_NEIGHBOURS if instance.n <= INSERTION_SEED_NODES else NEIGHBOURS
-    nb = _neighbours(cost, min(k, instance.n - 1))
+    # in calm air c + c.T orders every row like c (the waypoint overhead adds the same to
+    # every other node but the source), so calm instances keep the one-matrix lists
+    near = cost[0] if instance.calm else cost[0] + cost[0].T
+    nb = _neighbours(near, min(k, instance.n - 1))
     starts = np.array(instance.starts, dtype=np.int64)
     flags = np.ones(instance.n, dtype=np.uint8)
-    pb = (cost, budgets, nb, weights, starts, np.int64(instance.source), flags, flags.copy())
-    nearest = cost[np.arange(instance.n), nb[:, 0]] if nb.shape[1] else np.zeros(1)
-    positive = cost[cost > 0]
+    pb = (cost, budgets, nb, weights, starts, np.int64(instance.source), flags, flags.copy(), cls)
+    first = cost[0]
+    nearest = first[np.arange(instance.n), nb[:, 0]] if nb.shape[1] else np.zeros(1)
+    positive = first[first > 0]
     nn = float(max(np.median(nearest), 1e-3 * (positive.mean() if positive.size else 1.0), 1e-9))
     counted = weights[weights > 0]
     mean_weight = float(counted.mean()) if counted.size else 1.0
@@ -166,19 +258,21 @@ def _context(instance: Instance, weights: np.ndarray, budgets: np.ndarray) -> _C
     params = np.array(
         [max_remove, MAX_STRING, NOISE, 1e-3 * nn, MAX_ROUNDS, RUIN_FRACTION, P_RANDOM, P_WORST,
          RESTART, ALPHA[0], ALPHA[1], P_TOUR[weighted], TOUR_RUIN * max_remove,
-         P_SEED[weighted]],
+         P_SEED[weighted], CYCLE, 0, instance.waypoint_time, 1.0 / mean_weight],
         dtype=np.float64,
     )  # fmt: skip
+    m = instance.n + 2
     return _Context(
         instance=instance,
         budgets=budgets,
         weights=weights,
         pb=pb,
-        buf=np.zeros(instance.n + 2, dtype=np.int64),
+        buf=np.zeros(m, dtype=np.int64),
         nn=nn,
         weight=2.0 * nn / mean_weight,
         params=params,
-        stats=np.zeros(1, dtype=np.int64),
+        stats=np.zeros(2, dtype=np.int64),
+        cls=cls,
     )
 
 
@@ -193,6 +287,7 @@ def _node_weights(instance: Instance, every_node: bool) -> np.ndarray:
 def _state(ctx: _Context, tours: list[list[int]]) -> State:
     inst = ctx.instance
     k, m = inst.n_uavs, inst.n + 2
+    classes = ctx.pb[0].shape[0]
     st: State = (
         np.zeros((k, m), dtype=np.int64),
         np.zeros(k, dtype=np.int64),
@@ -200,6 +295,9 @@ def _state(ctx: _Context, tours: list[list[int]]) -> State:
         np.zeros((k, m), dtype=np.float64),
         np.full(inst.n, -1, dtype=np.int64),
         np.zeros(inst.n, dtype=np.int64),
+        np.zeros((k, m), dtype=np.float64),
+        np.zeros((k, m), dtype=np.float64),
+        np.zeros((classes if classes > 1 else 0, k, m), dtype=np.float64),
     )
     st[4][inst.source] = -2
     st[4][list(inst.starts)] = -2
@@ -234,9 +332,9 @@ def _settle(ctx: _Context, st: State, deadline: float | None) -> None:
         kern.local_search(st, ctx.pb, ctx.buf, ctx.params[3], MAX_ROUNDS)
         return
     for _ in range(MAX_ROUNDS):
-        if kern.local_search(st, ctx.pb, ctx.buf, ctx.params[3], 1) == 0:
-            return
         if time.perf_counter() >= deadline:
+            return
+        if kern.local_search(st, ctx.pb, ctx.buf, ctx.params[3], 1) == 0:
             return
 
 
@@ -246,36 +344,6 @@ def _polish(ctx: _Context, tours: list[list[int]], deadline: float | None) -> St
     return st
 
 
-def _seeded(ctx: _Context, rng: np.random.Generator, stop: _Budget) -> tuple[State, str]:
-    """The best of GB, DP and (on small instances) greedy insertion after local search.
-
-    The seeds are polished best first; with a time limit alone, the clock is checked after
-    every local-search round, and the other seeds are skipped once a quarter of it is spent.
-    """
-    inst = ctx.instance
-    view = inst if tuple(ctx.budgets) == inst.budgets else inst.replace(budgets=ctx.budgets)
-    seeds = {
-        "gb": _state(ctx, greedy_best(view, rng=rng, time_limit=None).tours),
-        "dp": _state(ctx, dual_path(view, rng=rng, time_limit=None).tours),
-    }
-    if inst.n <= INSERTION_SEED_NODES:
-        seeds["insertion"] = _state(ctx, _empty_tours(inst))
-    order = sorted(seeds, key=lambda s: (-kern.score_of(seeds[s], ctx.pb), kern.time_of(seeds[s])))
-    began = time.perf_counter()
-    quarter = began + 0.25 * (stop.deadline - began)
-    best: State | None = None
-    name = ""
-    for label in order:
-        if best is not None and stop.iterations is None and time.perf_counter() > quarter:
-            break
-        st = seeds[label]
-        _settle(ctx, st, None if stop.iterations is not None else stop.deadline)
-        if best is None or kern.better(*_rank(ctx, st), *_rank(ctx, best)):
-            best, name = st, label
-    assert best is not None
-    return best, name
-
-
 @dataclasses.dataclass
 class _Budget:
     """When a search phase stops: after ``iterations`` or at ``deadline``."""
@@ -283,47 +351,94 @@ class _Budget:
     iterations: int | None
     deadline: float
 
+    @property
+    def clock(self) -> float | None:
+        """The deadline when the clock rules (no iteration count), else ``None``."""
+        return None if self.iterations is not None else self.deadline
+
+    def over(self) -> bool:
+        """Whether the clock rules and the deadline has passed."""
+        return self.iterations is None and time.perf_counter() >= self.deadline
+
+
+def _seeded(ctx: _Context, rng: np.random.Generator, stop: _Budget, run: _Run) -> tuple[State, str]:
+    """The best of GB, DP and (on small instances) greedy insertion after local search.
+
+    The seeds are polished best first; with a time limit alone, the clock is checked after
+    every set-up step and local-search round, and the other seeds are skipped once a
+    quarter of the limit is spent. Past the deadline, the best seed is returned as it is.
+    """
+    inst = ctx.instance
+    view = inst if tuple(ctx.budgets) == inst.budgets else inst.replace(budgets=ctx.budgets)
+    seeds = {"gb": _state(ctx, greedy_best(view, rng=rng, time_limit=None).tours)}
+    if not stop.over():
+        seeds["dp"] = _state(ctx, dual_path(view, rng=rng, time_limit=None).tours)
+    if inst.n <= INSERTION_SEED_NODES:
+        seeds["insertion"] = _state(ctx, _empty_tours(inst))
+    order = sorted(seeds, key=lambda s: (-kern.score_of(seeds[s], ctx.pb), kern.time_of(seeds[s])))
+    quarter = run.deadline(0.25)
+    best: State | None = None
+    name = ""
+    for label in order:
+        if best is not None and (
+            stop.over() or (stop.clock is not None and time.perf_counter() > quarter)
+        ):
+            break
+        st = seeds[label]
+        _settle(ctx, st, stop.clock)
+        if best is None or kern.better(*_rank(ctx, st), *_rank(ctx, best)):
+            best, name = st, label
+    assert best is not None
+    run.record(ctx, best)
+    return best, name
+
 
 def _improve(
     ctx: _Context,
     best: State,
     rng: np.random.Generator,
     stop: _Budget,
+    run: _Run,
     *,
     need: float = -np.inf,
     temp0: float | None = None,
     target: float | None = None,
+    mode: int = 0,
 ) -> int:
-    """Iterated local search from ``best`` (updated in place); returns the iterations run."""
+    """Iterated local search from ``best`` (updated in place); returns the iterations run.
+
+    ``mode`` 1 ranks equal scores by latency instead of total time and recreates by
+    added latency.
+    """
     cur, cand = _copy(best), _copy(best)
     ctx.stats[:] = 0
+    ctx.params[15] = mode
     if temp0 is None:
-        temp0 = TEMPERATURE[ctx.weighted] * ctx.nn
-    began = time.perf_counter()
-    span = max(stop.deadline - began, 1e-9)
+        temp0 = (LATENCY_TEMPERATURE if mode == 1 else TEMPERATURE[ctx.weighted]) * ctx.nn
     done, per_iter = 0, 0.0
     while target is None or kern.score_of(best, ctx.pb) < target:
         if stop.iterations is not None:
             if done >= stop.iterations:
                 break
             batch = min(BATCH, stop.iterations - done)
-            frac = done / stop.iterations
         else:
             left = stop.deadline - time.perf_counter()
             # stop when the next iteration would probably end after the deadline
-            if left <= 0.5 * per_iter:
+            if left <= 0.5 * per_iter or left <= 0:
                 break
-            frac = 1.0 - left / span
             batch = 1 if per_iter <= 0 else int(np.clip(0.2 * left / per_iter, 1, 64))
         seed = int(rng.integers(0, 2**32 - 1))
         tick = time.perf_counter()
-        kern.ils_batch(
+        gains = kern.ils_batch(
             cur, best, cand, ctx.pb, ctx.buf, batch, seed,
-            temp0 * (1.0 - frac), ctx.weight, need, ctx.params, ctx.stats,
+            temp0, ctx.weight, need, ctx.params, ctx.stats,
         )  # fmt: skip
         # a cautious estimate: the slowest recent iterations count most
         per_iter = max((time.perf_counter() - tick) / batch, 0.7 * per_iter)
         done += batch
+        if gains:
+            run.record(ctx, best)
+    ctx.params[15] = 0
     return done
 
 
@@ -332,50 +447,87 @@ def _cut_to_caps(ctx: _Context, tours: list[list[int]]) -> list[list[int]]:
     out = []
     for k, tour in enumerate(tours):
         tour = list(tour)
-        while len(tour) > 2 and ctx.instance.path_time(tour) > ctx.budgets[k]:
+        while len(tour) > 2 and ctx.arc_time(k, tour) > ctx.budgets[k]:
             del tour[-2]
         out.append(tour)
     return out
 
 
-def _unreachable(instance: Instance, budgets: np.ndarray) -> list[int]:
+def _unreachable(ctx: _Context) -> list[int]:
     """Nodes no UAV can visit and still get home (they make full coverage impossible)."""
-    cost = instance.cost_matrix()
-    s = instance.source
-    via = np.array([cost[start] + cost[:, s] for start in instance.starts])
-    reachable = np.asarray((via <= budgets[:, None]).any(axis=0), dtype=bool)
+    inst = ctx.instance
+    s = inst.source
+    via = np.array(
+        [ctx.uav_cost(k)[start] + ctx.uav_cost(k)[:, s] for k, start in enumerate(inst.starts)]
+    )
+    reachable = np.asarray((via <= ctx.budgets[:, None]).any(axis=0), dtype=bool)
     reachable[s] = True
-    reachable[list(instance.starts)] = True
+    reachable[list(inst.starts)] = True
     return np.flatnonzero(~reachable).tolist()
 
 
+# -- compilation ------------------------------------------------------------------------------
+_READY = False
+
+
+def _ensure_compiled() -> tuple[float, bool] | None:
+    """Compile or load the kernels once per process: (seconds, compiled) the first time."""
+    global _READY
+    if _READY:
+        return None
+    began = time.perf_counter()
+    _warm()
+    _READY = True
+    seconds = time.perf_counter() - began
+    compiled = any(
+        sum(getattr(kern, name).stats.cache_misses.values())
+        for name in ("ils_batch", "local_search", "refresh", "latency_of")
+    )
+    if compiled:
+        logger.warning(
+            "swarm: compiled its numba kernels in %.1f s on first use (this call's time "
+            "limit included it; run `swarmsearch warmup` once after installing)",
+            seconds,
+        )
+    return seconds, compiled
+
+
+def _warm() -> None:
+    inst = Instance([[0, 0], [1, 0], [0, 1], [1, 1]], source=0, speed=1.0, budgets=[4.0, 4.0])
+    run = _Run(time.perf_counter(), None, None)
+    _solve(inst, np.random.default_rng(0), run, "latency", BATCH, False)
+    _solve(inst, np.random.default_rng(0), run, "makespan", BATCH, False)
+
+
+def warmup() -> float:
+    """Compile (or load from numba's cache) the kernels; returns the seconds it took."""
+    began = time.perf_counter()
+    _ensure_compiled()
+    return time.perf_counter() - began
+
+
 # -- the planner ------------------------------------------------------------------------------
-def _deadline(time_limit: float | None, share: float, began: float) -> float:
-    return began + share * (time_limit if time_limit is not None else 0.0)
-
-
 @register(
     "swarm",
-    "ruin-and-recreate local search (anytime; seeded by GB/DP; maximises score)",
+    "ruin-and-recreate local search (anytime; seeded by GB/DP; coverage, then latency)",
     starts=True,
     scores=True,
     time_limit=True,
     default_time_limit=0.5,
     max_nodes=DENSE_LIMIT,
-    options=("objective", "iterations", "fallback"),
-    # The kernels' 2-opt and or-opt moves assume a leg takes as long both ways, and
-    # they read one cost matrix for the whole fleet.
-    asymmetric=False,
-    mixed_speeds=False,
+    options=("objective", "iterations", "fallback", "progress"),
+    asymmetric=True,
+    mixed_speeds=True,
 )
 def swarm(
     instance: Instance,
     *,
     rng: np.random.Generator,
     time_limit: float | None,
-    objective: str = "coverage",
+    objective: str = "latency",
     iterations: int | None = None,
     fallback: bool = False,
+    progress: Progress | None = None,
     **_: Any,
 ) -> Output:
     """Plan with the iterated local search described in the module docstring.
@@ -383,59 +535,98 @@ def swarm(
     Parameters
     ----------
     instance
-        The problem (budgets already reduced by any reserve).
+        The problem (budgets already reduced by any reserve, take-off and landing).
     rng
         Source of the per-batch seeds.
     time_limit
-        Seconds of search (ignored when ``iterations`` is given).
+        Seconds for the whole call, set-up included (ignored when ``iterations`` is given).
     objective
-        ``coverage`` (maximise score), ``total-time`` or ``makespan`` (cover every node
-        and minimise the total, or the longest, tour time).
+        ``latency`` (default: maximise score, then minimise the score-weighted mean arrival
+        time), ``coverage`` (maximise score, then minimise total time), ``total-time`` or
+        ``makespan`` (cover every node and minimise the total, or the longest, tour time).
     iterations
         Run exactly this many iterations per search phase, whatever the time.
     fallback
         For the cover-all objectives: return the maximum coverage instead of raising
         when no plan covering every node is found.
+    progress
+        Called as ``progress(seconds, score, latency)`` at every new best solution.
 
     Raises
     ------
     InfeasibleError
         Cover-all objective, no full-coverage plan found and ``fallback`` not set.
     """
+    began = time.perf_counter()
     if objective not in OBJECTIVES:
         choices = ", ".join(OBJECTIVES)
         raise UnsupportedError(f"objective: must be one of {choices}, got {objective!r}")
-    if iterations is not None and (isinstance(iterations, bool) or int(iterations) < 0):
-        raise UnsupportedError(f"iterations: must be a non-negative integer, got {iterations!r}")
+    if iterations is not None and (
+        isinstance(iterations, bool)
+        or not isinstance(iterations, (int, np.integer))
+        or iterations < 0
+        or iterations > 10**9
+    ):
+        raise UnsupportedError(f"iterations: must be an integer from 0 to 10^9, got {iterations!r}")
+    if not isinstance(fallback, (bool, np.bool_)):
+        raise UnsupportedError(f"fallback: must be true or false, got {fallback!r}")
+    if progress is not None and not callable(progress):
+        raise UnsupportedError("progress: must be a callable (seconds, score, latency)")
     iterations = None if iterations is None else int(iterations)
-    began = time.perf_counter()
+    compile_info = _ensure_compiled()
+    run = _Run(began, time_limit, progress)
+    out = _solve(instance, rng, run, objective, iterations, bool(fallback))
+    info = dict(out.info or {})
+    if compile_info is not None:
+        info["compile_time"] = round(compile_info[0], 3)
+        info["compiled"] = compile_info[1]
+    info["trace"] = run.trace
+    return Output(out.tours, info)
+
+
+def _solve(
+    instance: Instance,
+    rng: np.random.Generator,
+    run: _Run,
+    objective: str,
+    iterations: int | None,
+    fallback: bool,
+) -> Output:
     budgets = np.array(instance.budgets, dtype=np.float64)
-    if objective == "coverage":
+    if objective in ("coverage", "latency"):
         ctx = _context(instance, _node_weights(instance, every_node=False), budgets)
-        stop = _Budget(iterations, _deadline(time_limit, 1.0, began))
-        best, seed = _seeded(ctx, rng, stop)
-        done = _improve(ctx, best, rng, stop, target=ctx.full)
-        return Output(_tours(best), {"objective": objective, "seed": seed, "iterations": done})
-    return _cover_all(instance, rng, time_limit, objective, iterations, fallback, began)
+        lost = _unreachable(ctx)
+        reach = ctx.full - float(ctx.weights[lost].sum())
+        stop = _Budget(iterations, run.deadline())
+        best, seed = _seeded(ctx, rng, stop, run)
+        info: dict[str, Any] = {"objective": objective, "seed": seed}
+        info["iterations"] = _improve(ctx, best, rng, stop, run, target=reach)
+        if objective == "latency":
+            score = kern.score_of(best, ctx.pb)
+            info["latency_phase"] = bool(score >= reach - 1e-9 * max(1.0, reach))
+            if info["latency_phase"]:
+                need = score - 1e-9 * max(1.0, score)
+                info["latency_iterations"] = _improve(ctx, best, rng, stop, run, need=need, mode=1)
+        return Output(_tours(best), info)
+    return _cover_all(instance, rng, run, objective, iterations, fallback)
 
 
 def _cover_all(
     instance: Instance,
     rng: np.random.Generator,
-    time_limit: float | None,
+    run: _Run,
     objective: str,
     iterations: int | None,
     fallback: bool,
-    began: float,
 ) -> Output:
     budgets = np.array(instance.budgets, dtype=np.float64)
     ctx = _context(instance, _node_weights(instance, every_node=True), budgets)
     info: dict[str, Any] = {"objective": objective}
-    lost = _unreachable(instance, budgets)
-    stop = _Budget(iterations, _deadline(time_limit, 0.4, began))
-    best, info["seed"] = _seeded(ctx, rng, stop)
+    lost = _unreachable(ctx)
+    stop = _Budget(iterations, run.deadline(0.4))
+    best, info["seed"] = _seeded(ctx, rng, stop, run)
     if not lost:
-        info["iterations"] = _improve(ctx, best, rng, stop, target=ctx.full)
+        info["iterations"] = _improve(ctx, best, rng, stop, run, target=ctx.full)
     covered = kern.score_of(best, ctx.pb)
     if covered < ctx.full:
         missing = round(ctx.full - covered)
@@ -450,14 +641,14 @@ def _cover_all(
                 f"{missing} of {int(ctx.full)} nodes (pass fallback=True for maximum coverage)"
             )
         info.update(fallback=True, status=f"full coverage impossible: {why}; maximum coverage")
-        _improve(ctx, best, rng, _Budget(iterations, _deadline(time_limit, 1.0, began)))
+        _improve(ctx, best, rng, _Budget(iterations, run.deadline()), run)
         return Output(_tours(best), info)
     if objective == "total-time":
-        stop = _Budget(iterations, _deadline(time_limit, 1.0, began))
-        info["iterations"] += _improve(ctx, best, rng, stop, need=ctx.full, temp0=0.2 * ctx.nn)
+        stop = _Budget(iterations, run.deadline())
+        info["iterations"] += _improve(ctx, best, rng, stop, run, need=ctx.full, temp0=0.2 * ctx.nn)
         return Output(_tours(best), info)
-    tours = _bisect_makespan(ctx, _tours(best), rng, time_limit, iterations, began)
-    info["makespan"] = max(instance.path_time(t) for t in tours)
+    tours = _bisect_makespan(ctx, _tours(best), rng, run, iterations)
+    info["makespan"] = max(ctx.arc_time(k, t) for k, t in enumerate(tours))
     return Output(tours, info)
 
 
@@ -465,41 +656,43 @@ def _bisect_makespan(
     ctx: _Context,
     tours: list[list[int]],
     rng: np.random.Generator,
-    time_limit: float | None,
+    run: _Run,
     iterations: int | None,
-    began: float,
 ) -> list[list[int]]:
     """Lower a common cap on the tour times while a full-coverage plan still fits."""
     inst = ctx.instance
-    cost = inst.cost_matrix()
     s = inst.source
     counted = np.flatnonzero(ctx.weights > 0)
-    low = max(cost[start, s] for start in inst.starts)
+    low = max(ctx.uav_cost(k)[start, s] for k, start in enumerate(inst.starts))
     if len(counted):
-        reach = np.min([cost[start, counted] + cost[counted, s] for start in inst.starts], axis=0)
+        reach = np.min(
+            [
+                ctx.uav_cost(k)[start, counted] + ctx.uav_cost(k)[counted, s]
+                for k, start in enumerate(inst.starts)
+            ],
+            axis=0,
+        )
         low = max(low, float(reach.max()))
-    high = max(inst.path_time(t) for t in tours)
+
+    def span(plan: list[list[int]]) -> float:
+        return max(ctx.arc_time(k, t) for k, t in enumerate(plan))
+
+    high = span(tours)
+    costs = (ctx.pb[0], ctx.cls)
     for probe in range(MAKESPAN_PROBES):
         if high - low <= 1e-3 * high:
             break
         share = 0.4 + 0.6 * (probe + 1) / MAKESPAN_PROBES
-        if iterations is None and time.perf_counter() >= _deadline(time_limit, share, began):
+        if iterations is None and time.perf_counter() >= run.deadline(share):
             break
         cap = 0.5 * (low + high)
-        probe_ctx = _context(inst, ctx.weights, np.minimum(ctx.budgets, cap))
-        stop = _Budget(iterations, _deadline(time_limit, share, began))
-        cap_deadline = None if iterations is not None else stop.deadline
-        st = _polish(probe_ctx, _cut_to_caps(probe_ctx, tours), cap_deadline)
-        _improve(probe_ctx, st, rng, stop, target=probe_ctx.full)
+        probe_ctx = _context(inst, ctx.weights, np.minimum(ctx.budgets, cap), costs)
+        stop = _Budget(iterations, run.deadline(share))
+        st = _polish(probe_ctx, _cut_to_caps(probe_ctx, tours), stop.clock)
+        _improve(probe_ctx, st, rng, stop, run, target=probe_ctx.full)
         if kern.score_of(st, probe_ctx.pb) >= probe_ctx.full:
             tours = _tours(st)
-            high = max(inst.path_time(t) for t in tours)
+            high = span(tours)
         else:
             low = cap
     return tours
-
-
-def warmup() -> None:
-    """Compile (or load from numba's cache) the kernels on a tiny instance."""
-    inst = Instance([[0, 0], [1, 0], [0, 1], [1, 1]], source=0, speed=1.0, budgets=[3.0, 3.0])
-    swarm(inst, rng=np.random.default_rng(0), time_limit=None, iterations=BATCH)
