@@ -75,29 +75,49 @@ def reference_dp(inst) -> list[list[int]]:
     return [a + b[::-1] for a, b in zip(p1, p2)]
 
 
-def tour_time(inst, tour) -> float:
-    return math.fsum(arc(inst.coords, inst.speed, a, b) for a, b in itertools.pairwise(tour))
+def leg_time(inst, k: int, a: int, b: int) -> float:
+    """UAV ``k``'s time from node ``a`` to node ``b``: the wind triangle, stated plainly.
+
+    The UAV holds the track from ``a`` to ``b`` at airspeed ``v`` in wind ``w``; along the
+    unit track vector ``u`` its ground speed is ``g = w.u + sqrt(v^2 - (w x u)^2)``.
+    """
+    dx, dy = (float(c) for c in inst.coords[b] - inst.coords[a])
+    length = math.hypot(dx, dy)
+    if length == 0.0:
+        return 0.0
+    ux, uy = dx / length, dy / length
+    wx, wy = inst.wind
+    v = inst.speeds[k]
+    ground = (wx * ux + wy * uy) + math.sqrt(v * v - (wx * uy - wy * ux) ** 2)
+    return length / ground
 
 
-def best_path_time(inst, start: int, nodes: tuple[int, ...]) -> float:
-    """Shortest time from ``start`` through all ``nodes`` (any order) to the source."""
+def tour_time(inst, tour, k: int = 0) -> float:
+    """Take-off, legs, waypoint overheads and landing of UAV ``k`` flying ``tour``."""
+    tour = list(tour)
+    if not tour or (tour[0] == inst.source and all(v == inst.source for v in tour)):
+        return 0.0
+    legs = math.fsum(leg_time(inst, k, a, b) for a, b in itertools.pairwise(tour))
+    arrivals = sum(1 for a, b in itertools.pairwise(tour) if b != inst.source and b != a)
+    return inst.takeoff_time[k] + legs + inst.waypoint_time * arrivals + inst.landing_time[k]
+
+
+def best_path_time(inst, start: int, nodes: tuple[int, ...], k: int = 0) -> float:
+    """Shortest time of UAV ``k`` from ``start`` through all ``nodes`` (any order) home."""
     s = inst.source
     best = math.inf
     for order in itertools.permutations(nodes):
-        best = min(best, tour_time(inst, (start, *order, s)))
+        best = min(best, tour_time(inst, (start, *order, s), k))
     return best
 
 
 def independent_violations(inst, tours) -> list[str]:
-    """Feasibility re-checked here, without the Plan class."""
+    """Feasibility re-checked here, without the Plan class or the instance's flight model."""
     problems = []
     for k, tour in enumerate(tours):
         if tour[0] != inst.starts[k] or tour[-1] != inst.source:
             problems.append(f"UAV {k}: bad ends {tour[0]}..{tour[-1]}")
-        time = sum(
-            float(np.hypot(*(inst.coords[b] - inst.coords[a]))) / inst.speed
-            for a, b in itertools.pairwise(tour)
-        )
+        time = tour_time(inst, tour, k)
         if time > inst.budgets[k] * (1 + 1e-9) + 1e-9:
             problems.append(f"UAV {k}: {time} > {inst.budgets[k]}")
     return problems

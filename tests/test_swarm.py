@@ -8,8 +8,9 @@ from functools import cache
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
-from reference import best_path_time
+from reference import best_path_time, independent_violations, tour_time
 from strategies import instances
 from swarmsearch import Instance, generators
 from swarmsearch.errors import InfeasibleError, UnsupportedError
@@ -28,7 +29,7 @@ def brute_force(inst: Instance) -> dict[str, float]:
 
     @cache
     def best(k: int, nodes: tuple[int, ...]) -> float:
-        return best_path_time(inst, inst.starts[k], nodes)
+        return best_path_time(inst, inst.starts[k], nodes, k)
 
     top, total, span = 0.0, np.inf, np.inf
     fixed = float(inst.scores[sorted({inst.source, *inst.starts})].sum())
@@ -58,6 +59,100 @@ def tiny(seed: int, n: int = 7, k: int = 2, slack: float = 1.0) -> Instance:
     )
     budgets = [inst.travel_time(st, 0) + gen.uniform(40, 160) * slack for st in inst.starts]
     return inst.replace(budgets=budgets)
+
+
+def windy(seed: int, n: int = 7, k: int = 2, slack: float = 1.0) -> Instance:
+    """A tiny instance with the whole flight model: wind, two speeds, overheads."""
+    gen = np.random.default_rng(1000 + seed)
+    speeds = [1.0, 1.6][:k]
+    strength, angle = gen.uniform(0.3, 0.8), gen.uniform(0, 2 * np.pi)
+    inst = tiny(seed, n, k, slack).replace(
+        speeds=speeds,
+        wind=(strength * np.cos(angle), strength * np.sin(angle)),
+        waypoint_time=float(gen.uniform(0, 5)),
+        takeoff_time=[3.0, 1.0][:k],
+        landing_time=2.0,
+    )
+    budgets = [
+        tour_time(inst, [st, 0], q) + 4.0 + gen.uniform(40, 160) * slack
+        for q, st in enumerate(inst.starts)
+    ]
+    return inst.replace(budgets=budgets)
+
+
+@st.composite
+def flight_instances(draw):
+    """Small instances with wind below every airspeed, mixed speeds and overheads."""
+    inst = draw(instances(max_nodes=12, max_uavs=3))
+    k = inst.n_uavs
+    speeds = [inst.speed * draw(st.sampled_from([0.5, 1.0, 1.5])) for _ in range(k)]
+    strength = draw(st.floats(0, 0.9)) * min(speeds)
+    angle = draw(st.floats(0, 2 * np.pi))
+    inst = inst.replace(
+        speeds=speeds,
+        wind=(strength * np.cos(angle), strength * np.sin(angle)),
+        waypoint_time=draw(st.sampled_from([0.0, 0.5, 3.0])),
+        takeoff_time=draw(st.sampled_from([0.0, 2.0])),
+    )
+    budgets = [
+        tour_time(inst, [start, inst.source], q) + draw(st.floats(0, 1)) * 300 / min(speeds)
+        for q, start in enumerate(inst.starts)
+    ]
+    return inst.replace(budgets=budgets)
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(flight_instances(), st.sampled_from(["latency", "coverage"]))
+def test_feasible_in_wind_with_mixed_speeds(inst: Instance, objective: str) -> None:
+    p = plan(inst, "swarm", iterations=ITER, objective=objective)
+    assert independent_violations(inst, p.tours) == []
+    assert p.is_feasible(), p.violations()
+    assert p.score >= max(plan(inst, "gb").score, plan(inst, "dp").score) - 1e-9
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_optimal_score_in_wind_with_mixed_speeds(seed: int) -> None:
+    inst = windy(seed)
+    assert not inst.calm and len(set(inst.speeds)) == 2
+    p = plan(inst, "swarm", iterations=300, objective="coverage")
+    assert independent_violations(inst, p.tours) == []
+    assert p.score == pytest.approx(brute_force(inst)["score"])
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_total_time_in_wind_matches_brute_force(seed: int) -> None:
+    inst = windy(seed, n=6, slack=4.0)
+    ref = brute_force(inst)
+    assert np.isfinite(ref["total"])
+    p = plan(inst, "swarm", objective="total-time", iterations=60)
+    assert independent_violations(inst, p.tours) == [] and p.coverage == 1.0
+    assert p.total_time == pytest.approx(ref["total"], rel=1e-9)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_local_search_prices_reversals_in_wind(seed: int) -> None:
+    """After the local search no reversal of a tour segment shortens it (checked with the
+    plain wind triangle): a reversal priced as if legs took as long both ways fails this."""
+    from swarmsearch.planners import _swarm_kernels as kern
+    from swarmsearch.planners import swarm as sw
+
+    gen = np.random.default_rng(seed)
+    inst = Instance(
+        gen.uniform(0, 100, size=(11, 2)), source=0, speed=1.0, budgets=[1e6],
+        wind=(0.7 * np.cos(seed), 0.7 * np.sin(seed)), waypoint_time=2.0,
+    )  # fmt: skip
+    ctx = sw._context(inst, sw._node_weights(inst, every_node=False), np.array([1e6]))
+    start = [0, *gen.permutation(np.arange(1, 11)).tolist(), 0]
+    st_ = sw._state(ctx, [start])
+    sw._settle(ctx, st_, None)
+    tour = sw._tours(st_)[0]
+    assert sorted(tour) == sorted(start)
+    best = tour_time(inst, tour)
+    assert kern.time_of(st_) == pytest.approx(best, rel=1e-12)
+    for i in range(1, len(tour) - 2):
+        for j in range(i + 1, len(tour) - 1):
+            flipped = tour[:i] + tour[i : j + 1][::-1] + tour[j + 1 :]
+            assert tour_time(inst, flipped) >= best - 1e-9, (i, j)
 
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
