@@ -149,3 +149,37 @@ def test_console_script_runs_without_traceback(tmp_path):
     )
     assert proc.returncode == 2
     assert proc.stderr.startswith("swarmsearch: error:") and "Traceback" not in proc.stderr
+
+
+def test_plan_objective_and_options(tmp_path, capsys):
+    inst_path, plan_path = tmp_path / "i.json", tmp_path / "p.json"
+    gen = ["generate", "random", "--nodes", "40", "--uavs", "2", "--budget-min", "4"]
+    assert run([*gen, "--budget-max", "5", "-o", str(inst_path)], capsys)[0] == 0
+    argv = ["plan", str(inst_path), "-a", "swarm", "-o", str(plan_path)]
+    code, out, _ = run([*argv, "--objective", "coverage", "--option", "iterations=16"], capsys)
+    assert code == 0
+    plan = Plan.load(plan_path)
+    assert plan.info["objective"] == "coverage" and plan.info["iterations"] == 16
+    assert f"makespan (last waypoint seen) {plan.last_sight / 60:.2f} min" in out
+    assert f"latency (mean time to first sight) {plan.latency / 60:.2f} min" in out
+    plan_path.unlink()
+    for bad, why in [
+        (["--option", "depth=3"], "swarm has no such option"),
+        (["--option", "iterations"], "must be KEY=VALUE"),
+        (["--option", "iterations=[1]"], "single value"),
+        (["--option", "iterations=Infinity"], "finite"),
+        (["--option", "progress=1"], "no such option"),
+        (["--option", "iterations=1.5"], "iterations"),
+        (["--objective", "fastest"], "objective"),
+    ]:
+        code, _, err = run([*argv, *bad], capsys)
+        assert code == 2 and why in err and "Traceback" not in err, (bad, err)
+        assert not plan_path.exists()
+    code, _, err = run(["plan", str(inst_path), "-a", "gb", "--objective", "latency", "-o",
+                        str(plan_path)], capsys)  # fmt: skip
+    assert code == 2 and "gb has no such option" in err
+
+
+def test_warmup(capsys):
+    code, out, _ = run(["warmup"], capsys)
+    assert code == 0 and "swarm kernels ready" in out

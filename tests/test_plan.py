@@ -81,3 +81,31 @@ def test_plan_for_another_instance_is_refused(tmp_path):
     other = INST.replace(speed=5.0)
     with pytest.raises(InvalidPlanError, match="another instance"):
         Plan.load(path, other)
+
+
+def test_first_sight_latency_and_last_sight():
+    plan = Plan(INST, [[0, 1, 2, 0], [0, 3, 0]])
+    assert plan.first_sight.tolist() == [0.0, 5.0, 10.0, 5.0]
+    assert plan.last_sight == 10.0 and plan.makespan == 20.0
+    assert plan.latency == pytest.approx((1 * 5 + 2 * 10 + 4 * 5) / 7)
+    assert Plan(INST, [[0, 0], [0, 0]]).last_sight == 0.0
+    assert plan.figures()["latency"] == plan.latency
+    assert Plan(INST, [[0, 0], [0, 0]]).figures()["latency"] is None
+
+
+def test_first_sight_in_the_flight_model():
+    """Take-off first, the wind triangle on every leg, the overhead of earlier waypoints."""
+    from reference import leg_time
+
+    inst = INST.replace(
+        wind=(4.0, -2.0), takeoff_time=[3.0, 1.0], waypoint_time=2.0, speeds=[10.0, 8.0],
+        budgets=[100.0, 100.0],
+    )  # fmt: skip
+    plan = Plan(inst, [[0, 1, 2, 0], [0, 3, 1, 0]])
+    one = 3.0 + leg_time(inst, 0, 0, 1)
+    two = one + 2.0 + leg_time(inst, 0, 1, 2)
+    three = 1.0 + leg_time(inst, 1, 0, 3)
+    one = min(one, three + 2.0 + leg_time(inst, 1, 3, 1))
+    assert plan.first_sight.tolist() == pytest.approx([0.0, one, two, three], rel=1e-12)
+    assert plan.latency == pytest.approx((one + 2 * two + 4 * three) / 7, rel=1e-12)
+    assert plan.last_sight == pytest.approx(max(one, two, three), rel=1e-12)

@@ -8,7 +8,9 @@ exit code 2 (1 for a failure of ours), never a traceback.
 from __future__ import annotations
 
 import argparse
+import json
 import logging
+import math
 import os
 import sys
 from collections.abc import Callable, Sequence
@@ -74,16 +76,61 @@ def format_plan_table(plan: Plan) -> str:
         + (f", score {plan.score:g}/{inst.total_score:g}" if np.ptp(inst.scores) > 0 else "")
         + f", run time {runtime}, feasible: {'yes' if plan.is_feasible() else 'NO'}"
     )
+    latency = f"{plan.latency / 60:.2f} min" if math.isfinite(plan.latency) else "-"
+    lines.append(
+        f"  makespan (last waypoint seen) {plan.last_sight / 60:.2f} min, latency (mean time "
+        f"to first sight) {latency}, last UAV home after {plan.makespan / 60:.2f} min"
+    )
     for v in plan.violations():
         lines.append(f"  violation: {v}")
     return "\n".join(lines)
 
 
+#: Planner options that only the library can set (they take a Python object).
+_API_ONLY_OPTIONS = ("progress",)
+
+
+def _option_value(key: str, text: str) -> object:
+    """A ``--option`` value: a JSON scalar (number, true/false, null), else the text."""
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError:
+        return text
+    if isinstance(value, (list, dict)):
+        raise SwarmSearchError(f"--option {key}: must be a single value, got {text!r}")
+    if isinstance(value, float) and not (math.isfinite(value) and abs(value) <= 1e12):
+        raise SwarmSearchError(f"--option {key}: must be a finite number, got {text!r}")
+    return value
+
+
+def planner_options(algorithm: str, objective: str | None, items: Sequence[str]) -> dict:
+    """``--objective`` and ``--option KEY=VALUE`` checked against the planner's options."""
+    spec = planners()[algorithm]
+    options: dict[str, object] = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        key = key.strip().replace("-", "_")
+        if not sep or not key:
+            raise SwarmSearchError(f"--option {item!r}: must be KEY=VALUE")
+        options[key] = _option_value(key, text.strip())
+    if objective is not None:
+        options["objective"] = objective
+    for key in options:
+        if key not in spec.options or key in _API_ONLY_OPTIONS:
+            settable = [o for o in spec.options if o not in _API_ONLY_OPTIONS]
+            flag = "--objective" if key == "objective" else f"--option {key}"
+            raise SwarmSearchError(
+                f"{flag}: {algorithm} has no such option"
+                + (f" (its options: {', '.join(settable)})" if settable else " (it has none)")
+            )
+    return options
+
+
 def _cmd_plan(args: argparse.Namespace) -> int:
+    options = planner_options(args.algorithm, args.objective, args.option)
     out = _check_output(args.output, (".json",))
     plot = _check_output(args.plot, (".png", ".svg")) if args.plot else None
     inst = Instance.load(args.instance)
-    options = {}
     if args.time_limit is not None:
         options["time_limit"] = args.time_limit
     result = make_plan(inst, args.algorithm, rng=args.seed, reserve=args.reserve, **options)
@@ -146,6 +193,14 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+# -- warmup -----------------------------------------------------------------------------------
+def _cmd_warmup(args: argparse.Namespace) -> int:
+    from swarmsearch.planners.swarm import warmup
+
+    print(f"swarm kernels ready ({warmup():.1f} s: compiled or loaded from numba's cache)")
+    return 0
+
+
 # -- parser -----------------------------------------------------------------------------------
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
@@ -187,6 +242,24 @@ def build_parser() -> argparse.ArgumentParser:
         default=0.0,
         help="fraction of each budget kept back (default 0)",
     )
+    pl.add_argument(
+        "--objective",
+        metavar="NAME",
+        help="for planners with objectives; swarm: latency (default: coverage, then mean time "
+        "to first sight), coverage, total-time, makespan",
+    )
+    listing = "; ".join(
+        f"{name}: {', '.join(o for o in spec.options if o not in _API_ONLY_OPTIONS)}"
+        for name, spec in planners().items()
+        if any(o not in _API_ONLY_OPTIONS for o in spec.options)
+    )
+    pl.add_argument(
+        "--option",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help=f"a planner option, VALUE a JSON scalar (repeatable). Options: {listing}",
+    )
     pl.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     pl.add_argument("-o", "--output", required=True, help="PLAN.json to write")
     pl.add_argument("--plot", help="also draw the plan to PLAN.png or .svg")
@@ -197,6 +270,9 @@ def build_parser() -> argparse.ArgumentParser:
     pt.add_argument("plan", help="PLAN.json")
     pt.add_argument("-o", "--output", required=True, help="FILE.png or FILE.svg")
     pt.set_defaults(func=_cmd_plot)
+
+    warm = sub.add_parser("warmup", help="compile the swarm planner's kernels ahead of use")
+    warm.set_defaults(func=_cmd_warmup)
 
     demo = sub.add_parser("demo", help="the paper's Fig. 3-5 setup with all four heuristics")
     demo.add_argument("-o", "--output", default="demo-output", help="folder (default demo-output)")

@@ -103,6 +103,76 @@ class Plan:
         return float(self.tour_times.max())
 
     @cached_property
+    def arrival_times(self) -> tuple[np.ndarray, ...]:
+        """Per tour, the seconds from the mission's start until the UAV reaches each entry.
+
+        Entry 0 is at 0; a tour that flies first takes off (``takeoff_time``), then each
+        entry is reached after the legs before it (:meth:`Instance.leg_times`, in the
+        wind at the UAV's speed) and the ``waypoint_time`` of every earlier arrival
+        (:meth:`Instance.arrivals`). A tour that never leaves the source is at 0 throughout.
+        """
+        inst = self.instance
+        out = []
+        for k, tour in enumerate(self.tours):
+            idx = np.asarray(tour, dtype=np.intp)
+            times = np.zeros(len(idx))
+            if inst.flies(tour) and len(idx) > 1:
+                legs = inst.leg_times(inst.coords[idx[:-1]], inst.coords[idx[1:]], k)
+                later = idx[1:]
+                overhead = np.where((later != inst.source) & (later != idx[:-1]), 1.0, 0.0)
+                # an arrival's own overhead is spent after the UAV has reached it
+                spent = inst.waypoint_time * np.concatenate(([0.0], np.cumsum(overhead)[:-1]))
+                times[1:] = inst.takeoff_time[k] + np.cumsum(legs) + spent
+            times.flags.writeable = False
+            out.append(times)
+        return tuple(out)
+
+    @cached_property
+    def first_sight(self) -> np.ndarray:
+        """Seconds until each node is first reached by any UAV (``nan`` if never; the
+        source and the start nodes at 0)."""
+        inst = self.instance
+        seen = np.full(inst.n, np.nan)
+        for tour, times in zip(self.tours, self.arrival_times):
+            for v, t in zip(tour, times):
+                if not t >= seen[v]:  # also when seen[v] is nan
+                    seen[v] = t
+        seen[inst.source] = 0.0
+        seen[list(inst.starts)] = 0.0
+        seen.flags.writeable = False
+        return seen
+
+    def _searched(self) -> np.ndarray:
+        """The visited waypoints that are searched: neither the source nor a start node."""
+        inst = self.instance
+        fixed = {inst.source, *inst.starts}
+        return np.array([v for v in self.visited.tolist() if v not in fixed], dtype=np.intp)
+
+    @property
+    def last_sight(self) -> float:
+        """Seconds until the last visited waypoint is first reached (the search's makespan;
+        0 when no waypoint is visited). :attr:`makespan` is when the last UAV is home."""
+        nodes = self._searched()
+        return float(self.first_sight[nodes].max()) if len(nodes) else 0.0
+
+    @property
+    def latency(self) -> float:
+        """Score-weighted mean of :attr:`first_sight` over the visited waypoints (source and
+        start nodes excluded; plain mean if their scores are all 0; ``nan`` if none).
+
+        With scores as the probability that the person is at a node, this is the
+        expected time to find them, given that they are on the plan.
+        """
+        nodes = self._searched()
+        if not len(nodes):
+            return float("nan")
+        weights = self.instance.scores[nodes]
+        times = self.first_sight[nodes]
+        if weights.sum() <= 0:
+            return float(times.mean())
+        return float(np.dot(weights, times) / weights.sum())
+
+    @cached_property
     def visited(self) -> np.ndarray:
         """Sorted distinct nodes on the tours (starts and source included)."""
         return np.unique(np.concatenate([np.asarray(t, dtype=np.intp) for t in self.tours]))
@@ -150,6 +220,8 @@ class Plan:
             "budgets": list(self.instance.budgets),
             "total_time": self.total_time,
             "makespan": self.makespan,
+            "last_sight": self.last_sight,
+            "latency": self.latency if np.isfinite(self.latency) else None,
             "visited": len(self.visited),
             "nodes": self.instance.n,
             "coverage": self.coverage,
