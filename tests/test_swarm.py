@@ -10,7 +10,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from reference import best_path_time, independent_violations, tour_time
+from reference import best_path_time, independent_violations, leg_time, tour_time
 from strategies import instances
 from swarmsearch import Instance, generators
 from swarmsearch.errors import InfeasibleError, UnsupportedError
@@ -94,10 +94,12 @@ def flight_instances(draw):
         waypoint_time=draw(st.sampled_from([0.0, 0.5, 3.0])),
         takeoff_time=draw(st.sampled_from([0.0, 2.0])),
     )
+    # budgets that afford take-off and landing (a UAV that cannot is a front-door matter)
     budgets = [
-        tour_time(inst, [start, inst.source], q) + draw(st.floats(0, 1)) * 300 / min(speeds)
+        inst.takeoff_time[q] + leg_time(inst, q, start, inst.source)
+        + draw(st.floats(0, 1)) * 300 / min(speeds)
         for q, start in enumerate(inst.starts)
-    ]
+    ]  # fmt: skip
     return inst.replace(budgets=budgets)
 
 

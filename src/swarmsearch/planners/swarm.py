@@ -134,6 +134,10 @@ MAX_ROUNDS = 50
 INSERTION_SEED_NODES = 200
 #: Makespan bisection: at most this many probes.
 MAKESPAN_PROBES = 8
+#: The latency objective's spreading bisection: at most this many probes of at most this
+#: many iterations each, and the cap on every tour of its latency search (times the
+#: longest tour of the plan it starts from).
+LATENCY_PROBES, PROBE_ITERATIONS, LATENCY_SLACK = 4, 25, 1.15
 #: Longest best-so-far trace kept in ``info`` (older points are thinned out).
 TRACE_POINTS = 1000
 
@@ -346,19 +350,28 @@ def _polish(ctx: _Context, tours: list[list[int]], deadline: float | None) -> St
 
 @dataclasses.dataclass
 class _Budget:
-    """When a search phase stops: after ``iterations`` or at ``deadline``."""
+    """When a search phase stops: after ``iterations``, and (if ``timed``) at ``deadline``.
+
+    By default the deadline rules only when no iteration count is given (a fixed
+    iteration count makes the run deterministic).
+    """
 
     iterations: int | None
     deadline: float
+    timed: bool | None = None
+
+    def __post_init__(self) -> None:
+        if self.timed is None:
+            self.timed = self.iterations is None
 
     @property
     def clock(self) -> float | None:
-        """The deadline when the clock rules (no iteration count), else ``None``."""
-        return None if self.iterations is not None else self.deadline
+        """The deadline when the clock rules, else ``None``."""
+        return self.deadline if self.timed else None
 
     def over(self) -> bool:
         """Whether the clock rules and the deadline has passed."""
-        return self.iterations is None and time.perf_counter() >= self.deadline
+        return bool(self.timed) and time.perf_counter() >= self.deadline
 
 
 def _seeded(ctx: _Context, rng: np.random.Generator, stop: _Budget, run: _Run) -> tuple[State, str]:
@@ -417,16 +430,19 @@ def _improve(
         temp0 = (LATENCY_TEMPERATURE if mode == 1 else TEMPERATURE[ctx.weighted]) * ctx.nn
     done, per_iter = 0, 0.0
     while target is None or kern.score_of(best, ctx.pb) < target:
-        if stop.iterations is not None:
-            if done >= stop.iterations:
-                break
-            batch = min(BATCH, stop.iterations - done)
-        else:
+        if stop.iterations is not None and done >= stop.iterations:
+            break
+        if stop.timed:
             left = stop.deadline - time.perf_counter()
             # stop when the next iteration would probably end after the deadline
             if left <= 0.5 * per_iter or left <= 0:
                 break
             batch = 1 if per_iter <= 0 else int(np.clip(0.2 * left / per_iter, 1, 64))
+            if stop.iterations is not None:
+                batch = min(batch, stop.iterations - done)
+        else:
+            assert stop.iterations is not None
+            batch = min(BATCH, stop.iterations - done)
         seed = int(rng.integers(0, 2**32 - 1))
         tick = time.perf_counter()
         gains = kern.ils_batch(
@@ -475,14 +491,12 @@ def _ensure_compiled() -> tuple[float, bool] | None:
     global _READY
     if _READY:
         return None
+    before = _cache_misses()
     began = time.perf_counter()
     _warm()
     _READY = True
     seconds = time.perf_counter() - began
-    compiled = any(
-        sum(getattr(kern, name).stats.cache_misses.values())
-        for name in ("ils_batch", "local_search", "refresh", "latency_of")
-    )
+    compiled = _cache_misses() > before
     if compiled:
         logger.warning(
             "swarm: compiled its numba kernels in %.1f s on first use (this call's time "
@@ -490,6 +504,12 @@ def _ensure_compiled() -> tuple[float, bool] | None:
             seconds,
         )
     return seconds, compiled
+
+
+def _cache_misses() -> int:
+    """Kernel compilations so far in this process (numba's cache missed)."""
+    names = ("ils_batch", "local_search", "refresh", "latency_of")
+    return sum(sum(getattr(kern, name).stats.cache_misses.values()) for name in names)
 
 
 def _warm() -> None:
@@ -605,10 +625,47 @@ def _solve(
             score = kern.score_of(best, ctx.pb)
             info["latency_phase"] = bool(score >= reach - 1e-9 * max(1.0, reach))
             if info["latency_phase"]:
-                need = score - 1e-9 * max(1.0, score)
-                info["latency_iterations"] = _improve(ctx, best, rng, stop, run, need=need, mode=1)
+                tours, info["latency_iterations"] = _latency_phase(ctx, best, rng, run, iterations)
+                return Output(tours, info)
         return Output(_tours(best), info)
     return _cover_all(instance, rng, run, objective, iterations, fallback)
+
+
+def _latency_phase(
+    ctx: _Context, best: State, rng: np.random.Generator, run: _Run, iterations: int | None
+) -> tuple[list[list[int]], int]:
+    """From a plan visiting everything it can, minimise the mean latency at that score.
+
+    A search on latency alone lets the time-shortening moves pile the work on few UAVs,
+    so the work is first spread: a makespan bisection (:func:`_bisect_makespan`, at most
+    ``LATENCY_PROBES`` probes of at most ``PROBE_ITERATIONS`` iterations) finds a balanced
+    plan with the same score; then the latency search (mode 1) runs from the better of
+    the two by latency, every tour capped at ``LATENCY_SLACK`` times that plan's longest
+    tour. The plan with the least latency of the three is returned.
+    """
+    score = kern.score_of(best, ctx.pb)
+    need = score - 1e-9 * max(1.0, score)
+    overhead = ctx.params[16]
+    tours = _tours(best)
+    spread = _bisect_makespan(
+        ctx, tours, rng, run, iterations, need, LATENCY_PROBES, PROBE_ITERATIONS
+    )
+    candidates = [tours]
+    if spread != tours:
+        candidates.append(spread)
+
+    def key(plan: list[list[int]]) -> tuple[float, float]:
+        st = _state(ctx, plan)
+        return -kern.score_of(st, ctx.pb), kern.latency_of(st, ctx.pb, overhead)
+
+    start = min(candidates, key=key)
+    cap = LATENCY_SLACK * max(ctx.arc_time(k, t) for k, t in enumerate(start))
+    capped = _context(ctx.instance, ctx.weights, np.minimum(ctx.budgets, cap), (ctx.pb[0], ctx.cls))
+    st = _state(capped, start)
+    stop = _Budget(iterations, run.deadline())
+    done = _improve(capped, st, rng, stop, run, need=need, mode=1)
+    candidates.append(_tours(st))
+    return min(candidates, key=key), done
 
 
 def _cover_all(
@@ -647,7 +704,7 @@ def _cover_all(
         stop = _Budget(iterations, run.deadline())
         info["iterations"] += _improve(ctx, best, rng, stop, run, need=ctx.full, temp0=0.2 * ctx.nn)
         return Output(_tours(best), info)
-    tours = _bisect_makespan(ctx, _tours(best), rng, run, iterations)
+    tours = _bisect_makespan(ctx, _tours(best), rng, run, iterations, ctx.full, MAKESPAN_PROBES)
     info["makespan"] = max(ctx.arc_time(k, t) for k, t in enumerate(tours))
     return Output(tours, info)
 
@@ -658,8 +715,16 @@ def _bisect_makespan(
     rng: np.random.Generator,
     run: _Run,
     iterations: int | None,
+    target: float,
+    probes: int,
+    probe_iterations: int | None = None,
 ) -> list[list[int]]:
-    """Lower a common cap on the tour times while a full-coverage plan still fits."""
+    """Lower a common cap on the tour times while a plan scoring ``target`` still fits.
+
+    Each probe searches for ``iterations``, or with a time limit alone until its share of
+    the limit after the first 40 % (the makespan objective); with ``probe_iterations``,
+    for at most that many iterations each (and within the limit).
+    """
     inst = ctx.instance
     s = inst.source
     counted = np.flatnonzero(ctx.weights > 0)
@@ -672,25 +737,31 @@ def _bisect_makespan(
             ],
             axis=0,
         )
-        low = max(low, float(reach.max()))
+        reach = reach[reach <= ctx.budgets.max()]
+        if reach.size:
+            low = max(low, float(reach.max()))
 
     def span(plan: list[list[int]]) -> float:
         return max(ctx.arc_time(k, t) for k, t in enumerate(plan))
 
     high = span(tours)
     costs = (ctx.pb[0], ctx.cls)
-    for probe in range(MAKESPAN_PROBES):
+    for number in range(probes):
         if high - low <= 1e-3 * high:
             break
-        share = 0.4 + 0.6 * (probe + 1) / MAKESPAN_PROBES
+        share = 0.4 + 0.6 * (number + 1) / probes if probe_iterations is None else 1.0
         if iterations is None and time.perf_counter() >= run.deadline(share):
             break
         cap = 0.5 * (low + high)
         probe_ctx = _context(inst, ctx.weights, np.minimum(ctx.budgets, cap), costs)
-        stop = _Budget(iterations, run.deadline(share))
+        if probe_iterations is None:
+            stop = _Budget(iterations, run.deadline(share))
+        else:
+            count = probe_iterations if iterations is None else min(iterations, probe_iterations)
+            stop = _Budget(count, run.deadline(), timed=iterations is None)
         st = _polish(probe_ctx, _cut_to_caps(probe_ctx, tours), stop.clock)
-        _improve(probe_ctx, st, rng, stop, run, target=probe_ctx.full)
-        if kern.score_of(st, probe_ctx.pb) >= probe_ctx.full:
+        _improve(probe_ctx, st, rng, stop, run, target=target)
+        if kern.score_of(st, probe_ctx.pb) >= target:
             tours = _tours(st)
             high = span(tours)
         else:
