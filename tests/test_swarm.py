@@ -292,3 +292,50 @@ def test_a_new_best_is_kept_even_when_it_costs_more_than_its_weight() -> None:
     )
     assert gains >= 1
     assert sorted(sw._tours(best)[0]) == [0, 0, 1, 2, 3, 4]
+
+
+def test_trace_and_progress_report_every_new_best() -> None:
+    inst = generators.random(80, 2000, 3000, n_uavs=3, rng=5, budget_min=4, budget_max=6)
+    calls: list[tuple[float, float, float]] = []
+    p = plan(inst, "swarm", rng=2, iterations=40, objective="coverage",
+             progress=lambda *point: calls.append(point))  # fmt: skip
+    trace = [list(point) for point in p.info["trace"]]
+    assert trace and trace == [list(c) for c in calls]
+    seconds, scores = [t[0] for t in trace], [t[1] for t in trace]
+    assert seconds == sorted(seconds) and scores == sorted(scores)
+    fixed = {inst.source, *inst.starts}
+    assert scores[-1] == pytest.approx(sum(inst.scores[v] for v in p.visited if v not in fixed))
+    assert 0 <= seconds[-1] <= p.runtime
+
+
+def test_a_bad_progress_callback_is_refused() -> None:
+    with pytest.raises(UnsupportedError, match="progress"):
+        plan(tiny(0), "swarm", progress=3)
+
+
+def test_first_call_reports_the_kernel_load(monkeypatch, caplog) -> None:
+    from swarmsearch.planners import swarm as sw
+
+    plan(tiny(0), "swarm", iterations=1)
+    monkeypatch.setattr(sw, "_READY", False)
+    p = plan(tiny(1), "swarm", iterations=1)
+    assert p.info["compile_time"] >= 0 and p.info["compiled"] is False
+    assert "compile_time" not in plan(tiny(1), "swarm", iterations=1).info
+    # a compile (numba's cache missed) is said on stderr
+    counts = iter([0, 5])
+    monkeypatch.setattr(sw, "_READY", False)
+    monkeypatch.setattr(sw, "_cache_misses", lambda: next(counts))
+    with caplog.at_level("WARNING", logger="swarmsearch"):
+        p = plan(tiny(2), "swarm", iterations=1)
+    assert p.info["compiled"] is True and "swarmsearch warmup" in caplog.text
+
+
+def test_latency_objective_spreads_the_work() -> None:
+    """On loose budgets coverage alone leaves UAVs at home; latency uses them all."""
+    inst = generators.grid(8, 8, 800, 800, n_uavs=3, rng=2, budget_min=15, budget_max=20)
+    cover = plan(inst, "swarm", iterations=30, objective="coverage")
+    fast = plan(inst, "swarm", iterations=30, objective="latency")
+    assert fast.is_feasible() and fast.coverage == cover.coverage == 1.0
+    assert fast.info["latency_phase"] is True
+    assert all(len(t) > 2 for t in fast.tours)
+    assert fast.latency < 0.8 * cover.latency

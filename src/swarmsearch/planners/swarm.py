@@ -253,7 +253,8 @@ def _context(
     pb = (cost, budgets, nb, weights, starts, np.int64(instance.source), flags, flags.copy(), cls)
     first = cost[0]
     nearest = first[np.arange(instance.n), nb[:, 0]] if nb.shape[1] else np.zeros(1)
-    positive = first[first > 0]
+    sample = first[: min(instance.n, 64)]  # a scale for the degenerate case, from a few rows
+    positive = sample[sample > 0]
     nn = float(max(np.median(nearest), 1e-3 * (positive.mean() if positive.size else 1.0), 1e-9))
     counted = weights[weights > 0]
     mean_weight = float(counted.mean()) if counted.size else 1.0
@@ -377,9 +378,9 @@ class _Budget:
 def _seeded(ctx: _Context, rng: np.random.Generator, stop: _Budget, run: _Run) -> tuple[State, str]:
     """The best of GB, DP and (on small instances) greedy insertion after local search.
 
-    The seeds are polished best first; with a time limit alone, the clock is checked after
-    every set-up step and local-search round, and the other seeds are skipped once a
-    quarter of the limit is spent. Past the deadline, the best seed is returned as it is.
+    The seeds are polished best first, whatever the limit (the schedule must not depend on
+    it); with a time limit alone, the clock is checked after every set-up step and
+    local-search round, and past the deadline the best seed so far is returned as it is.
     """
     inst = ctx.instance
     view = inst if tuple(ctx.budgets) == inst.budgets else inst.replace(budgets=ctx.budgets)
@@ -389,13 +390,10 @@ def _seeded(ctx: _Context, rng: np.random.Generator, stop: _Budget, run: _Run) -
     if inst.n <= INSERTION_SEED_NODES:
         seeds["insertion"] = _state(ctx, _empty_tours(inst))
     order = sorted(seeds, key=lambda s: (-kern.score_of(seeds[s], ctx.pb), kern.time_of(seeds[s])))
-    quarter = run.deadline(0.25)
     best: State | None = None
     name = ""
     for label in order:
-        if best is not None and (
-            stop.over() or (stop.clock is not None and time.perf_counter() > quarter)
-        ):
+        if best is not None and stop.over():
             break
         st = seeds[label]
         _settle(ctx, st, stop.clock)
