@@ -31,7 +31,7 @@ from typing import Any
 
 RESULTS = Path(__file__).parent / "results"
 
-SPEED_CASES = [
+SPEED_CASES: list[tuple[str, str, int, int, float, float, int]] = [
     ("random 600, K=4", "random", 600, 4, 20, 30, 0),
     ("grid 600, K=4", "grid", 600, 4, 20, 30, 0),
     ("random 300, K=3, tight", "random", 300, 3, 6, 9, 2),
@@ -53,8 +53,8 @@ def speed_worker(iterations: int) -> None:
 
     warmup()
     out = {}
-    for label, *spec in SPEED_CASES:
-        inst = _instance(*spec)
+    for label, kind, n, k, low, high, seed in SPEED_CASES:
+        inst = _instance(kind, n, k, low, high, seed)
         began = time.process_time()
         cover = []
         for seed in range(2):

@@ -8,7 +8,6 @@ exit code 2 (1 for a failure of ours), never a traceback.
 from __future__ import annotations
 
 import argparse
-import json
 import logging
 import math
 import os
@@ -22,6 +21,7 @@ from swarmsearch import generators
 from swarmsearch.argtypes import nonneg_float, positive_float, positive_int
 from swarmsearch.errors import SwarmSearchError
 from swarmsearch.instance import Instance
+from swarmsearch.options import options_help, planner_options
 from swarmsearch.plan import Plan
 from swarmsearch.planners import plan as make_plan
 from swarmsearch.planners import planners
@@ -84,46 +84,6 @@ def format_plan_table(plan: Plan) -> str:
     for v in plan.violations():
         lines.append(f"  violation: {v}")
     return "\n".join(lines)
-
-
-#: Planner options that only the library can set (they take a Python object).
-_API_ONLY_OPTIONS = ("progress",)
-
-
-def _option_value(key: str, text: str) -> object:
-    """A ``--option`` value: a JSON scalar (number, true/false, null), else the text."""
-    try:
-        value = json.loads(text)
-    except json.JSONDecodeError:
-        return text
-    if isinstance(value, (list, dict)):
-        raise SwarmSearchError(f"--option {key}: must be a single value, got {text!r}")
-    if isinstance(value, float) and not (math.isfinite(value) and abs(value) <= 1e12):
-        raise SwarmSearchError(f"--option {key}: must be a finite number, got {text!r}")
-    return value
-
-
-def planner_options(algorithm: str, objective: str | None, items: Sequence[str]) -> dict:
-    """``--objective`` and ``--option KEY=VALUE`` checked against the planner's options."""
-    spec = planners()[algorithm]
-    options: dict[str, object] = {}
-    for item in items:
-        key, sep, text = item.partition("=")
-        key = key.strip().replace("-", "_")
-        if not sep or not key:
-            raise SwarmSearchError(f"--option {item!r}: must be KEY=VALUE")
-        options[key] = _option_value(key, text.strip())
-    if objective is not None:
-        options["objective"] = objective
-    for key in options:
-        if key not in spec.options or key in _API_ONLY_OPTIONS:
-            settable = [o for o in spec.options if o not in _API_ONLY_OPTIONS]
-            flag = "--objective" if key == "objective" else f"--option {key}"
-            raise SwarmSearchError(
-                f"{flag}: {algorithm} has no such option"
-                + (f" (its options: {', '.join(settable)})" if settable else " (it has none)")
-            )
-    return options
 
 
 def _cmd_plan(args: argparse.Namespace) -> int:
@@ -248,17 +208,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="for planners with objectives; swarm: latency (default: coverage, then mean time "
         "to first sight), coverage, total-time, makespan",
     )
-    listing = "; ".join(
-        f"{name}: {', '.join(o for o in spec.options if o not in _API_ONLY_OPTIONS)}"
-        for name, spec in planners().items()
-        if any(o not in _API_ONLY_OPTIONS for o in spec.options)
-    )
     pl.add_argument(
         "--option",
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help=f"a planner option, VALUE a JSON scalar (repeatable). Options: {listing}",
+        help=f"a planner option, VALUE a JSON scalar (repeatable). Options: {options_help()}",
     )
     pl.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     pl.add_argument("-o", "--output", required=True, help="PLAN.json to write")
