@@ -230,9 +230,11 @@ def _cost_stack(instance: Instance) -> tuple[np.ndarray, np.ndarray]:
     heads = sorted(set(firsts))
     cls = np.array([heads.index(f) for f in firsts], dtype=np.int64)
     if len(heads) == 1:
-        cost = np.array(instance.cost_matrix(heads[0]), dtype=np.float64)[None]
+        # a read-only view of the instance's own matrix: no n x n copy
+        cost = instance.cost_matrix(heads[0])[None]
     else:
-        cost = np.stack([instance.cost_matrix(h) for h in heads]).astype(np.float64)
+        cost = np.stack([instance.cost_matrix(h) for h in heads])
+        cost.flags.writeable = False  # the same numba type as the view (one compile)
     return cost, cls
 
 
@@ -484,8 +486,11 @@ def _unreachable(ctx: _Context) -> list[int]:
 _READY = False
 
 
-def _ensure_compiled() -> tuple[float, bool] | None:
-    """Compile or load the kernels once per process: (seconds, compiled) the first time."""
+def _ensure_compiled(warn: bool = True) -> tuple[float, bool] | None:
+    """Compile or load the kernels once per process: (seconds, compiled) the first time.
+
+    With ``warn``, a compile (numba's cache missed) is logged as a warning.
+    """
     global _READY
     if _READY:
         return None
@@ -495,7 +500,7 @@ def _ensure_compiled() -> tuple[float, bool] | None:
     _READY = True
     seconds = time.perf_counter() - began
     compiled = _cache_misses() > before
-    if compiled:
+    if compiled and warn:
         logger.warning(
             "swarm: compiled its numba kernels in %.1f s on first use (this call's time "
             "limit included it; run `swarmsearch warmup` once after installing)",
@@ -520,7 +525,7 @@ def _warm() -> None:
 def warmup() -> float:
     """Compile (or load from numba's cache) the kernels; returns the seconds it took."""
     began = time.perf_counter()
-    _ensure_compiled()
+    _ensure_compiled(warn=False)
     return time.perf_counter() - began
 
 
