@@ -53,9 +53,12 @@ Design
 
 Objectives: ``latency`` (default) maximises score, then minimises the score-weighted mean
 arrival time (with scores as the probability that the person is there, the expected time
-to find them): a coverage search until every node a UAV can reach is visited, then a
-latency search that keeps that score (recreate inserts by added score-weighted arrival
-time, candidates rank by latency), so no UAV idles while another flies a long tour. If
+to find them): a coverage search until every node a UAV can reach is visited, then the
+work is spread (a short makespan bisection at that score) and a latency search keeps the
+score with every tour capped near the spread plan's longest (recreate inserts by added
+score-weighted arrival time, candidates rank by latency), so no UAV idles while another
+flies a long tour. The planner's latency starts at take-off (the front door takes
+take-off times off the budgets; with equal take-off times that is a constant shift). If
 the coverage search never visits every reachable node, the plan is the coverage plan
 (``info["latency_phase"]`` is false). ``coverage`` maximises score, ties broken by total
 time. ``total-time`` and ``makespan`` must cover every node: a coverage search with unit
