@@ -9,7 +9,10 @@ Three short measurements, written to ``benchmarks/results/swarm-flight.md``:
    wall time), run in alternation ``--rounds`` times. The ratio is new / base time.
 2. **Clock**: wall time of ``plan(..., time_limit=L)`` at 600 / 2,000 / 5,000 nodes, the
    cost matrix included (a fresh instance per call).
-3. **Latency objective** against ``coverage`` and ``makespan`` on loose budgets: mean time
+3. **Hard random fields** (600 nodes, budgets U[8, 12] min, 3-4 UAVs): nodes visited at
+   1 s and 3 s, against ``--base`` (the old schedule cooled over the given limit; the
+   new one follows the iteration count), objective ``coverage``.
+4. **Latency objective** against ``coverage`` and ``makespan`` on loose budgets: mean time
    to first sight, last waypoint seen, idle UAVs.
 
 ::
@@ -30,6 +33,20 @@ from pathlib import Path
 from typing import Any
 
 RESULTS = Path(__file__).parent / "results"
+
+NOTES = """
+Notes. Speed: `--base` was `git archive 9889a02 src` (the code before this change), both
+run with objective `coverage` (the base's default), the same seeds and 200 iterations;
+CPU seconds of each worker process, averaged over 2 alternating rounds. The new kernels
+are faster because the hot helpers take the arrays they need instead of the large
+state tuples; the search differs slightly (the temperature now follows the iteration
+count, not the share of the run), hence the small coverage differences.
+Clock: a fresh instance per call, so every row pays `Instance.cost_matrix` (numpy,
+in `instance.py`): it is most of the set-up above 600 nodes (about 0.5 s at 2,000 nodes
+and several seconds at 5,000 on this loaded 2-core machine) and cannot be cut short;
+everything after it is checked against the limit. Hard fields: one seed per field, so
+read the sums, not single cells. Latency: `latency` is the default.
+"""
 
 SPEED_CASES: list[tuple[str, str, int, int, float, float, int]] = [
     ("random 600, K=4", "random", 600, 4, 20, 30, 0),
@@ -65,9 +82,41 @@ def speed_worker(iterations: int) -> None:
     print(json.dumps(out))
 
 
-def _run_worker(pythonpath: str, iterations: int) -> dict:
+HARD_CASES = [(1, 3), (2, 4), (3, 3)]
+
+
+def hard_worker(limit: float) -> None:
+    """Run in a subprocess (either code): nodes visited per hard field at ``limit``."""
+    import swarmsearch
+    from swarmsearch import generators
+    from swarmsearch.planners.swarm import warmup
+
+    warmup()
+    out = {}
+    for seed, k in HARD_CASES:
+        inst = generators.random(600, 2000, 3000, n_uavs=k, rng=seed, budget_min=8, budget_max=12)
+        p = swarmsearch.plan(inst, "swarm", rng=0, time_limit=limit, objective="coverage")
+        out[f"random 600 #{seed}, K={k}"] = len(p.visited)
+    print(json.dumps(out))
+
+
+def hard_table(base: str, limits: tuple[float, ...]) -> str:
+    here = str(Path(__file__).parents[1] / "src")
+    lines = ["| field | " + " | ".join(f"base {t:g} s | new {t:g} s" for t in limits) + " |"]
+    lines.append("|---" * (1 + 2 * len(limits)) + "|")
+    cells: dict[str, list[str]] = {}
+    for limit in limits:
+        for path in (base, here):
+            for label, visited in _run_worker(path, limit, "--hard").items():
+                cells.setdefault(label, []).append(str(visited))
+    for label, row in cells.items():
+        lines.append(f"| {label} | " + " | ".join(row) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def _run_worker(pythonpath: str, arg: float, flag: str = "--worker") -> dict:
     env = dict(os.environ, PYTHONPATH=pythonpath)
-    cmd = [sys.executable, __file__, "--worker", str(iterations)]
+    cmd = [sys.executable, __file__, flag, str(arg)]
     done = subprocess.run(cmd, env=env, capture_output=True, text=True, check=True)
     return json.loads(done.stdout.strip().splitlines()[-1])
 
@@ -156,9 +205,13 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=2)
     ap.add_argument("--iterations", type=int, default=200)
     ap.add_argument("--worker", type=int, help=argparse.SUPPRESS)
+    ap.add_argument("--hard", type=float, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.worker is not None:
         speed_worker(args.worker)
+        return
+    if args.hard is not None:
+        hard_worker(args.hard)
         return
     parts = [f"# swarm with the flight model\n\nload average at start: {os.getloadavg()}\n"]
     if args.base:
@@ -166,9 +219,15 @@ def main() -> None:
             "\n## Speed on calm instances (CPU seconds, new / base)\n\n"
             + speed_table(args.base, args.rounds, args.iterations)
         )
+    if args.base:
+        parts.append(
+            "\n## Hard random fields: nodes visited (objective coverage)\n\n"
+            + hard_table(args.base, (1.0, 3.0))
+        )
     parts.append("\n## Clock: wall time of a call, set-up included\n\n" + clock_table((0.1, 1.0)))
     parts.append("\n## Latency objective (loose budgets)\n\n" + latency_table(1.0))
     parts.append(f"\nload average at end: {os.getloadavg()}\n")
+    parts.append(NOTES)
     RESULTS.mkdir(parents=True, exist_ok=True)
     (RESULTS / "swarm-flight.md").write_text("".join(parts), encoding="utf-8")
     print("".join(parts))
