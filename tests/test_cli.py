@@ -432,3 +432,49 @@ def test_ctrl_c_stops_the_server_with_130_in_one_line(tmp_path):
     )
     assert "C2 on http://127.0.0.1" in seen
     assert code == 130 and err == "swarmsearch: interrupted\n"
+
+
+def test_plan_objective_and_options(tmp_path, capsys):
+    inst_path, plan_path = tmp_path / "i.json", tmp_path / "p.json"
+    gen = ["generate", "random", "--nodes", "40", "--uavs", "2", "--budget-min", "4"]
+    assert run([*gen, "--budget-max", "5", "-o", str(inst_path)], capsys)[0] == 0
+    argv = ["plan", str(inst_path), "-a", "swarm", "-o", str(plan_path)]
+    code, out, _ = run([*argv, "--objective", "coverage", "--option", "iterations=16"], capsys)
+    assert code == 0
+    plan = Plan.load(plan_path)
+    assert plan.info["objective"] == "coverage" and plan.info["iterations"] == 16
+    assert f"makespan (last waypoint seen) {plan.last_sight / 60:.2f} min" in out
+    assert f"latency (mean time to first sight) {plan.latency / 60:.2f} min" in out
+    plan_path.unlink()
+    for bad, why in [
+        (["--option", "depth=3"], "swarm has no such option"),
+        (["--option", "iterations"], "must be KEY=VALUE"),
+        (["--option", "iterations=[1]"], "single value"),
+        (["--option", "iterations=Infinity"], "finite"),
+        (["--option", "progress=1"], "no such option"),
+        (["--option", "iterations=1.5"], "iterations"),
+        (["--objective", "fastest"], "objective"),
+    ]:
+        code, _, err = run([*argv, *bad], capsys)
+        assert code == 2 and why in err and "Traceback" not in err, (bad, err)
+        assert not plan_path.exists()
+    code, _, err = run(["plan", str(inst_path), "-a", "gb", "--objective", "latency", "-o",
+                        str(plan_path)], capsys)  # fmt: skip
+    assert code == 2 and "gb has no such option" in err
+
+
+def test_warmup(capsys):
+    code, out, _ = run(["warmup"], capsys)
+    assert code == 0 and "swarm kernels ready" in out
+
+
+def test_declared_options_match_the_planners():
+    import swarmsearch
+    from swarmsearch.options import _API_ONLY_OPTIONS, DECLARED_OPTIONS
+
+    settable = {
+        name: tuple(o for o in spec.options if o not in _API_ONLY_OPTIONS)
+        for name, spec in swarmsearch.available_planners().items()
+        if any(o not in _API_ONLY_OPTIONS for o in spec.options)
+    }
+    assert settable == DECLARED_OPTIONS

@@ -284,3 +284,18 @@ def test_residual_instance_keeps_the_model_and_drops_takeoff_for_airborne_uavs()
     # an estimated wind replaces the planned one
     again = residual_instance(inst, [1], [(100.0, 50.0), None], [200.0, 0.0], wind=(-3.0, 0.0))
     assert again.instance.wind == (-3.0, 0.0) and again.uavs == (0,)
+
+
+@pytest.mark.parametrize("method", ["gb", "dp", "swarm", "cv-opt"])
+def test_a_uav_that_cannot_pay_for_takeoff_and_landing_is_grounded(method):
+    """Found by the swarm helper: with arcs of zero cost (nodes at one place) a budget of
+    0 after take-off and landing still let a planner send the UAV out."""
+    inst = Instance(
+        [[0, 0], [0, 0], [50, 0]], source=0, speed=1.0, budgets=[1.0, 200.0], takeoff_time=2.0
+    )
+    plan = swarmsearch.plan(inst, method)
+    assert plan.is_feasible(), plan.violations()
+    assert list(plan.tours[0]) == [0, 0] and plan.info["grounded"] == (1,)
+    assert plan.coverage == 1.0
+    alone = swarmsearch.plan(inst.replace(budgets=[1.0]), method)
+    assert alone.tours == ((0, 0),) and alone.is_feasible()

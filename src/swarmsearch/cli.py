@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import math
 import os
 import signal
 import sys
@@ -32,6 +33,7 @@ if TYPE_CHECKING:
     from swarmsearch.instance import Instance
     from swarmsearch.plan import Plan
 from swarmsearch.flightcli import add_flight_options, describe, with_flight_options
+from swarmsearch.options import options_help, planner_options
 
 logger = logging.getLogger("swarmsearch")
 
@@ -139,6 +141,11 @@ def format_plan_table(plan: Plan) -> str:
         lines.append(exact)
     if inst.has_flight_model:
         lines.append(describe(inst))
+    latency = f"{plan.latency / 60:.2f} min" if math.isfinite(plan.latency) else "-"
+    lines.append(
+        f"  makespan (last waypoint seen) {plan.last_sight / 60:.2f} min, latency (mean time "
+        f"to first sight) {latency}, last UAV home after {plan.makespan / 60:.2f} min"
+    )
     for v in plan.violations():
         lines.append(f"  violation: {v}")
     return "\n".join(lines)
@@ -215,6 +222,7 @@ def _flight_cells(inst: Instance, k: int, tour: Sequence[int]) -> str:
 def _cmd_plan(args: argparse.Namespace) -> int:
     from swarmsearch.planners import get_planner, plan
 
+    options = planner_options(args.algorithm, args.objective, args.option)
     out = check_output(args.output, (".json",), "-o")
     figure = check_output(args.plot, (".png", ".svg"), "--plot") if args.plot else None
     if figure is not None and figure.resolve() == out.resolve():
@@ -223,7 +231,6 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     if args.time_limit is not None and not spec.time_limit:
         raise SwarmSearchError(f"--time-limit: {spec.name} does not take a time limit")
     inst = load_instance(args.instance)
-    options = {}
     if args.time_limit is not None:
         options["time_limit"] = args.time_limit
     logger.info("planning %s (%d nodes, %d UAVs)", spec.name, inst.n, inst.n_uavs)
@@ -364,6 +371,14 @@ def _preflight_serve(args: argparse.Namespace) -> None:
     check_database_driver(args.db)
 
 
+# -- warmup -----------------------------------------------------------------------------------
+def _cmd_warmup(args: argparse.Namespace) -> int:
+    from swarmsearch.planners.swarm import warmup
+
+    print(f"swarm kernels ready ({warmup():.1f} s: compiled or loaded from numba's cache)")
+    return 0
+
+
 # -- parser -----------------------------------------------------------------------------------
 def build_parser() -> argparse.ArgumentParser:
     """The ``swarmsearch`` parser with every subcommand (imports no planner)."""
@@ -410,6 +425,19 @@ def build_parser() -> argparse.ArgumentParser:
         default=0.0,
         help="fraction of each budget kept back (default 0)",
     )
+    pl.add_argument(
+        "--objective",
+        metavar="NAME",
+        help="for planners with objectives; swarm: latency (default: coverage, then mean time "
+        "to first sight), coverage, total-time, makespan",
+    )
+    pl.add_argument(
+        "--option",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help=f"a planner option, VALUE a JSON scalar (repeatable). Options: {options_help()}",
+    )
     pl.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     pl.add_argument("-o", "--output", required=True, help="PLAN.json to write")
     pl.add_argument("--plot", help="also draw the plan to PLAN.png or .svg")
@@ -424,6 +452,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     pt.add_argument("-o", "--output", required=True, help="FILE.png or FILE.svg")
     pt.set_defaults(func=_cmd_plot)
+
+    warm = sub.add_parser("warmup", help="compile the swarm planner's kernels ahead of use")
+    warm.set_defaults(func=_cmd_warmup)
 
     demo = sub.add_parser("demo", help="the paper's Fig. 3-5 setup with all four heuristics")
     demo.add_argument("-o", "--output", default="demo-output", help="folder (default demo-output)")

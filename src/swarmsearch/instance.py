@@ -437,6 +437,8 @@ class Instance:
                 values = getattr(self, field)
                 if field not in changes and len(set(values)) == 1:
                     changes[field] = [values[0]] * len(budgets)
+            if "starts" not in changes and all(v == self.source for v in self.starts):
+                changes["starts"] = None
         return dataclasses.replace(self, **changes)
 
     @cached_property

@@ -252,25 +252,47 @@ def plan(
     _check_flight_model(spec, instance)
 
     working = planning_instance(instance, reserve)
+    # A UAV on the ground whose budget cannot pay for take-off and landing stays home:
+    # it is left out of the planner's instance (a budget of 0 would still let it "fly"
+    # arcs of zero cost) and gets the idle tour [s, s].
+    grounded = [
+        k
+        for k, (start, b) in enumerate(zip(instance.starts, instance.budgets))
+        if start == instance.source
+        and b * (1.0 - reserve) < instance.takeoff_time[k] + instance.landing_time[k]
+    ]
+    flying = [k for k in range(instance.n_uavs) if k not in grounded]
+    if grounded and flying:
+        working = _subfleet(working, flying)
     for k, start in enumerate(working.starts):
         home = working.travel_time(start, working.source, k)
         if not working.within_budget(home, k):
             raise InfeasibleError(
-                f"UAV {k + 1} cannot fly home: {home:.1f} s from its start node {start} to the "
-                f"source, {working.budgets[k]:.1f} s of budget left after take-off, landing "
+                f"UAV {flying[k] + 1} cannot fly home: {home:.1f} s from its start node {start} "
+                f"to the source, {working.budgets[k]:.1f} s of budget left after take-off, landing "
                 "and reserve"
             )
 
     generator = np.random.default_rng(rng)
     began = time.perf_counter()
-    out = spec.func(working, rng=generator, time_limit=time_limit, **options)
+    if flying:
+        out = spec.func(working, rng=generator, time_limit=time_limit, **options)
+    else:
+        out = Output([])
+    tours = [list(t) for t in out.tours]
+    if grounded:
+        planned = iter(tours)
+        tours = [
+            [instance.source, instance.source] if k in grounded else next(planned)
+            for k in range(instance.n_uavs)
+        ]
     runtime = time.perf_counter() - began
     info = dict(out.info or {})
+    if grounded:
+        info["grounded"] = [k + 1 for k in grounded]
     if reserve > 0:
         info["reserve"] = reserve
-    result = Plan(
-        instance=instance, tours=out.tours, algorithm=spec.name, runtime=runtime, info=info
-    )
+    result = Plan(instance=instance, tours=tours, algorithm=spec.name, runtime=runtime, info=info)
     if not result.is_feasible():
         logger.warning("%s returned an infeasible plan: %s", spec.name, result.violations())
     return result
@@ -288,6 +310,17 @@ def _check_flight_model(spec: PlannerSpec, instance: Instance) -> None:
     field, what = needs[0]
     able = [name for name, other in available_planners().items() if getattr(other, field)]
     raise UnsupportedError(f"{spec.name} cannot plan {what}; planners that can: {', '.join(able)}")
+
+
+def _subfleet(instance: Instance, uavs: list[int]) -> Instance:
+    """The instance with only the UAVs ``uavs`` (in that order)."""
+    return instance.replace(
+        budgets=[instance.budgets[k] for k in uavs],
+        starts=[instance.starts[k] for k in uavs],
+        speeds=[instance.speeds[k] for k in uavs],
+        takeoff_time=[instance.takeoff_time[k] for k in uavs],
+        landing_time=[instance.landing_time[k] for k in uavs],
+    )
 
 
 def planning_instance(instance: Instance, reserve: float = 0.0) -> Instance:
