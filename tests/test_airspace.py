@@ -253,3 +253,33 @@ def test_residual_instance_keeps_the_airspace_and_routes_from_the_position():
         line = LineString([res.instance.coords[start], *via, res.instance.coords[j]])
         assert line.intersection(MultiPolygon(scene(0)[0])).length == 0.0
         assert matrix[start, j] >= np.hypot(*(res.instance.coords[j] - near)) / 10.0 - 1e-9
+
+
+@pytest.mark.parametrize("wind", [None, (3.0, -2.0)])
+def test_the_simulator_flies_the_routes_around_the_zones(wind):
+    """A simulated UAV flies the via-points: it never enters a zone, visits only the
+    plan's nodes, and takes the plan's time (checked from its own track)."""
+    from swarmsearch.c2.sim import SimFleet
+
+    inst = zoned_instance(wind=wind)
+    plan = make_plan(inst, "gb")
+    fleet = SimFleet(inst, variability=0.0, noise=0.0)
+    zones = shapely.union_all(list(inst.airspace.zones))
+    k = int(np.argmax([len(t) for t in plan.tours]))
+    fleet.upload(k, list(plan.tours[k][1:]))
+    track, reached, clock = [], [], 0.0
+    while clock < 2 * plan.tour_times[k] + 10:
+        clock += 0.25
+        for tel in fleet.advance(0.25):
+            if tel.uav == k:
+                track.append((tel.x, tel.y))
+                reached += tel.reached
+                if tel.mode == "landed":
+                    break
+        if track and fleet.vehicles[k].mode == "landed":
+            break
+    assert reached == [v for v in plan.tours[k][1:-1]]
+    inside = shapely.contains_xy(zones, *np.asarray(track).T)
+    assert not inside.any(), "the simulated UAV flew into a no-fly zone"
+    # landed within one step of the planned tour time (take-off and landing are 0 here)
+    assert abs(clock - plan.tour_times[k]) <= 0.25 + 1e-9

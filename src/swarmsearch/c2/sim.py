@@ -58,6 +58,9 @@ class SimVehicle:
     dwell: float = 0.0  # seconds of waypoint overhead left
     descent: float = 0.0  # seconds of landing left
     velocity: tuple[float, float] = (0.0, 0.0)  # ground velocity at the end of the last step
+    #: Via-points still to fly before the next target (a leg routed around no-fly zones),
+    #: or ``None`` when the route to the current target is not worked out yet.
+    via: list[list[float]] | None = None
 
 
 class SimFleet:
@@ -105,6 +108,7 @@ class SimFleet:
         if not (math.isfinite(gust) and 0 <= gust <= flight_limit(instance)):
             raise SwarmSearchError("sim: gust must be a number of m/s in [0, the slowest airspeed)")
         self.coords = np.asarray(instance.coords, dtype=np.float64)
+        self.instance = instance  # for the routes around no-fly zones (leg_route)
         self.source = instance.source
         self.speed = float(instance.speed)
         self.defaults = (
@@ -173,6 +177,7 @@ class SimFleet:
         if v.mode in ("depleted", "landed") or v.silent:
             return
         v.targets = [int(r) for r in route] or [self.source]
+        v.via = None
         v.mode = "mission"
         v.descent = 0.0  # a UAV landing at the source stays up and flies the new route
         self._take_off(v)
@@ -186,6 +191,7 @@ class SimFleet:
         v = self._vehicle(uav)
         if v.mode in ("mission", "hold", "rtl") and not v.silent:
             v.targets = [self.source]
+            v.via = None
             v.mode = "rtl"
             v.dwell = 0.0
 
@@ -305,9 +311,17 @@ class SimFleet:
                     self._burn(v, left, rate)
 
     def _leg(self, v: SimVehicle, left: float, rate: float, wind: tuple[float, float]) -> float:
-        """Fly towards the next target for at most ``left`` seconds; returns the time left."""
-        target = self.coords[v.targets[0]]
+        """Fly towards the next target for at most ``left`` seconds; returns the time left.
+
+        A leg the instance routes around no-fly zones is flown through its via-points
+        (:meth:`~swarmsearch.instance.Instance.leg_route`), as the exports fly it.
+        """
         here = np.array([v.x, v.y])
+        if v.via is None:
+            v.via = self.instance.leg_route(here, self.coords[v.targets[0]]).tolist()
+        if v.via:
+            return self._via(v, here, left, rate, wind)
+        target = self.coords[v.targets[0]]
         leg = float(flight.leg_times(here[None, :], target[None, :], v.speed, wind)[0])
         step = self._burn(v, min(leg, left), rate)
         if leg > 0:
@@ -319,6 +333,7 @@ class SimFleet:
             return left - step
         v.x, v.y = float(target[0]), float(target[1])
         node = v.targets.pop(0)
+        v.via = None
         if node != self.source:
             if v.mode == "mission":
                 v.reached.append(node)
@@ -327,6 +342,25 @@ class SimFleet:
             v.descent = v.landing_time
             if v.descent == 0.0:
                 v.mode, v.airborne = "landed", False
+        return left - step
+
+    def _via(
+        self, v: SimVehicle, here: np.ndarray, left: float, rate: float, wind: tuple[float, float]
+    ) -> float:
+        """Fly towards the next via-point (a plain waypoint: no visit, no overhead)."""
+        assert v.via
+        point = np.asarray(v.via[0], dtype=np.float64)
+        leg = float(flight.leg_times(here[None, :], point[None, :], v.speed, wind)[0])
+        step = self._burn(v, min(leg, left), rate)
+        dx, dy = float(point[0]) - v.x, float(point[1]) - v.y
+        if leg > 0:
+            v.velocity = (dx / leg, dy / leg)
+        if v.mode == "depleted" or step < leg:
+            frac = step / leg if leg > 0 else 1.0
+            v.x, v.y = v.x + dx * frac, v.y + dy * frac
+            return left - step
+        v.x, v.y = float(point[0]), float(point[1])
+        v.via.pop(0)
         return left - step
 
     def now(self) -> None:
