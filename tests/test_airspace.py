@@ -16,7 +16,7 @@ import pytest
 import shapely
 from shapely.geometry import LineString, MultiPolygon, Point, Polygon, box
 
-from swarmsearch import Instance, geo
+from swarmsearch import Instance, Plan, geo
 from swarmsearch import plan as make_plan
 from swarmsearch.airspace import Airspace, Router
 from swarmsearch.cli import main
@@ -262,10 +262,20 @@ def test_the_simulator_flies_the_routes_around_the_zones(wind):
     from swarmsearch.c2.sim import SimFleet
 
     inst = zoned_instance(wind=wind)
-    plan = make_plan(inst, "gb")
+    # a tour whose every leg between waypoints is routed around a zone
+    blocked = [
+        (a, b)
+        for a in range(1, inst.n)
+        for b in range(1, inst.n)
+        if a != b and len(inst.leg_route(inst.coords[a], inst.coords[b]))
+    ]
+    a, b = blocked[0]
+    c = next(c for x, c in blocked if x == b and c not in (a, b))
+    plan = Plan(inst, [[0, a, b, c, 0], [0, 0]])
+    assert plan.is_feasible()
     fleet = SimFleet(inst, variability=0.0, noise=0.0)
     zones = shapely.union_all(list(inst.airspace.zones))
-    k = int(np.argmax([len(t) for t in plan.tours]))
+    k = 0
     fleet.upload(k, list(plan.tours[k][1:]))
     track, reached, clock = [], [], 0.0
     while clock < 2 * plan.tour_times[k] + 10:
