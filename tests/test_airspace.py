@@ -293,3 +293,38 @@ def test_the_simulator_flies_the_routes_around_the_zones(wind):
     assert not inside.any(), "the simulated UAV flew into a no-fly zone"
     # landed within one step of the planned tour time (take-off and landing are 0 here)
     assert abs(clock - plan.tour_times[k]) <= 0.25 + 1e-9
+
+
+def test_mavlink_missions_fly_the_via_points_and_number_the_visits():
+    """The C2's MAVLink upload: via-points are plain waypoints, the node numbering skips
+    them, and an airborne UAV's first leg is routed from where it is."""
+    from swarmsearch.c2.mavlink_fleet import route_mission
+
+    inst = geo_instance(exclusions=SHORT_BAND, budgets=[2400.0, 2400.0])
+    frame = geo.frame_of(inst)
+    band = shapely.transform(SHORT_BAND, frame.from_lonlat)
+    pairs = [
+        (a, b)
+        for a in range(1, inst.n)
+        for b in range(1, inst.n)
+        if a != b and len(inst.leg_route(inst.coords[a], inst.coords[b]))
+    ]
+    a, b = pairs[0]
+    for takeoff, ardupilot in [(True, False), (True, True), (False, False)]:
+        items, seqs = route_mission(inst, 0, [a, b], takeoff, ardupilot)
+        waypoints = [it for it in items if it.command == 16]
+        assert len(seqs) == 2 and len(waypoints) > 2 + int(ardupilot)  # via-points in between
+        for q, node in zip(seqs, [a, b], strict=True):
+            x, y = frame.from_lonlat(np.array([[items[q].lon, items[q].lat]]))[0]
+            assert np.hypot(x - inst.coords[node][0], y - inst.coords[node][1]) < 0.05
+        assert [it.seq for it in items] == list(range(len(items)))
+    # airborne on the far side of the band from a: the first leg goes round it too
+    origin = tuple(inst.coords[b])
+    items, seqs = route_mission(inst, 0, [a], False, False, origin)
+    track = [origin] + [
+        tuple(frame.from_lonlat(np.array([[it.lon, it.lat]]))[0])
+        for it in items
+        if it.command == 16
+    ]
+    assert LineString(track).intersection(band).length == 0.0
+    assert items[seqs[0]].command == 16 and len(track) > 2

@@ -191,32 +191,69 @@ class Flown:
 
 
 def route_mission(
-    instance: Instance, uav: int, nodes: Sequence[int], takeoff: bool, ardupilot: bool
+    instance: Instance,
+    uav: int,
+    nodes: Sequence[int],
+    takeoff: bool,
+    ardupilot: bool,
+    origin: tuple[float, float] | None = None,
 ) -> tuple[list[Any], list[int]]:
     """The mission items flying ``nodes`` and the item ``seq`` of each node.
 
     The items are :func:`~swarmsearch.vehicles.mission.uav_mission`'s (one definition of
     a UAV's mission for exports and uploads) for a tour ``[source, *nodes, source]``
-    with the planned cruise speed (:func:`~swarmsearch.export._common.speed_item`);
-    without ``takeoff`` the takeoff item is dropped (the vehicle is airborne), with
-    ``ardupilot`` the home item comes first (ArduPilot's item 0 is home).
+    with the planned cruise speed (:func:`~swarmsearch.export._common.speed_item`) and
+    the via-points of legs routed around no-fly zones as plain waypoints (no node's
+    ``seq``); without ``takeoff`` the takeoff item is dropped (the vehicle is airborne),
+    and the leg to the first node is routed from ``origin`` (the UAV's position, local
+    metres) instead of from the launch point; with ``ardupilot`` the home item comes
+    first (ArduPilot's item 0 is home).
     """
     from swarmsearch.geo import frame_of
     from swarmsearch.plan import Plan
-    from swarmsearch.vehicles.mission import MAV_CMD_NAV_WAYPOINT, uav_mission, with_home
+    from swarmsearch.vehicles.mission import (
+        MAV_CMD_NAV_WAYPOINT,
+        mission_points,
+        uav_mission,
+        with_home,
+    )
 
     s = instance.source
     tours = [[s, s] for _ in range(instance.n_uavs)]
     tours[uav] = [s, *nodes, s]
-    items = uav_mission(Plan(instance, tours), uav)
+    plan = Plan(instance, tours)
+    items = uav_mission(plan, uav)
+    visit = [bool(v) for v in mission_points(plan, uav)[1]]
+    head, points, tail = items[:2], items[2:-1], items[-1:]  # takeoff, speed | points | RTL
     if not takeoff:
-        items = [
-            dataclasses.replace(it, seq=i, current=int(i == 0)) for i, it in enumerate(items[1:])
-        ]
+        head = head[1:]
+        if origin is not None:  # from where the UAV is, not from the launch point
+            first = visit.index(True)
+            template = points[first]
+            frame = frame_of(instance)
+            via = instance.leg_route(origin, instance.coords[nodes[0]])
+            lead = (
+                [
+                    dataclasses.replace(template, lon=float(lon), lat=float(lat), alt=float(alt))
+                    for (lon, lat), alt in zip(
+                        frame.to_lonlat(via), frame.heights(via), strict=True
+                    )
+                ]
+                if len(via)
+                else []
+            )
+            points, visit = lead + points[first:], [False] * len(lead) + visit[first:]
+    items = [
+        dataclasses.replace(it, seq=i, current=int(i == 0))
+        for i, it in enumerate([*head, *points, *tail])
+    ]
     if ardupilot:
         items = with_home(items, frame_of(instance))
-    waypoints = [it.seq for it in items if it.command == MAV_CMD_NAV_WAYPOINT]
-    return items, waypoints[len(waypoints) - len(nodes) :]
+    offset = len(items) - len(points) - len(tail)
+    seqs = [offset + i for i, v in enumerate(visit) if v]
+    assert len(seqs) == len(nodes)
+    assert all(items[q].command == MAV_CMD_NAV_WAYPOINT for q in seqs)
+    return items, seqs
 
 
 class _Link:
@@ -253,6 +290,8 @@ class _Link:
         self.connected_at = math.inf
         self.quiet_since: float | None = None  # no fresh position/battery since then
         self.quiet_alerted = False
+        #: Last fresh position in the instance's metres (engine thread), to route from.
+        self.last_xy: tuple[float, float] | None = None
         self.thread = threading.Thread(target=self._run, name=f"mavlink-uav{uav + 1}", daemon=True)
         self.thread.start()
 
@@ -279,7 +318,7 @@ class _Link:
             for takeoff in (True, False):
                 for ardupilot in (True, False):
                     missions[takeoff, ardupilot] = route_mission(
-                        inst, self.uav, nodes, takeoff, ardupilot
+                        inst, self.uav, nodes, takeoff, ardupilot, self.last_xy
                     )
         with self.lock:
             if self.closed:
@@ -842,6 +881,7 @@ class MavlinkFleet:
                 near: bool | None = math.hypot(px - sx, py - sy) <= self.home_radius
                 if st.fresh("position", now, self.stale_after):
                     x, y = px, py
+                    link.last_xy = (px, py)
             else:
                 near = None
             battery = st.battery if st.fresh("battery", now, self.stale_after) else None
