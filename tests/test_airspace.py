@@ -328,3 +328,23 @@ def test_mavlink_missions_fly_the_via_points_and_number_the_visits():
     ]
     assert LineString(track).intersection(band).length == 0.0
     assert items[seqs[0]].command == 16 and len(track) > 2
+
+
+def test_the_kd_tree_nearest_agrees_with_the_matrix_on_routed_legs():
+    """Above 4,000 nodes GB/DP use a k-d tree by straight distance; around a zone the
+    nearest by time can be farther away, which the tree's widened search must find."""
+    from swarmsearch.planners import _nearest
+
+    from shapely.geometry import box
+
+    wall = box(40.0, 14.0, 160.0, 16.0)  # between node 1 and its straight-line nearest, 2
+    airspace = Airspace.build(MultiPolygon([wall]), margin=2.0)
+    nodes = [[0.0, -200.0], [100.0, 0.0], [100.0, 30.0], [40.0, -20.0], [300.0, 300.0]]
+    inst = Instance(nodes, 0, 10.0, [3000.0], airspace=airspace)
+    visited = np.zeros(inst.n, dtype=bool)
+    visited[[0, 1]] = True
+    spatial = _nearest.SpatialNearest(inst, visited)
+    dense = _nearest.DenseNearest(inst, visited)
+    assert len(inst.leg_route(inst.coords[1], inst.coords[2]))  # 1 -> 2 goes round the wall
+    assert dense.nearest(1, 0) == 3  # 63 m straight beats 30 m as the crow flies
+    assert spatial.nearest(1, 0) == 3

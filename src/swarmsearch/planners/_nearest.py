@@ -8,10 +8,10 @@ flight time in the instance's flight model, ties broken by lowest node index):
 * :class:`SpatialNearest` needs no n x n matrix: a k-d tree (``scipy.spatial.cKDTree``)
   over the nodes still unvisited, rebuilt when half of its nodes have been visited,
   answers the query with growing k-nearest searches. scipy's tree cannot delete
-  points, which is why the rebuild-and-skip logic lives here. In wind the nearest
-  node by distance need not be the nearest by time: every node whose distance could
-  still beat the nearest one's time at the best ground speed (airspeed + wind) is
-  timed exactly.
+  points, which is why the rebuild-and-skip logic lives here. In wind, or with legs
+  routed around no-fly zones, the nearest node by distance need not be the nearest by
+  time: every node whose distance could still beat the nearest one's time at the best
+  ground speed (airspeed + wind) is timed exactly.
 """
 
 from __future__ import annotations
@@ -118,9 +118,10 @@ class SpatialNearest:
         # The tree's distances may differ from ours in the last bit: take every node
         # within a hair of the first free one, then decide with our own flight times.
         inst = self._instance
-        if not inst.calm:
+        if not inst.calm or inst.airspace is not None:
             # No node farther than (time of the nearest) x (fastest ground speed) can
-            # be reached sooner: widen the ball to that distance.
+            # be reached sooner (a leg routed around a zone is only longer than the
+            # straight line): widen the ball to that distance.
             first = self._ids[local[np.argmax(free)]]
             fastest = inst.speeds[k] + float(np.hypot(*inst.wind))
             nearest_time = float(self._times(k, i, np.array([first]), towards)[0])
