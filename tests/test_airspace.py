@@ -333,9 +333,9 @@ def test_mavlink_missions_fly_the_via_points_and_number_the_visits():
 def test_the_kd_tree_nearest_agrees_with_the_matrix_on_routed_legs():
     """Above 4,000 nodes GB/DP use a k-d tree by straight distance; around a zone the
     nearest by time can be farther away, which the tree's widened search must find."""
-    from swarmsearch.planners import _nearest
-
     from shapely.geometry import box
+
+    from swarmsearch.planners import _nearest
 
     wall = box(40.0, 14.0, 160.0, 16.0)  # between node 1 and its straight-line nearest, 2
     airspace = Airspace.build(MultiPolygon([wall]), margin=2.0)
