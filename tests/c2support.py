@@ -112,3 +112,15 @@ def serve(
                 proc.wait(5)
         if proc.stdout:
             proc.stdout.close()
+
+
+#: The same-origin proof a page sends with every mutating request (no-token servers).
+CSRF = {"X-Swarmsearch-CSRF": "1"}
+
+
+def local_client(app: Any, **kw: Any) -> Any:
+    """FastAPI's TestClient as a page on the server's own loopback origin would call it."""
+    from fastapi.testclient import TestClient
+
+    headers = {**CSRF, **kw.pop("headers", {})}
+    return TestClient(app, base_url="http://localhost", headers=headers, **kw)

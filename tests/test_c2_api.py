@@ -12,6 +12,7 @@ from typing import Any
 import pytest
 
 from c2support import AREA as WEB_AREA
+from c2support import local_client
 
 pytest.importorskip("fastapi")
 pytest.importorskip("sqlalchemy")
@@ -39,7 +40,7 @@ def app(tmp_path: Path) -> Any:
 
 @pytest.fixture
 def client(app: Any) -> Any:
-    with TestClient(app) as c:
+    with local_client(app) as c:
         yield c
 
 
@@ -66,7 +67,7 @@ def test_create_start_fly_and_history(client, app):
     assert client.get(f"/api/missions/{mid}/plans/99").status_code == 404
     visits = client.get(f"/api/missions/{mid}/visits").json()
     assert len(visits) == state["visited"] - 1 and {"node", "uav", "clock"} <= set(visits[0])
-    tel = client.get(f"/api/missions/{mid}/telemetry", params={"uav": 0}).json()
+    tel = client.get(f"/api/missions/{mid}/telemetry", params={"uav": 1}).json()
     assert 50 <= len(tel) <= 61
     assert [e["kind"] for e in client.get(f"/api/missions/{mid}/events").json()] == ["started"]
     assert len(client.get(f"/api/missions/{mid}/vehicles").json()) == 3
@@ -86,8 +87,8 @@ def test_create_from_instance_file_format(client):
     [
         ({**GRID, "planner": "nope"}, 422, "choose from: cv-opt, cv-ax, gb, dp"),
         ({**GRID, "bogus": 1}, 422, "unknown field 'bogus'"),
-        ({"instance": {"nodes": [[0, 0]], "source": 0, "speed": 1}}, 422, "budgets: missing"),
-        ({"instance": {"nodes": [[0, 0]], "source": 0, "speed": 1, "budgets": [-1]}}, 422, "neg"),
+        ({"instance": {"nodes": [[0, 0]], "source": 0, "speed": 1}}, 422, "budgets: Field required"),
+        ({"instance": {"nodes": [[0, 0]], "source": 0, "speed": 1, "budgets": [-1]}}, 422, "greater than 0"),
         (
             {
                 "instance": {
@@ -131,19 +132,19 @@ def test_commands_faults_and_clear_errors(client, app):
     assert client.get("/api/missions/nope").status_code == 404
     r = client.post(f"/api/missions/{mid}/uavs/9/rtl")
     assert r.status_code == 404 and "unknown UAV 9" in r.json()["detail"]
-    r = client.post(f"/api/missions/{mid}/faults", json={"kind": "meteor", "uav": 0})
-    assert r.status_code == 422 and "unknown fault" in r.json()["detail"]
+    r = client.post(f"/api/missions/{mid}/faults", json={"kind": "meteor", "uav": 1})
+    assert r.status_code == 422 and "kind: Input should be" in r.json()["detail"]
     before = client.get(f"/api/missions/{mid}/plans").json()
-    assert client.post(f"/api/missions/{mid}/faults", json={"kind": "lost", "uav": 0}).is_success
-    assert client.post(f"/api/missions/{mid}/faults", json={"kind": "join"}).json()["uav"] == 3
+    assert client.post(f"/api/missions/{mid}/faults", json={"kind": "lost", "uav": 1}).is_success
+    assert client.post(f"/api/missions/{mid}/faults", json={"kind": "join"}).json()["uav"] == 4
     for _ in range(8):
         tick(1.0)
     state = client.get(f"/api/missions/{mid}").json()
     assert state["uavs"][0]["status"] == "lost" and len(state["uavs"]) == 4
     reasons = [p["reason"] for p in client.get(f"/api/missions/{mid}/plans").json()]
-    assert len(reasons) > len(before) and "UAV 3 joined" in reasons and "UAV 0 lost" in reasons
-    assert client.post(f"/api/missions/{mid}/uavs/1/rtl").json()["uavs"][1]["status"] == "rtl"
-    assert client.post(f"/api/missions/{mid}/uavs/1/rtl").status_code == 409
+    assert len(reasons) > len(before) and "UAV 4 joined" in reasons and "UAV 1 lost" in reasons
+    assert client.post(f"/api/missions/{mid}/uavs/2/rtl").json()["uavs"][1]["status"] == "rtl"
+    assert client.post(f"/api/missions/{mid}/uavs/2/rtl").status_code == 409
     assert client.post(f"/api/missions/{mid}/pause").json()["state"] == "paused"
     assert client.post(f"/api/missions/{mid}/pause").status_code == 409
     assert client.post(f"/api/missions/{mid}/resume").json()["state"] == "running"
@@ -159,7 +160,7 @@ def test_commands_faults_and_clear_errors(client, app):
 
 def test_stream_sends_state_and_events(client, app):
     mid = _create(client, start=True)["mission"]
-    with client.websocket_connect(f"/api/missions/{mid}/stream") as ws:
+    with client.websocket_connect(f"ws://localhost/api/missions/{mid}/stream") as ws:
         first = ws.receive_json()
         assert first["type"] == "state" and first["clock"] == 0
         client.post(f"/api/missions/{mid}/pause")
@@ -170,14 +171,14 @@ def test_stream_sends_state_and_events(client, app):
         assert ws.receive_json()["clock"] == 1.0
     with (
         pytest.raises(WebSocketDisconnect),
-        client.websocket_connect("/api/missions/x/stream") as ws,
+        client.websocket_connect("ws://localhost/api/missions/x/stream") as ws,
     ):
         ws.receive_json()
 
 
 def test_token_guards_control_endpoints_and_stream(tmp_path):
     app = create_app(str(tmp_path / "t.db"), token="s3cret-token", run_engine=False, demo_uavs=2)
-    with TestClient(app) as c:
+    with local_client(app) as c:
         assert c.get("/api/health").json()["auth"] is True
         assert c.get("/openapi.json").status_code == 200
         assert c.get("/api/missions").status_code == 401
@@ -190,9 +191,12 @@ def test_token_guards_control_endpoints_and_stream(tmp_path):
         mid = demo["mission"]
         assert c.post(f"/api/missions/{mid}/pause").status_code == 401
         assert c.post(f"/api/missions/{mid}/pause", headers=good).status_code == 200
-        with pytest.raises(WebSocketDisconnect), c.websocket_connect(f"/api/missions/{mid}/stream"):
-            pass
-        with c.websocket_connect(f"/api/missions/{mid}/stream?token=s3cret-token") as ws:
+        with c.websocket_connect(f"ws://localhost/api/missions/{mid}/stream") as ws:
+            ws.send_json({"type": "auth", "token": "wrong-token"})
+            with pytest.raises(WebSocketDisconnect):
+                ws.receive_json()
+        with c.websocket_connect(f"ws://localhost/api/missions/{mid}/stream") as ws:
+            ws.send_json({"type": "auth", "token": "s3cret-token"})
             assert ws.receive_json()["mission"] == mid
 
 
@@ -224,7 +228,7 @@ def test_geojson_area(client):
 def test_restart_in_process_keeps_everything(tmp_path):
     db = str(tmp_path / "r.db")
     app = create_app(db, run_engine=False)
-    with TestClient(app) as c:
+    with local_client(app) as c:
         mid = c.post("/api/missions", json={**GRID, "start": True}).json()["mission"]
         for _ in range(20):
             app.state.service.tick(1.0)
@@ -234,7 +238,7 @@ def test_restart_in_process_keeps_everything(tmp_path):
         before = c.get(f"/api/missions/{mid}").json()
         visits = c.get(f"/api/missions/{mid}/visits").json()
     again = create_app(db, run_engine=False)
-    with TestClient(again) as c:
+    with local_client(again) as c:
         after = c.get(f"/api/missions/{mid}").json()
         assert after["state"] == "running" and after["clock"] == before["clock"]
         assert c.get(f"/api/missions/{mid}/visits").json() == visits
@@ -270,7 +274,7 @@ def test_replan_and_export_endpoints(tmp_path: Path) -> None:
     from swarmsearch.c2.app import create_app
 
     app = create_app(str(tmp_path / "api.db"), run_engine=False)
-    with TestClient(app) as c:
+    with local_client(app) as c:
         body = {"geojson": WEB_AREA, "launch": [47.3688, 8.5388], "budgets": [500.0, 600.0]}
         r = c.post("/api/missions", json={**body, "spacing": 120, "planner": "gb"})
         assert r.status_code == 201, r.text

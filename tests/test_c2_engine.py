@@ -107,7 +107,7 @@ def test_lost_uav_nodes_are_reassigned():
     unvisited = set(lost_route) - set(engine.visited)
     assert unvisited and unvisited <= others | set(engine.visited)
     plans = engine.take_outbox().plans
-    assert plans[-1]["reason"] == "UAV 1 lost" and "1" not in plans[-1]["routes"]
+    assert plans[-1]["reason"] == "UAV 2 lost" and "1" not in plans[-1]["routes"]
     _assert_everyone_gets_home(engine)
     _run(engine)
     assert engine.state == "completed" and not fleet.depleted
@@ -134,7 +134,7 @@ def test_battery_lower_than_model_is_noticed():
     _run(engine, until=120)
     out = engine.take_outbox()
     assert any(e["kind"] == "battery_low" and e["uav"] == 0 for e in out.events)
-    assert any("UAV 0 battery below model" in p["reason"] for p in out.plans)
+    assert any("UAV 1 battery below model" in p["reason"] for p in out.plans)
     assert engine.tracks[0].rate > 1.1
     _run(engine)
     assert not fleet.depleted
@@ -193,7 +193,7 @@ def test_rtl_one_all_and_abort():
         engine.rtl(7)
     engine.rtl(1)
     assert engine.tracks[1].status == "rtl"
-    assert engine.take_outbox().plans[-1]["reason"] == "UAV 1 returning to launch"
+    assert engine.take_outbox().plans[-1]["reason"] == "UAV 2 returning to launch"
     engine.abort()
     assert engine.state == "aborted" and engine.active
     _run(engine)

@@ -3,10 +3,15 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import ipaddress
+import json
+import os
 import secrets
+from pathlib import Path
 
-from swarmsearch.argtypes import nonneg_int, port, positive_float
+from swarmsearch.argtypes import nonneg_int, port, positive_float, positive_int
+from swarmsearch.c2.settings import LOOPBACK_HOSTS, Operator, ServerSettings, operators_from
 from swarmsearch.errors import SwarmSearchError
 
 LOOPBACK_NAMES = ("localhost",)
@@ -47,9 +52,97 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
         help="simulated seconds per real second (default 1)",
     )
     p.add_argument(
-        "--token", help="bearer token for the API (generated if binding a non-loopback address)"
+        "--token",
+        help="an operator token for the API (generated, and written to a file next to the "
+        "database, if binding a non-loopback address without --token or --tokens-file)",
+    )
+    p.add_argument(
+        "--tokens-file",
+        type=Path,
+        metavar="FILE",
+        help='JSON list of named tokens with roles: [{"name", "token", "role": '
+        '"viewer" | "operator"}]',
+    )
+    p.add_argument(
+        "--allow-host",
+        action="append",
+        default=[],
+        metavar="HOST",
+        help="Host header the server answers to (repeatable; '*' any). Default: the "
+        "loopback names, plus the bound address; any host when binding 0.0.0.0 or ::",
+    )
+    p.add_argument(
+        "--allow-origin",
+        action="append",
+        default=[],
+        metavar="URL",
+        help="another browser origin allowed to use the API (repeatable)",
+    )
+    p.add_argument("--certfile", type=Path, help="TLS certificate (PEM): serve HTTPS and WSS")
+    p.add_argument("--keyfile", type=Path, help="TLS private key (PEM) of --certfile")
+    p.add_argument(
+        "--safe-action",
+        choices=("hold", "rtl"),
+        default="hold",
+        help="what a failing mission's UAVs are told after --fail-limit failed steps",
+    )
+    p.add_argument(
+        "--fail-limit",
+        type=positive_int,
+        default=5,
+        metavar="N",
+        help="failed steps in a row before the safe action (default 5)",
+    )
+    p.add_argument("--max-nodes", type=positive_int, default=5000, help="largest mission (nodes)")
+    p.add_argument("--max-uavs", type=positive_int, default=64, help="largest fleet")
+    p.add_argument(
+        "--max-body",
+        type=positive_int,
+        default=2_000_000,
+        metavar="BYTES",
+        help="largest request body (default 2000000; larger: 413)",
     )
     p.set_defaults(func=_cmd_serve)
+
+
+def _shown(token: str) -> str:
+    """A token as it may be printed: its first 4 characters only."""
+    return f"{token[:4]}... ({len(token)} characters)"
+
+
+def _settings(args: argparse.Namespace) -> ServerSettings:
+    operators: tuple[Operator, ...] = ()
+    if args.tokens_file is not None:
+        try:
+            data = json.loads(args.tokens_file.read_text(encoding="utf-8"))
+        except (OSError, ValueError) as err:
+            raise SwarmSearchError(
+                f"--tokens-file: cannot read {args.tokens_file}: {err}"
+            ) from None
+        operators = operators_from(data)
+    if args.token is not None:
+        if len(args.token) < 8:
+            raise SwarmSearchError("--token: use at least 8 characters")
+        operators = (*operators, Operator("operator", args.token, "operator"))
+    hosts = tuple(args.allow_host)
+    if not hosts:
+        wildcard = args.host in ("0.0.0.0", "::", "")
+        hosts = ("*",) if wildcard else (*LOOPBACK_HOSTS, args.host)
+    if (args.certfile is None) != (args.keyfile is None):
+        raise SwarmSearchError("--certfile and --keyfile go together")
+    for path in (args.certfile, args.keyfile):
+        if path is not None and not path.is_file():
+            raise SwarmSearchError(f"{path}: no such file")
+    return ServerSettings(
+        max_nodes=args.max_nodes,
+        max_uavs=args.max_uavs,
+        max_body_bytes=args.max_body,
+        fail_limit=args.fail_limit,
+        safe_action=args.safe_action,
+        allowed_hosts=hosts,
+        allowed_origins=tuple(args.allow_origin),
+        operators=operators,
+    )
 
 
 def _cmd_serve(args: argparse.Namespace) -> int:
@@ -62,19 +155,41 @@ def _cmd_serve(args: argparse.Namespace) -> int:
             f"the C2 server needs its extra dependencies ({err.name} is missing): "
             "reinstall swarmsearch (pip install swarmsearch)"
         ) from None
-    token = args.token
-    if token is not None and len(token) < 8:
-        raise SwarmSearchError("--token: use at least 8 characters")
-    if token is None and not is_loopback(args.host):
+    settings = _settings(args)
+    if not settings.auth and not is_loopback(args.host):
         token = secrets.token_urlsafe(24)
-        print(f"swarmsearch C2: {args.host} is not loopback, API token: {token}", flush=True)
-    app = create_app(args.db, token=token, speedup=args.speedup, demo_uavs=args.sim)
+        where = _token_file(args.db)
+        fd = os.open(where, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+        with os.fdopen(fd, "w") as f:
+            f.write(token + "\n")
+        settings = dataclasses.replace(settings, operators=(Operator("operator", token),))
+        print(
+            f"swarmsearch C2: {args.host} is not loopback: operator token {_shown(token)} "
+            f"written to {where} (readable by you only)",
+            flush=True,
+        )
+    app = create_app(args.db, speedup=args.speedup, demo_uavs=args.sim, settings=settings)
     service = app.state.service
+    scheme = "https" if args.certfile else "http"
     print(
-        f"swarmsearch C2 on http://{args.host}:{args.port}/ "
+        f"swarmsearch C2 on {scheme}://{args.host}:{args.port}/ "
         f"({len(service.missions)} missions, database {service.store.url}, "
-        f"speedup {args.speedup:g})",
+        f"speedup {args.speedup:g}, {len(settings.operators)} token(s))",
         flush=True,
     )
-    uvicorn.run(app, host=args.host, port=args.port, log_level="warning")
+    tls = {}
+    if args.certfile is not None:
+        tls = {"ssl_certfile": str(args.certfile), "ssl_keyfile": str(args.keyfile)}
+    try:
+        uvicorn.run(app, host=args.host, port=args.port, log_level="warning", **tls)
+    finally:
+        service.stop()
+        service.store.close()
     return 0
+
+
+def _token_file(db: str) -> Path:
+    """Where a generated token is written: next to an SQLite database, else the cwd."""
+    if "://" in db:
+        return Path("swarmsearch-c2.token").resolve()
+    return Path(f"{Path(db).expanduser().resolve()}.token")

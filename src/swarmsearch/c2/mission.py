@@ -32,7 +32,7 @@ from swarmsearch import geo
 from swarmsearch.c2.fleet import Fleet, Telemetry
 from swarmsearch.errors import SwarmSearchError
 from swarmsearch.instance import Instance
-from swarmsearch.replan import residual_instance
+from swarmsearch.replan import Residual, residual_instance
 
 logger = logging.getLogger("swarmsearch")
 
@@ -50,6 +50,25 @@ _MODE_STATUS = {
 RATE_PRIOR = 20.0
 #: Least mission time between two replans caused by a shrinking margin.
 MARGIN_COOLDOWN = 5.0
+#: Stale plans thrown away in a row before the still-valid part of one is flown.
+MAX_STALE = 3
+#: Events after which a plan under way no longer fits the mission (its epoch moves on).
+INVALIDATING = frozenset(
+    {"lost", "joined", "return_early", "depleted", "battery_drop", "battery_low", "rtl"}
+    | {"paused", "resumed", "aborted", "safe_action"}
+)
+LEVELS = ("info", "warning", "critical")
+_LEVEL = {
+    "lost": "critical",
+    "depleted": "critical",
+    "safe_action": "critical",
+    "step_failed": "critical",
+    "battery_drop": "warning",
+    "battery_low": "warning",
+    "return_early": "warning",
+    "planner_fallback": "warning",
+    "zone_crossing": "warning",
+}
 
 
 class _QuietScores(logging.Filter):
@@ -127,6 +146,51 @@ class Outbox:
         return bool(self.visits or self.events or self.plans)
 
 
+@dataclasses.dataclass(frozen=True)
+class ReplanJob:
+    """What a replan needs, snapshotted from the engine (planned outside every lock)."""
+
+    reason: str
+    epoch: int
+    residual: Residual
+    planner: str
+    rng: int
+    reserve: float
+    time_limit: float | None
+
+
+@dataclasses.dataclass(frozen=True)
+class ReplanResult:
+    """The routes of a replan in the mission's node numbering."""
+
+    routes: dict[int, list[int]]
+    stranded: tuple[int, ...]
+    runtime: float | None
+    fallback: str | None = None
+
+
+def compute_replan(job: ReplanJob) -> ReplanResult:
+    """Plan a snapshotted residual instance through the front door (no engine involved).
+
+    If the chosen planner fails, the front door is asked for ``gb``.
+    """
+    res = job.residual
+    limit = {} if job.time_limit is None else {"time_limit": job.time_limit}
+    fallback = None
+    logger.addFilter(_QUIET)
+    try:
+        try:
+            plan = swarmsearch.plan(
+                res.instance, job.planner, rng=job.rng, reserve=job.reserve, **limit
+            )
+        except SwarmSearchError as err:
+            fallback = f"{job.planner} failed ({err}); used gb"
+            plan = swarmsearch.plan(res.instance, "gb", reserve=job.reserve)
+    finally:
+        logger.removeFilter(_QUIET)
+    return ReplanResult(res.to_original(plan), tuple(res.stranded), plan.runtime, fallback)
+
+
 class MissionEngine:
     """One mission flown by one fleet (see the module docstring).
 
@@ -201,6 +265,19 @@ class MissionEngine:
             for k, b in enumerate(instance.budgets)
         ]
         self.outbox = Outbox()
+        #: Replans asked for (their reasons) and not yet snapshotted.
+        self.pending: list[str] = []
+        #: Moves on with every event that changes what a plan under way was made from.
+        self.epoch = 0
+        self.stale = 0
+        #: With True, :meth:`replan` only asks: the owner snapshots, plans elsewhere and
+        #: applies (a server); with False it plans at once (tests, studies).
+        self.defer_replans = False
+        #: Set by the owner while a replan of this mission is being computed.
+        self.planning = False
+        #: Server health: failed steps in a row and the last error (shown in the state).
+        self.failures = 0
+        self.last_error: str | None = None
         #: Local metres to (lon, lat), set by the service for geographic instances.
         self.lonlat: Callable[[float, float], tuple[float, float]] | None = None
 
@@ -261,10 +338,10 @@ class MissionEngine:
             return
         t = self.track(uav)
         if t.status not in ("flying", "holding"):
-            raise MissionStateError(f"UAV {uav} is {t.status}, not flying: nothing to return")
+            raise MissionStateError(f"UAV {uav + 1} is {t.status}, not flying: nothing to return")
         self._send_home(t, "operator RTL")
         if self.state == "running":
-            self.replan(f"UAV {uav} returning to launch")
+            self.replan(f"UAV {uav + 1} returning to launch")
 
     def inject(self, fault: Mapping[str, Any]) -> dict[str, Any]:
         """Pass a fault to the fleet (a simulator); the engine finds out from telemetry."""
@@ -272,17 +349,24 @@ class MissionEngine:
             raise MissionStateError(f"mission {self.id} is {self.state}: no faults to inject")
         if not isinstance(fault, Mapping):
             raise SwarmSearchError("a fault must be a JSON object")
+        for key, value in fault.items():
+            if isinstance(value, float) and not math.isfinite(value):
+                raise SwarmSearchError(f"{key}: must be a finite number, got {value}")
         uav = fault.get("uav")
         if isinstance(uav, int) and not isinstance(uav, bool):
             self.track(uav)
         done = self.fleet.inject(fault)
-        self._event("fault", done.get("uav"), f"fault injected: {done}")
+        who = "" if done.get("uav") is None else f" on UAV {done['uav'] + 1}"
+        extra = ", ".join(f"{k} {v:g}" for k, v in done.items() if k in ("amount", "budget"))
+        self._event(
+            "fault", done.get("uav"), f"fault injected: {done['kind']}{who} {extra}".strip()
+        )
         return done
 
     def track(self, uav: int) -> Track:
         """The track of UAV ``uav`` or a clear :class:`UnknownUavError`."""
         if not 0 <= uav < len(self.tracks):
-            raise UnknownUavError(f"unknown UAV {uav} (UAVs 0..{len(self.tracks) - 1})")
+            raise UnknownUavError(f"unknown UAV {uav + 1} (UAVs 1..{len(self.tracks)})")
         return self.tracks[uav]
 
     @property
@@ -309,14 +393,18 @@ class MissionEngine:
             if t.uav not in seen and t.status in (*AIRBORNE, "idle"):
                 if self.clock - t.last_seen > self.lost_after:
                     t.status, t.route = "lost", []
-                    self._event("lost", t.uav, f"UAV {t.uav} lost: silent for {self.lost_after} s")
-                    reasons.append(f"UAV {t.uav} lost")
+                    self._event(
+                        "lost", t.uav, f"UAV {t.uav + 1} lost: silent for {self.lost_after} s"
+                    )
+                    reasons.append(f"UAV {t.uav + 1} lost")
         if self.state == "running":
             reasons.extend(self._margins())
             if not reasons and self.clock - self.last_plan >= self.replan_every:
                 reasons.append("periodic")
             if reasons:
                 self.replan("; ".join(dict.fromkeys(reasons)))
+            if self.defer_replans and (self.pending or self.planning):
+                self.reserve_watchdog()
             if not any(t.status in AIRBORNE for t in self.tracks):
                 self.state = "completed"
                 self._event("completed", None, f"mission completed: coverage {self.coverage:.1%}")
@@ -336,19 +424,23 @@ class MissionEngine:
         if before in AIRBORNE and status in AIRBORNE:
             used = battery_before - t.battery_s
             if used > 2.5 * dt * max(t.rate, 1.0) + 0.01 * t.capacity:
-                self._event("battery_drop", t.uav, f"UAV {t.uav} battery dropped by {used:.0f} s")
-                reasons.append(f"UAV {t.uav} battery drop")
+                self._event(
+                    "battery_drop", t.uav, f"UAV {t.uav + 1} battery dropped by {used:.0f} s"
+                )
+                reasons.append(f"UAV {t.uav + 1} battery drop")
             else:
                 t.used += max(used, 0.0)
                 t.airtime += dt
         if status == "rtl" and before != "rtl" and not t.commanded_rtl:
-            self._event("return_early", t.uav, f"UAV {t.uav} is returning early on its own")
-            reasons.append(f"UAV {t.uav} returns early")
+            self._event("return_early", t.uav, f"UAV {t.uav + 1} is returning early on its own")
+            reasons.append(f"UAV {t.uav + 1} returns early")
         if status == "depleted" and before != "depleted":
-            self._event("depleted", t.uav, f"UAV {t.uav} ran out of battery away from the source")
-            reasons.append(f"UAV {t.uav} down")
+            self._event(
+                "depleted", t.uav, f"UAV {t.uav + 1} ran out of battery away from the source"
+            )
+            reasons.append(f"UAV {t.uav + 1} down")
         if status == "home" and before in AIRBORNE:
-            self._event("landed", t.uav, f"UAV {t.uav} landed at the source")
+            self._event("landed", t.uav, f"UAV {t.uav + 1} landed at the source")
         t.status = status
         if status in ("home", "rtl", "depleted"):
             t.route = []
@@ -358,11 +450,12 @@ class MissionEngine:
                 self._event(
                     "battery_low",
                     t.uav,
-                    f"UAV {t.uav} battery {t.battery_s:.0f} s, model predicted {predicted:.0f} s",
+                    f"UAV {t.uav + 1} battery {t.battery_s:.0f} s, "
+                    f"model predicted {predicted:.0f} s",
                 )
                 t.anchor_battery, t.anchor_airtime = t.battery_s, t.airtime
                 t.anchor_rate = t.rate
-                reasons.append(f"UAV {t.uav} battery below model")
+                reasons.append(f"UAV {t.uav + 1} battery below model")
         return reasons
 
     def _join(self, tel: Telemetry) -> str:
@@ -373,8 +466,8 @@ class MissionEngine:
         )
         sx, sy = _xy(inst, inst.source)
         self.tracks.append(Track(k, tel.capacity, sx, sy, last_seen=self.clock))
-        self._event("joined", k, f"UAV {k} joined with {tel.capacity:.0f} s of flight")
-        return f"UAV {k} joined"
+        self._event("joined", k, f"UAV {k + 1} joined with {tel.capacity:.0f} s of flight")
+        return f"UAV {k + 1} joined"
 
     def _margins(self) -> list[str]:
         """Replan when a flying UAV's route home no longer fits its battery with margin."""
@@ -397,48 +490,117 @@ class MissionEngine:
 
     # -- replanning ----------------------------------------------------------------------------
     def replan(self, reason: str) -> None:
-        """Plan the residual instance through the front door and upload the new routes."""
+        """Replan now, or with :attr:`defer_replans` ask the owner to (see :meth:`prepare_replan`).
+
+        Synchronously: snapshot (:meth:`prepare_replan`), plan (:func:`compute_replan`)
+        and apply (:meth:`apply_replan`), the same three steps a server runs with the
+        planning in a worker thread.
+        """
+        self.pending.append(reason)
+        if self.defer_replans:
+            return
+        job = self.prepare_replan()
+        if job is not None:
+            self.apply_replan(job, compute_replan(job))
+
+    @property
+    def wants_replan(self) -> bool:
+        """Whether a replan has been asked for and not yet snapshotted."""
+        return bool(self.pending)
+
+    def prepare_replan(self, lag: float = 0.0) -> ReplanJob | None:
+        """Snapshot what the planner needs; UAVs that cannot keep the reserve go home now.
+
+        ``lag`` is the mission time the plan may take to come back: it is taken off
+        each UAV's remaining flight time, since the UAVs fly on meanwhile. Returns
+        ``None`` (after recording a plan without routes) when nobody can be planned.
+        """
+        reason = "; ".join(dict.fromkeys(self.pending)) or "operator"
+        self.pending = []
         positions: list[tuple[float, float] | None] = []
         remaining: list[float] = []
-        home_now: list[int] = []
         for t in self.tracks:
             plannable = t.status in ("flying", "holding", "idle")
             if plannable and t.available * (1 - self.reserve) < self.home_time(t):
-                home_now.append(t.uav)
+                self._send_home(t, "cannot keep the reserve")
                 plannable = False
             positions.append((t.x, t.y) if plannable else None)
-            remaining.append(t.available if plannable else 0.0)
+            remaining.append(max(t.available - lag, 0.0) if plannable else 0.0)
+        if not any(p is not None for p in positions):
+            self._record_plan(reason, {}, [], None)
+            return None
+        res = residual_instance(self.instance, self.visited, positions, remaining)
+        spec = swarmsearch.planners()[self.planner]
+        limit = self.replan_time_limit if spec.time_limit else None
+        return ReplanJob(
+            reason, self.epoch, res, self.planner, self.seed + self.version, self.reserve, limit
+        )
+
+    def apply_replan(self, job: ReplanJob, result: ReplanResult) -> bool:
+        """Fly the new routes if the mission is still as it was planned; else replan again.
+
+        A plan is stale when something changed what it was planned from (a UAV lost,
+        joined, sent home, a command, ...: :attr:`epoch` moved on). A stale plan is
+        thrown away and the replan asked for again, at most :data:`MAX_STALE` times in
+        a row; then the part of it that is still valid is flown. Returns whether the
+        plan was applied.
+        """
+        if self.state not in ("running", "paused") or (
+            job.epoch != self.epoch and self.stale < MAX_STALE
+        ):
+            if self.state in ("running", "paused"):
+                self.stale += 1
+                self.pending.append(job.reason)
+            logger.info("mission %s: plan for %r is stale, not flown", self.id, job.reason)
+            return False
+        self.stale = 0
+        if result.fallback:
+            self._event("planner_fallback", None, result.fallback)
         routes: dict[int, list[int]] = {}
-        runtime = None
-        if any(p is not None for p in positions):
-            res = residual_instance(self.instance, self.visited, positions, remaining)
-            logger.addFilter(_QUIET)
-            try:
-                rng = self.seed + self.version
-                spec = swarmsearch.planners()[self.planner]
-                limit = {"time_limit": self.replan_time_limit} if spec.time_limit else {}
-                plan = swarmsearch.plan(
-                    res.instance, self.planner, rng=rng, reserve=self.reserve, **limit
-                )
-            except SwarmSearchError as err:
-                self._event("planner_fallback", None, f"{self.planner} failed ({err}); used gb")
-                plan = swarmsearch.plan(res.instance, "gb", reserve=self.reserve)
-            finally:
-                logger.removeFilter(_QUIET)
-            runtime = plan.runtime
-            routes = res.to_original(plan)
-            home_now.extend(res.stranded)
+        for k, route in result.routes.items():
+            t = self.tracks[k]
+            if t.status not in ("flying", "holding", "idle"):
+                continue  # changed since the snapshot (the stale-but-flown case)
+            routes[k] = [v for v in route if v not in self.visited or v == self.instance.source]
         for k, route in routes.items():
             t = self.tracks[k]
             self._set_route(t, route)
             if self._idle_at_home(t):
                 continue
             self.fleet.upload(k, route)
-            if t.status == "holding":
+            if t.status == "holding" and self.state == "running":
                 t.status = "flying"
-        for k in home_now:
+        for k in result.stranded:
             self._send_home(self.tracks[k], "cannot keep the reserve")
-        self._record_plan(reason, routes, home_now, runtime)
+        self._record_plan(job.reason, routes, list(result.stranded), result.runtime)
+        return True
+
+    def reserve_watchdog(self) -> None:
+        """While a replan is under way: send home any UAV that can no longer keep the reserve."""
+        for t in self.tracks:
+            if t.status == "flying" and t.available * (1 - self.reserve) < self.home_time(t):
+                self._send_home(t, "cannot keep the reserve")
+
+    def safe_action(self, action: str, why: str) -> None:
+        """Command every airborne UAV to ``hold`` (the mission pauses) or ``rtl``.
+
+        Used by the server when the mission keeps failing; each command is tried on
+        its own so one broken vehicle does not keep the others from being told.
+        """
+        for t in self.tracks:
+            if t.status not in AIRBORNE:
+                continue
+            try:
+                if action == "rtl":
+                    self._send_home(t, why)
+                elif t.status == "flying":
+                    self.fleet.hold(t.uav)
+                    t.status = "holding"
+            except Exception:
+                logger.exception("mission %s: %s of UAV %d failed", self.id, action, t.uav + 1)
+        if self.state == "running":
+            self.state = "paused" if action == "hold" else "aborted"
+        self._event("safe_action", None, f"safe action {action}: {why}", level="critical")
 
     def _set_route(self, t: Track, route: list[int]) -> None:
         t.route = list(route)
@@ -453,7 +615,7 @@ class MissionEngine:
         if t.status in AIRBORNE:
             t.status = "rtl"
             self.fleet.rtl(t.uav)
-            self._event("rtl", t.uav, f"UAV {t.uav} returns to launch: {why}")
+            self._event("rtl", t.uav, f"UAV {t.uav + 1} returns to launch: {why}")
 
     def _record_plan(
         self, reason: str, routes: Mapping[int, list[int]], home: list[int], runtime: float | None
@@ -477,7 +639,7 @@ class MissionEngine:
         origins = {k: (self.tracks[k].x, self.tracks[k].y) for k in routes}
         found = geo.crossings(self.instance, routes, origins)
         if found:
-            text = geo.describe_crossings(found, number_from=0)
+            text = geo.describe_crossings(found, number_from=1)
             self._event("zone_crossing", None, f"plan v{self.version}: {text}")
 
     # -- figures -------------------------------------------------------------------------------
@@ -514,12 +676,16 @@ class MissionEngine:
             "progress": len(set(self.visited) | {self.instance.source}) / len(planned),
             "plan_version": self.version,
             "planner": self.planner,
+            "degraded": self.failures > 0,
+            "failures": self.failures,
+            "last_error": self.last_error,
+            "replanning": self.planning or bool(self.pending),
             "uavs": [self._uav_message(t) for t in self.tracks],
         }
 
     def _uav_message(self, t: Track) -> dict[str, Any]:
         out: dict[str, Any] = {
-            "uav": t.uav,
+            "uav": t.uav + 1,
             "status": t.status,
             "x": round(t.x, 2),
             "y": round(t.y, 2),
@@ -544,10 +710,14 @@ class MissionEngine:
         self.visited[node] = (self.clock, uav)
         self.outbox.visits.append({"node": node, "uav": uav, "clock": self.clock})
 
-    def _event(self, kind: str, uav: int | None, message: str) -> None:
+    def _event(self, kind: str, uav: int | None, message: str, level: str | None = None) -> None:
+        level = level or _LEVEL.get(kind, "info")
         entry = {"clock": self.clock, "kind": kind, "uav": uav, "message": message}
-        self.outbox.events.append(entry)
-        logger.info("mission %s: %s", self.id, message)
+        self.outbox.events.append(entry | {"level": level})
+        if kind in INVALIDATING:
+            self.epoch += 1
+        log = logger.warning if level == "critical" else logger.info
+        log("mission %s: %s", self.id, message)
 
     def _sample(self) -> None:
         if self.clock - self.last_sample < self.telemetry_every:

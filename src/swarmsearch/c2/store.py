@@ -10,6 +10,10 @@ with the checkpoint it leads to, so a killed server restarts from a consistent s
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
+import logging
+import os
 import time
 from collections.abc import Iterator, Mapping
 from pathlib import Path
@@ -24,7 +28,9 @@ from sqlalchemy import (
     Text,
     create_engine,
     event,
+    inspect,
     select,
+    text,
     update,
 )
 from sqlalchemy.engine import Engine
@@ -33,6 +39,14 @@ from sqlalchemy.orm import DeclarativeBase, Mapped, Session, mapped_column
 
 from swarmsearch.c2.mission import MissionEngine, Outbox
 from swarmsearch.errors import SwarmSearchError
+
+logger = logging.getLogger("swarmsearch")
+#: PostgreSQL advisory lock key of a C2 server's database (any constant agreed by all).
+PG_LOCK_KEY = 0x5357_4152_4D43_32  # "SWARMC2"
+
+
+class DatabaseInUseError(SwarmSearchError):
+    """Another server holds this database: two writers would both fly its missions."""
 
 
 class Base(DeclarativeBase):
@@ -116,6 +130,40 @@ class EventRow(Base):
     uav: Mapped[int | None] = mapped_column(Integer, nullable=True)
     message: Mapped[str] = mapped_column(Text)
     created_at: Mapped[float] = mapped_column(Float)
+    level: Mapped[str | None] = mapped_column(String(16), nullable=True)
+
+
+class AuditRow(Base):
+    """One command (any mutating request): who, when, what, with which result."""
+
+    __tablename__ = "audit"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
+    at: Mapped[float] = mapped_column(Float, index=True)
+    who: Mapped[str] = mapped_column(String(64))
+    role: Mapped[str] = mapped_column(String(16))
+    client: Mapped[str] = mapped_column(String(64))
+    method: Mapped[str] = mapped_column(String(8))
+    path: Mapped[str] = mapped_column(String(300))
+    mission_id: Mapped[str | None] = mapped_column(String(64), nullable=True, index=True)
+    request: Mapped[str] = mapped_column(Text)
+    status: Mapped[int] = mapped_column(Integer)
+    result: Mapped[str] = mapped_column(Text)
+
+
+_EVENT = ("clock", "kind", "uav", "message", "level")
+
+
+def _add_missing_columns(engine: Engine) -> None:
+    """Add columns newer than an existing database (nullable ones only, as ours are)."""
+    insp = inspect(engine)
+    with engine.begin() as conn:
+        for table in Base.metadata.sorted_tables:
+            have = {c["name"] for c in insp.get_columns(table.name)}
+            for col in table.columns:
+                if col.name not in have and col.nullable:
+                    kind = col.type.compile(engine.dialect)
+                    conn.execute(text(f"ALTER TABLE {table.name} ADD COLUMN {col.name} {kind}"))
 
 
 def database_url(db: str) -> str:
@@ -147,8 +195,10 @@ class Store:
         An SQLAlchemy URL, or a path to an SQLite file (created if missing, WAL mode).
     """
 
-    def __init__(self, db: str) -> None:
+    def __init__(self, db: str, *, exclusive: bool = True) -> None:
         url = database_url(db)
+        self._lockfile: Any = None
+        self._pg_lock: Any = None
         try:
             sqlite = url.startswith("sqlite")
             args = {"check_same_thread": False} if sqlite else {}
@@ -157,14 +207,93 @@ class Store:
             raise SwarmSearchError(f"--db: cannot use {db!r}: {err}") from None
         if url.startswith("sqlite"):
             event.listen(self.engine, "connect", _sqlite_pragmas)
+        self.url = url
+        if exclusive:
+            self._lock_writer(db)
         try:
             Base.metadata.create_all(self.engine)
+            _add_missing_columns(self.engine)
         except Exception as err:  # a bad URL or an unreachable server: say which
+            self.close()
             raise SwarmSearchError(f"--db: cannot open {db!r}: {err}") from None
-        self.url = url
+
+    # -- one writer ----------------------------------------------------------------------------
+    def _lock_writer(self, db: str) -> None:
+        """Hold the database's writer lock for the life of this store, or refuse.
+
+        SQLite: an exclusive ``flock`` on ``<file>.lock`` (released by the kernel when
+        the process dies, even by SIGKILL). PostgreSQL: a session advisory lock on a
+        connection kept open (released when that connection ends). Other databases:
+        no lock (a warning says so).
+        """
+        backend = self.engine.url.get_backend_name()
+        database = self.engine.url.database
+        if backend == "sqlite":
+            if not database or database == ":memory:":
+                return
+            path = f"{database}.lock"
+            handle = open(path, "a+")  # kept open: it is the lock
+            try:
+                fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                handle.seek(0)
+                holder = handle.read().strip() or "another process"
+                handle.close()
+                raise DatabaseInUseError(
+                    f"--db: {database} is in use by another swarmsearch serve ({holder}, "
+                    f"lock {path}); stop it first or use another database"
+                ) from None
+            handle.seek(0)
+            handle.truncate()
+            handle.write(f"pid {os.getpid()}\n")
+            handle.flush()
+            self._lockfile = handle
+        elif backend == "postgresql":
+            try:
+                conn = self.engine.connect()
+                got = conn.execute(text("SELECT pg_try_advisory_lock(:k)"), {"k": PG_LOCK_KEY})
+                held = bool(got.scalar())
+                conn.commit()
+            except Exception as err:
+                raise SwarmSearchError(f"--db: cannot open {db!r}: {err}") from None
+            if not held:
+                conn.close()
+                raise DatabaseInUseError(
+                    f"--db: {self.engine.url.render_as_string(hide_password=True)} is in use "
+                    "by another swarmsearch serve (advisory lock held); stop it first"
+                )
+            self._pg_lock = conn
+        else:
+            logger.warning("--db: no writer lock for %s databases: run one server only", backend)
 
     def close(self) -> None:
+        """Release the writer lock and the connections (idempotent)."""
+        if self._pg_lock is not None:
+            with contextlib.suppress(Exception):
+                self._pg_lock.close()
+            self._pg_lock = None
         self.engine.dispose()
+        if self._lockfile is not None:
+            with contextlib.suppress(OSError):
+                fcntl.flock(self._lockfile, fcntl.LOCK_UN)
+            self._lockfile.close()
+            self._lockfile = None
+
+    # -- audit ---------------------------------------------------------------------------------
+    def audit(self, **entry: Any) -> None:
+        """Append one entry to the audit log (see :class:`AuditRow`)."""
+        with Session(self.engine) as s, s.begin():
+            s.add(AuditRow(at=time.time(), **entry))
+
+    def audit_log(
+        self, after: int = 0, limit: int = 1000, mission: str | None = None
+    ) -> list[dict[str, Any]]:
+        with Session(self.engine) as s:
+            q = select(AuditRow).where(AuditRow.id > after)
+            if mission is not None:
+                q = q.where(AuditRow.mission_id == mission)
+            q = q.order_by(AuditRow.id).limit(limit)
+            return [_row_dict(r, ()) for r in s.scalars(q)]
 
     # -- writing -------------------------------------------------------------------------------
     def create(self, engine: MissionEngine, settings: Mapping[str, Any], out: Outbox) -> None:
@@ -232,7 +361,10 @@ class Store:
     def _write_outbox(s: Session, mid: str, out: Outbox) -> None:
         now = time.time()
         s.add_all(VisitRow(mission_id=mid, **v) for v in out.visits)
-        s.add_all(EventRow(mission_id=mid, created_at=now, **e) for e in out.events)
+        s.add_all(
+            EventRow(mission_id=mid, created_at=now, **{k: v for k, v in e.items() if k in _EVENT})
+            for e in out.events
+        )
         s.add_all(PlanVersionRow(mission_id=mid, **p) for p in out.plans)
         s.add_all(TelemetryRow(mission_id=mid, **t) for t in out.telemetry)
 
