@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 import os
 import signal
+import stat
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -40,14 +42,17 @@ def test_real_server_stream_sigkill_and_restart(tmp_path):
         mid = r.json()["mission"]
         bad = httpx.post(f"{base}/api/missions", json={**body, "planner": "x"}, headers=AUTH)
         assert bad.status_code == 422 and "choose from" in bad.json()["detail"]
-        url = f"ws://127.0.0.1:{port}/api/missions/{mid}/stream?token={TOKEN}"
+        url = f"ws://127.0.0.1:{port}/api/missions/{mid}/stream"
         with ws_client.connect(url, open_timeout=10) as ws:
+            ws.send(json.dumps({"type": "auth", "token": TOKEN}))
             states = [json.loads(ws.recv(timeout=10)) for _ in range(15)]
         clocks = [m["clock"] for m in states if m["type"] == "state"]
         assert clocks == sorted(clocks) and clocks[-1] > clocks[0]
-        refused = pytest.importorskip("websockets.exceptions").InvalidStatus
-        with pytest.raises(refused), ws_client.connect(url.split("?")[0], open_timeout=10):
-            pass
+        seqs = [m["seq"] for m in states]
+        assert seqs[1:] == list(range(seqs[1], seqs[1] + 14)) and all(m["ts"] > 0 for m in states)
+        closed = pytest.importorskip("websockets.exceptions").ConnectionClosed
+        with pytest.raises(closed), ws_client.connect(f"{url}?token={TOKEN}") as ws:
+            ws.recv(timeout=15)  # a token in the URL is not looked at: no auth message
         wait_for(lambda: len(_get(port, f"/api/missions/{mid}/visits")) >= 8, 30, "visits")
         visits = _get(port, f"/api/missions/{mid}/visits")
         clock = _get(port, f"/api/missions/{mid}")["clock"]
@@ -83,10 +88,14 @@ def test_non_loopback_bind_needs_a_token(monkeypatch, tmp_path, capsys):
     db = str(tmp_path / "x.db")
     assert main(["serve", "--host", "192.0.2.10", "--db", db, "--sim", "0"]) == 0
     out = capsys.readouterr().out
-    token = seen["app"].state.token
-    assert token and token in out and seen["host"] == "192.0.2.10"
+    (op,) = seen["app"].state.settings.operators
+    saved = Path(f"{db}.token")
+    assert saved.read_text().strip() == op.token and op.role == "operator"
+    assert stat.S_IMODE(saved.stat().st_mode) == 0o600
+    assert op.token not in out and op.token[:4] in out and str(saved) in out  # never in full
+    assert seen["host"] == "192.0.2.10"
     assert main(["serve", "--db", db, "--sim", "0"]) == 0
-    assert seen["app"].state.token is None and seen["host"] == "127.0.0.1"
+    assert seen["app"].state.settings.operators == () and seen["host"] == "127.0.0.1"
     assert is_loopback("::1") and is_loopback("localhost") and not is_loopback("0.0.0.0")
     assert main(["serve", "--db", db, "--token", "short"]) == 2
     assert main(["serve", "--db", "nosuchscheme://x"]) == 2

@@ -1,4 +1,7 @@
 // REST and WebSocket access to the C2 server, with the bearer token kept in sessionStorage.
+// Every request carries the same-origin proof header (the server refuses mutating requests
+// without it when it has no token); the token goes in a header or the stream's first
+// message, never in a URL.
 
 const TOKEN_KEY = "swarmsearch-c2-token";
 
@@ -44,7 +47,7 @@ function detailText(body, status, statusText) {
  * On 401 asks the unauthorized handler for a token once and retries.
  */
 export async function api(path, { method = "GET", body, raw = false, retry = true } = {}) {
-  const headers = {};
+  const headers = { "X-Swarmsearch-CSRF": "1" };
   const token = getToken();
   if (token) headers.Authorization = `Bearer ${token}`;
   if (body !== undefined) headers["Content-Type"] = "application/json";
@@ -68,10 +71,15 @@ export async function api(path, { method = "GET", body, raw = false, retry = tru
   return resp.json();
 }
 
-/** The WebSocket URL of a mission's stream (token as ?token=). */
-export function streamUrl(mid) {
+/** The WebSocket URL of a mission's stream, resuming after sequence `after` if given. */
+export function streamUrl(mid, after) {
   const proto = location.protocol === "https:" ? "wss" : "ws";
-  const token = getToken();
-  const q = token ? `?token=${encodeURIComponent(token)}` : "";
+  const q = Number.isInteger(after) ? `?after=${after}` : "";
   return `${proto}://${location.host}/api/missions/${encodeURIComponent(mid)}/stream${q}`;
+}
+
+/** The stream's first message: the token, if there is one (null: nothing to send). */
+export function streamHello() {
+  const token = getToken();
+  return token ? JSON.stringify({ type: "auth", token }) : null;
 }

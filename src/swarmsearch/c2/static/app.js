@@ -4,7 +4,7 @@
 // WebSocket stream (state at 10 Hz and events); plans and visits are fetched again when a
 // state message says they changed (plan_version, visited).
 
-import { api, ApiError, getToken, setToken, setUnauthorizedHandler, streamUrl } from "./api.js";
+import { api, ApiError, getToken, setToken, setUnauthorizedHandler, streamHello, streamUrl } from "./api.js";
 import { LineChart } from "./charts.js";
 import { geometryRings, makeFrame } from "./geo.js";
 import { MapView, STATUS_LABEL } from "./map.js";
@@ -279,6 +279,27 @@ function addEvent(e) {
 }
 
 // -- stream -----------------------------------------------------------------------------------
+// How late messages arrive: local time minus the server's `ts`, less the smallest such
+// difference seen (which absorbs any clock offset between the two machines).
+function noteDelay(ts) {
+  const offset = Date.now() / 1000 - ts;
+  S.skew = S.skew === null || S.skew === undefined ? offset : Math.min(S.skew, offset);
+  S.delay = offset - S.skew;
+  S.lastMessageAt = Date.now();
+}
+
+setInterval(() => {
+  if (!S.ws || $("conn").dataset.state === "offline" || $("conn").dataset.state === "connecting") return;
+  const silent = (Date.now() - (S.lastMessageAt || Date.now())) / 1000;
+  if (silent > 20) setConn("stale", `stale: nothing for ${silent.toFixed(0)} s`);
+  else if ((S.delay || 0) > 2) setConn("stale", `behind by ${S.delay.toFixed(1)} s`);
+  else setConn("live");
+}, 1000);
+
+function refreshHistory() {
+  if (S.mid && S.state) refreshPlans(S.state.plan_version).catch(() => {});
+}
+
 function setConn(state, text) {
   const el = $("conn");
   el.dataset.state = state;
@@ -301,19 +322,38 @@ function closeStream() {
 function openStream(mid, delay = 0) {
   const gen = S.wsGen;
   setConn("connecting", "connecting...");
-  const ws = new WebSocket(streamUrl(mid));
+  if (S.seqMid !== mid) {
+    S.seqMid = mid;
+    S.lastSeq = null;
+    S.skew = null;
+  }
+  const ws = new WebSocket(streamUrl(mid, S.lastSeq ?? undefined));
   S.ws = ws;
   let got = false;
+  ws.onopen = () => {
+    const hello = streamHello();
+    if (hello) ws.send(hello);
+  };
   ws.onmessage = (ev) => {
     if (gen !== S.wsGen) return;
     if (!got) setConn("live");
     got = true;
     let msg;
     try { msg = JSON.parse(ev.data); } catch { return; }
+    if (typeof msg.seq === "number") {
+      // a message already seen (sent again after a lag notice) is skipped
+      if (!msg.snapshot && msg.type !== "ping" && S.lastSeq !== null && msg.seq <= S.lastSeq) return;
+      S.lastSeq = Math.max(S.lastSeq ?? 0, msg.seq);
+    }
+    if (typeof msg.ts === "number") noteDelay(msg.ts);
     if (msg.type === "state") onState(msg);
-    else if (msg.type === "event") {
+    else if (msg.type === "lag") {
+      showMessage(`The live stream fell behind${msg.missed ? ` (${msg.missed} messages skipped)` : ""}; the state was reloaded.`, "info");
+      refreshHistory();
+    } else if (msg.type === "event") {
       addEvent(msg);
-      if (["lost", "planner_fallback", "down", "zone_crossing"].includes(msg.kind)) showMessage(msg.message, "info");
+      if (msg.level === "critical") showMessage(msg.message, "error");
+      else if (["planner_fallback", "zone_crossing", "recovered"].includes(msg.kind)) showMessage(msg.message, "info");
     }
   };
   ws.onerror = () => {}; // the close handler explains
@@ -338,6 +378,9 @@ function onState(st) {
   if (!S.inst || st.mission !== S.mid) return;
   const prev = S.state;
   S.state = st;
+  const alarm = $("alarm");
+  alarm.hidden = !st.degraded;
+  if (st.degraded) alarm.textContent = `Mission degraded: ${st.failures} failed step(s) in a row — ${st.last_error || "see the events"}`;
   if (st.uavs.length > S.inst.budgets.length) refreshInstance();
   if (st.plan_version > S.planVersion) refreshPlans(st.plan_version);
   if (st.visited > S.visits.size + 1) refreshVisits();
