@@ -124,3 +124,20 @@ def local_client(app: Any, **kw: Any) -> Any:
 
     headers = {**CSRF, **kw.pop("headers", {})}
     return TestClient(app, base_url="http://localhost", headers=headers, **kw)
+
+
+def two_servers_refused(db: Path | str, cwd: Path) -> str:
+    """Start a server on ``db``, then a second one: it must exit 2 with one line; return it."""
+    with serve(db, free_port(), "--sim", "0", cwd=cwd):
+        cmd = [sys.executable, "-m", "swarmsearch", "serve", "--db", str(db), "--sim", "0"]
+        second = subprocess.run(
+            [*cmd, "--port", str(free_port())],
+            cwd=cwd,
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
+    assert second.returncode == 2, (second.returncode, second.stdout, second.stderr)
+    lines = [ln for ln in (second.stdout + second.stderr).splitlines() if ln.strip()]
+    assert len(lines) == 1 and "Traceback" not in second.stderr, lines
+    return lines[0]

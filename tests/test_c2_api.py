@@ -87,8 +87,16 @@ def test_create_from_instance_file_format(client):
     [
         ({**GRID, "planner": "nope"}, 422, "choose from: cv-opt, cv-ax, gb, dp"),
         ({**GRID, "bogus": 1}, 422, "unknown field 'bogus'"),
-        ({"instance": {"nodes": [[0, 0]], "source": 0, "speed": 1}}, 422, "budgets: Field required"),
-        ({"instance": {"nodes": [[0, 0]], "source": 0, "speed": 1, "budgets": [-1]}}, 422, "greater than 0"),
+        (
+            {"instance": {"nodes": [[0, 0]], "source": 0, "speed": 1}},
+            422,
+            "budgets: Field required",
+        ),
+        (
+            {"instance": {"nodes": [[0, 0]], "source": 0, "speed": 1, "budgets": [-1]}},
+            422,
+            "greater than 0",
+        ),
         (
             {
                 "instance": {

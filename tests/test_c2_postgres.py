@@ -13,7 +13,7 @@ import signal
 import httpx
 import pytest
 
-from c2support import free_port, serve, wait_for
+from c2support import CSRF, free_port, serve, two_servers_refused, wait_for
 
 URL = os.environ.get("SWARMSEARCH_TEST_POSTGRES")
 pytestmark = pytest.mark.skipif(not URL, reason="SWARMSEARCH_TEST_POSTGRES is not set")
@@ -36,7 +36,7 @@ def test_sigkill_and_restart_on_postgres(tmp_path):
     port = free_port()
     api = f"http://127.0.0.1:{port}/api"
     with serve(URL, port, "--sim", "0", "--speedup", "20", cwd=tmp_path) as proc:
-        mid = httpx.post(f"{api}/missions", json=MISSION).json()["mission"]
+        mid = httpx.post(f"{api}/missions", json=MISSION, headers=CSRF).json()["mission"]
         wait_for(lambda: len(httpx.get(f"{api}/missions/{mid}/visits").json()) >= 5, 30, "visits")
         before = {v["node"] for v in httpx.get(f"{api}/missions/{mid}/visits").json()}
         os.kill(proc.pid, signal.SIGKILL)
@@ -46,3 +46,9 @@ def test_sigkill_and_restart_on_postgres(tmp_path):
         state = httpx.get(f"{api}/missions/{mid}").json()["state"]
     assert before and before <= after
     assert state == "running"
+
+
+def test_a_second_server_on_the_same_postgres_database_refuses(tmp_path):
+    pytest.importorskip("psycopg")
+    line = two_servers_refused(URL, tmp_path)
+    assert "in use by another swarmsearch serve" in line and "advisory lock" in line

@@ -163,9 +163,9 @@ def _host_of(value: str) -> str:
 class Guard:
     """Pure ASGI middleware: Host allow-list, body size limit, security headers, audit.
 
-    Hand-written because the body limit must hold for chunked bodies too (counted as
-    they arrive, refused with 413 before the app parses them) and the audit needs the
-    final status of every command; Starlette has no body-size middleware.
+    Hand-written because the body limit must hold for chunked bodies too (read up to
+    the limit, refused with 413 before the app parses anything) and the audit needs
+    the final status of every command; Starlette has no body-size middleware.
     """
 
     def __init__(self, app: Any, settings: ServerSettings, store: Store) -> None:
@@ -199,21 +199,33 @@ class Guard:
         if length is not None and (not length.isdigit() or int(length) > limit):
             await _plain(send, 413, f"request body over {limit} bytes")
             return
+        status: dict[str, Any] = {"code": 500, "detail": b""}
+        # Read the whole body first (at most the limit), then hand it to the app.
+        chunks: list[bytes] = []
         received = 0
-        body = bytearray()
-        status = {"code": 500, "detail": b""}
-
-        async def counted() -> Any:
-            nonlocal received
+        more = scope["method"] not in ("GET", "HEAD", "OPTIONS")
+        while more:
             message = await receive()
-            if message["type"] == "http.request":
-                chunk = message.get("body", b"")
-                received += len(chunk)
-                if received > limit:
-                    raise _TooLarge
-                if len(body) < 4000:
-                    body.extend(chunk[: 4000 - len(body)])
-            return message
+            if message["type"] == "http.disconnect":
+                return
+            chunk = message.get("body", b"")
+            received += len(chunk)
+            if received > limit:
+                await _plain(send, 413, f"request body over {limit} bytes")
+                if scope["method"] in MUTATING and path.startswith("/api/"):
+                    await self._audit(scope, path, b"", {"code": 413, "detail": b""})
+                return
+            chunks.append(chunk)
+            more = bool(message.get("more_body", False))
+        body = b"".join(chunks)
+        replayed = False
+
+        async def replay() -> Any:
+            nonlocal replayed
+            if not replayed:
+                replayed = True
+                return {"type": "http.request", "body": body, "more_body": False}
+            return await receive()
 
         async def send_with_headers(message: Any) -> None:
             if message["type"] == "http.response.start":
@@ -231,13 +243,9 @@ class Guard:
                 status["detail"] += message.get("body", b"")[:600]
             await send(message)
 
-        try:
-            await self.app(scope, counted, send_with_headers)
-        except _TooLarge:
-            status["code"] = 413
-            await _plain(send, 413, f"request body over {limit} bytes")
+        await self.app(scope, replay, send_with_headers)
         if scope["method"] in MUTATING and path.startswith("/api/"):
-            await self._audit(scope, path, bytes(body), status)
+            await self._audit(scope, path, body, status)
 
     async def _audit(self, scope: Any, path: str, body: bytes, status: dict[str, Any]) -> None:
         caller = scope.get("state", {}).get("caller")
@@ -266,10 +274,6 @@ class Guard:
             import logging
 
             logging.getLogger("swarmsearch").exception("audit log write failed")
-
-
-class _TooLarge(Exception):
-    pass
 
 
 async def _plain(send: Callable[[Any], Awaitable[None]], code: int, detail: str) -> None:
@@ -345,7 +349,7 @@ def create_app(
         try:
             yield
         finally:
-            service.stop()
+            service.close()
             if task is not None:
                 task.cancel()
                 with contextlib.suppress(asyncio.CancelledError, Exception):
@@ -375,7 +379,6 @@ def create_app(
     @app.exception_handler(RequestValidationError)
     async def _bad_request(request: Request, err: RequestValidationError) -> JSONResponse:
         return JSONResponse({"detail": error_line(list(err.errors()))}, status_code=422)
-
 
     def _client(request: Request | WebSocket) -> str:
         return request.client.host if request.client else "?"

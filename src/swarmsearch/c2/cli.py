@@ -183,7 +183,7 @@ def _cmd_serve(args: argparse.Namespace) -> int:
     try:
         uvicorn.run(app, host=args.host, port=args.port, log_level="warning", **tls)
     finally:
-        service.stop()
+        service.close()
         service.store.close()
     return 0
 

@@ -128,7 +128,11 @@ def _from_geojson(req: MissionRequest, settings: ServerSettings) -> Instance:
     area = geo.parse_area(req.geojson, "geojson")
     # Estimate the grid from the geodesic area first: building (or even counting) the grid
     # of a huge area at a fine spacing costs minutes of CPU before it could be refused.
+    # The planar lon/lat estimate catches what the geodesic one cannot (a ring along the
+    # antimeridian has no geodesic area); the larger of the two is kept.
     m2 = abs(Geod(ellps="WGS84").geometry_area_perimeter(area)[0])
+    lat = math.radians(area.centroid.y)
+    m2 = max(m2, area.area * 111_320.0**2 * max(math.cos(lat), 0.01))
     estimate = m2 / req.spacing**2
     if estimate > GEO_SLACK * settings.max_nodes:
         better = math.ceil(math.sqrt(m2 / settings.max_nodes))
@@ -249,9 +253,9 @@ class Hub:
     def _fanout(self, mid: str, text: str) -> None:
         for sub in list(self.subs.get(mid, ())):
             if sub.queue.full():
-                missed = sub.queue.qsize() + 1
+                missed = 1  # this message, and every one still queued
                 while not sub.queue.empty():
-                    sub.queue.get_nowait()
+                    missed += sub.queue.get_nowait() != LAG
                 sub.lagged += missed
                 self.dropped += missed
                 sub.queue.put_nowait(LAG)  # the sender sends a lag notice and a snapshot
@@ -610,6 +614,11 @@ class C2Service:
             self.tick_time = time.perf_counter() - began
 
     def stop(self) -> None:
+        """Stop ticking (:meth:`run` returns)."""
+        self._stop = True
+
+    def close(self) -> None:
+        """Stop ticking and planning (replans under way are abandoned)."""
         self._stop = True
         self._pool.shutdown(wait=False, cancel_futures=True)
 
