@@ -168,8 +168,15 @@ class Guard:
     the final status of every command; Starlette has no body-size middleware.
     """
 
-    def __init__(self, app: Any, settings: ServerSettings, store: Store) -> None:
+    def __init__(
+        self,
+        app: Any,
+        settings: ServerSettings,
+        store: Store,
+        methods: Callable[[str], list[str]] | None = None,
+    ) -> None:
         self.app, self.settings, self.store = app, settings, store
+        self.methods = methods
 
     def host_allowed(self, scope: MutableMapping[str, Any]) -> bool:
         allowed = self.settings.allowed_hosts
@@ -238,7 +245,13 @@ class Guard:
                 ]
                 if path.startswith("/api"):
                     extra.append((b"cache-control", b"no-store"))
-                message = {**message, "headers": [*message.get("headers", []), *extra]}
+                headers = list(message.get("headers", []))
+                if message["status"] == 405 and self.methods is not None:
+                    # Starlette lists the methods of the first route matching the path
+                    # only; a path served by several routes (GET and POST) gets them all
+                    headers = [(k, v) for k, v in headers if k.lower() != b"allow"]
+                    extra.append((b"allow", ", ".join(self.methods(path)).encode()))
+                message = {**message, "headers": [*headers, *extra]}
             elif message["type"] == "http.response.body" and len(status["detail"]) < 600:
                 status["detail"] += message.get("body", b"")[:600]
             await send(message)
@@ -368,7 +381,16 @@ def create_app(
     app.state.service = service
     app.state.token = token
     app.state.settings = settings
-    app.add_middleware(Guard, settings=settings, store=store)
+
+    def methods(path: str) -> list[str]:
+        found: set[str] = set()
+        for route in app.router.routes:
+            regex, allowed = getattr(route, "path_regex", None), getattr(route, "methods", None)
+            if regex is not None and allowed and regex.match(path):
+                found |= set(allowed)
+        return sorted(found)
+
+    app.add_middleware(Guard, settings=settings, store=store, methods=methods)
     limiter = AuthLimiter(settings.auth_failures, settings.auth_window)
     app.state.limiter = limiter
 
