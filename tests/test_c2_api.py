@@ -19,7 +19,7 @@ pytest.importorskip("sqlalchemy")
 
 with warnings.catch_warnings():
     warnings.simplefilter("ignore")
-    from fastapi.testclient import TestClient
+    import fastapi.testclient  # noqa: F401 (its deprecation warning, silenced once)
 
 from starlette.websockets import WebSocketDisconnect
 
@@ -277,7 +277,6 @@ def test_a_failed_save_loses_nothing(client, app, monkeypatch):
 
 def test_replan_and_export_endpoints(tmp_path: Path) -> None:
     """The two endpoints the page added, without a browser (TestClient, no ticker)."""
-    from fastapi.testclient import TestClient
 
     from swarmsearch.c2.app import create_app
 

@@ -177,11 +177,15 @@ def _cmd_serve(args: argparse.Namespace) -> int:
         f"speedup {args.speedup:g}, {len(settings.operators)} token(s))",
         flush=True,
     )
-    tls = {}
-    if args.certfile is not None:
-        tls = {"ssl_certfile": str(args.certfile), "ssl_keyfile": str(args.keyfile)}
     try:
-        uvicorn.run(app, host=args.host, port=args.port, log_level="warning", **tls)
+        uvicorn.run(
+            app,
+            host=args.host,
+            port=args.port,
+            log_level="warning",
+            ssl_certfile=None if args.certfile is None else str(args.certfile),
+            ssl_keyfile=None if args.keyfile is None else str(args.keyfile),
+        )
     finally:
         service.close()
         service.store.close()

@@ -182,7 +182,7 @@ class MissionRequest(_Strict):
 
     def settings(self) -> dict[str, Any]:
         """The engine settings (stored with the mission)."""
-        keys = ("planner", "reserve", "replan_every", "seed", "lost_after")
+        keys: tuple[str, ...] = ("planner", "reserve", "replan_every", "seed", "lost_after")
         keys += ("telemetry_every", "replan_time_limit")
         return {k: getattr(self, k) for k in keys}
 

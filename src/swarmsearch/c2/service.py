@@ -644,7 +644,7 @@ class C2Service:
 
 def event_message(mid: str, event: Mapping[str, Any]) -> dict[str, Any]:
     """An engine event as the stream and the API show it (UAVs counted from 1)."""
-    out = {"type": "event", "mission": mid}
+    out: dict[str, Any] = {"type": "event", "mission": mid}
     out |= {k: v for k, v in event.items() if k != "streamed"}
     if out.get("uav") is not None:
         out["uav"] += 1
