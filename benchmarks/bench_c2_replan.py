@@ -1,0 +1,211 @@
+"""Does one long replan stall the other missions? (issue 15)
+
+    python benchmarks/bench_c2_replan.py [--limit 10] [--baseline 5] [--src PATH] [--write]
+
+A real ``swarmsearch serve`` (loopback, SQLite, speedup 1, 10 Hz ticks) flies two
+simulated missions: A (10 x 10 grid, 4 UAVs, planner dp) and B (20 x 20 grid, 8 UAVs,
+planner ``swarm`` with ``replan_time_limit`` = ``--limit`` s, a real anytime planner
+that uses its whole time limit). A WebSocket client follows A's stream and a REST
+client polls A's state; after ``--baseline`` s an operator replan of B is requested,
+which takes about ``--limit`` s. Reported for both phases: the intervals between A's
+state messages as they arrive (the tick period, 100 ms nominal: p50 / p99 / max and
+the longest gap) and A's REST latency. ``--src`` runs the server from another source
+tree (e.g. an older checkout) for comparison. Results go to
+``benchmarks/results/c2-replan.md`` only with ``--write``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import httpx
+import websockets
+
+RESULTS = Path(__file__).parent / "results"
+HEADERS = {"X-Swarmsearch-CSRF": "1"}
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _mission(base: str, rows: int, uavs: int, planner: str, limit: float) -> str:
+    body = {"generator": "grid", "rows": rows, "cols": rows, "width": 100.0 * rows}
+    body |= {"height": 100.0 * rows, "n_uavs": uavs, "budget_min": 20, "budget_max": 30}
+    body |= {"planner": planner, "replan_time_limit": limit, "replan_every": 3600}
+    body |= {"start": True}
+    r = httpx.post(f"{base}/api/missions", json=body, headers=HEADERS, timeout=120)
+    r.raise_for_status()
+    return str(r.json()["mission"])
+
+
+def _figures(times: list[float]) -> dict[str, float]:
+    gaps = sorted(1000 * (b - a) for a, b in zip(times, times[1:], strict=False))
+    if not gaps:
+        return {"messages": len(times)}
+    return {
+        "messages": len(times),
+        "p50_ms": gaps[len(gaps) // 2],
+        "p99_ms": gaps[int(0.99 * (len(gaps) - 1))],
+        "max_ms": gaps[-1],
+        "mean_ms": statistics.fmean(gaps),
+    }
+
+
+async def _follow(url: str, stop: threading.Event, arrivals: list[float]) -> None:
+    async with websockets.connect(url, max_queue=None) as ws:
+        while not stop.is_set():
+            try:
+                text = await asyncio.wait_for(ws.recv(), 1.0)
+            except TimeoutError:
+                continue
+            if json.loads(text).get("type") == "state":
+                arrivals.append(time.monotonic())
+
+
+def _poll(base: str, mid: str, stop: threading.Event, out: list[tuple[float, float]]) -> None:
+    with httpx.Client(base_url=base, timeout=60) as c:
+        while not stop.is_set():
+            began = time.monotonic()
+            c.get(f"/api/missions/{mid}").raise_for_status()
+            out.append((began, time.monotonic() - began))
+            time.sleep(0.05)
+
+
+def run(limit: float, baseline: float, src: str | None) -> dict[str, Any]:
+    port = _free_port()
+    base = f"http://127.0.0.1:{port}"
+    env = dict(os.environ)
+    if src:
+        env["PYTHONPATH"] = str(Path(src).resolve())
+    with tempfile.TemporaryDirectory() as tmp:
+        cmd = [sys.executable, "-m", "swarmsearch", "serve", "--port", str(port), "--sim", "0"]
+        cmd += ["--db", str(Path(tmp) / "bench.db"), "--host", "127.0.0.1"]
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, env=env, cwd=tmp)
+        try:
+            deadline = time.monotonic() + 60
+            while True:
+                try:
+                    if httpx.get(f"{base}/api/health", timeout=1).is_success:
+                        break
+                except httpx.TransportError:
+                    pass
+                if time.monotonic() > deadline or proc.poll() is not None:
+                    raise RuntimeError("the server did not start")
+                time.sleep(0.1)
+            a = _mission(base, 10, 4, "dp", 2.0)
+            b = _mission(base, 20, 8, "swarm", limit)
+            stop = threading.Event()
+            arrivals: list[float] = []
+            polls: list[tuple[float, float]] = []
+            url = base.replace("http", "ws") + f"/api/missions/{a}/stream"
+            follower = threading.Thread(target=lambda: asyncio.run(_follow(url, stop, arrivals)))
+            poller = threading.Thread(target=_poll, args=(base, a, stop, polls))
+            follower.start()
+            poller.start()
+            time.sleep(baseline)
+            began = time.monotonic()
+            r = httpx.post(f"{base}/api/missions/{b}/replan", headers=HEADERS, timeout=limit * 10)
+            r.raise_for_status()
+            ended = time.monotonic()
+            time.sleep(1.0)
+            stop.set()
+            follower.join(10)
+            poller.join(70)
+            plans = httpx.get(f"{base}/api/missions/{b}/plans", timeout=10).json()
+        finally:
+            proc.terminate()
+            try:
+                proc.wait(10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+    start = arrivals[0] if arrivals else began
+    before = [t for t in arrivals if start + 1.0 <= t < began]
+    during = [t for t in arrivals if began <= t <= ended]
+    lat_before = sorted(1000 * d for t, d in polls if t < began)
+    lat_during = sorted(1000 * d for t, d in polls if began <= t <= ended)
+
+    def pct(xs: list[float], q: float) -> float:
+        return xs[int(q * (len(xs) - 1))] if xs else float("nan")
+
+    return {
+        "limit_s": limit,
+        "replan_s": ended - began,
+        "replan_runtime_s": plans[-1].get("runtime"),
+        "tick_before": _figures(before),
+        "tick_during": _figures(during),
+        "api_before_p50_ms": pct(lat_before, 0.5),
+        "api_before_p99_ms": pct(lat_before, 0.99),
+        "api_during_p50_ms": pct(lat_during, 0.5),
+        "api_during_p99_ms": pct(lat_during, 0.99),
+        "api_during_max_ms": lat_during[-1] if lat_during else float("nan"),
+        "src": src or "this checkout",
+    }
+
+
+def report(rows: list[dict[str, Any]]) -> str:
+    lines = [
+        "# C2: mission A's tick while mission B replans (issue 15)",
+        "",
+        f"Machine: {platform.machine()}, {os.cpu_count()} cores (shared), Python "
+        f"{platform.python_version()}. Produced by `python benchmarks/bench_c2_replan.py "
+        "--write`.",
+        "",
+        "A real server, speedup 1, ticks at 10 Hz. Mission A: 10 x 10 grid, 4 UAVs (dp).",
+        "Mission B: 20 x 20 grid, 8 UAVs, planner `swarm` with `replan_time_limit` as shown;",
+        "an operator replan of B is requested while a client follows A's stream. Intervals",
+        "between A's state messages as they arrive (nominal 100 ms), A's REST latency.",
+        "",
+        "| server | B's replan | A tick p50 / p99 / max before | A tick p50 / p99 / max during "
+        "| A messages during | A REST p50 / p99 / max during |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        b, d = r["tick_before"], r["tick_during"]
+        lines.append(
+            f"| {r['src']} | {r['replan_s']:.1f} s | {b.get('p50_ms', 0):.0f} / "
+            f"{b.get('p99_ms', 0):.0f} / {b.get('max_ms', 0):.0f} ms | {d.get('p50_ms', 0):.0f} / "
+            f"{d.get('p99_ms', 0):.0f} / {d.get('max_ms', 0):.0f} ms | {d['messages']} "
+            f"| {r['api_during_p50_ms']:.0f} / {r['api_during_p99_ms']:.0f} / "
+            f"{r['api_during_max_ms']:.0f} ms |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    parser.add_argument("--limit", type=float, default=10.0, help="B's replan time limit, s")
+    parser.add_argument("--baseline", type=float, default=5.0, help="s before the replan")
+    parser.add_argument("--src", action="append", default=[], help="another source tree")
+    parser.add_argument("--write", action="store_true", help="write benchmarks/results/")
+    args = parser.parse_args()
+    rows = [run(args.limit, args.baseline, None)]
+    rows += [run(args.limit, args.baseline, src) for src in args.src]
+    print(json.dumps(rows, indent=1))
+    text = report(rows)
+    print(text)
+    if args.write:
+        RESULTS.mkdir(exist_ok=True)
+        (RESULTS / "c2-replan.md").write_text(text)
+        (RESULTS / "c2-replan.json").write_text(json.dumps(rows, indent=1) + "\n")
+        print(f"wrote {RESULTS / 'c2-replan.md'}")
+
+
+if __name__ == "__main__":
+    main()
