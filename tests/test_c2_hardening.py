@@ -253,8 +253,9 @@ def test_a_failing_save_degrades_the_mission_visibly(client, app, monkeypatch):
 # -- 3. concurrency -------------------------------------------------------------------------------
 def test_planning_runs_outside_every_lock_and_a_stale_plan_is_replanned(tmp_path, monkeypatch):
     """Mission B's replan blocks in the planner; A ticks, reads and commands meanwhile."""
-    app = create_app(str(tmp_path / "c.db"), run_engine=True)  # background planning
+    app = create_app(str(tmp_path / "c.db"), run_engine=False)  # no ticker: stepped by hand
     service = app.state.service
+    service.background = True  # but planning in worker threads, as in a running server
     gate, inside = threading.Event(), threading.Event()
     real = service_module.compute_replan
     blocked: set[str] = set()
@@ -266,8 +267,7 @@ def test_planning_runs_outside_every_lock_and_a_stale_plan_is_replanned(tmp_path
         return real(job)
 
     monkeypatch.setattr(service_module, "compute_replan", slow)
-    with TestClient(app, base_url="http://localhost", headers=CSRF) as c:
-        service.stop()  # no ticker: this test steps by hand (planning stays in the background)
+    with local_client(app) as c:
         a = _mission(c, name="A", budget_min=6, budget_max=6)
         b = _mission(c, name="B", budget_min=6, budget_max=6)
         for _ in range(5):
@@ -298,10 +298,10 @@ def test_planning_runs_outside_every_lock_and_a_stale_plan_is_replanned(tmp_path
 
 
 def test_real_fleets_follow_the_wall_clock(tmp_path):
-    app = create_app(str(tmp_path / "w.db"), run_engine=True, speedup=50)
+    app = create_app(str(tmp_path / "w.db"), run_engine=False, speedup=50)
     service = app.state.service
-    with TestClient(app, base_url="http://localhost", headers=CSRF) as c:
-        service.stop()
+    service.background = True  # as in a running server (hand-stepped tests keep dt as given)
+    with local_client(app) as c:
         sim, real = _mission(c), _mission(c)
         service.get(real).fleet.kind = "mavlink-like"  # any fleet that is not a simulator
         service.tick(5.0)

@@ -926,10 +926,10 @@ async function main() {
   bindControls();
   bindCreate();
   renderAll();
-  const fromUrl = new URLSearchParams(location.search).get("token");
-  if (fromUrl) {
-    setToken(fromUrl);
+  if (new URLSearchParams(location.search).has("token")) {
+    // tokens never travel in URLs (logs, history, Referer): drop it and ask instead
     history.replaceState(null, "", location.pathname + location.hash);
+    showMessage("A token in the page address is not used: enter it when asked.", "info");
   }
   try {
     const health = await api("/api/health");
