@@ -4,13 +4,14 @@
 
 A real ``swarmsearch serve`` (loopback, SQLite, speedup 1, 10 Hz ticks) flies two
 simulated missions: A (10 x 10 grid, 4 UAVs, planner dp) and B (20 x 20 grid, 8 UAVs,
-planner ``swarm`` with ``replan_time_limit`` = ``--limit`` s, a real anytime planner
+planner ``pyvrp`` with ``replan_time_limit`` = ``--limit`` s, a real anytime planner
 that uses its whole time limit). A WebSocket client follows A's stream and a REST
 client polls A's state; after ``--baseline`` s an operator replan of B is requested,
 which takes about ``--limit`` s. Reported for both phases: the intervals between A's
 state messages as they arrive (the tick period, 100 ms nominal: p50 / p99 / max and
 the longest gap) and A's REST latency. ``--src`` runs the server from another source
-tree (e.g. an older checkout) for comparison. Results go to
+tree (e.g. an older checkout) for comparison; this checkout runs with ``--plan-in
+process`` and ``--plan-in thread``. Results go to
 ``benchmarks/results/c2-replan.md`` only with ``--write``.
 """
 
@@ -18,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import itertools
 import json
 import os
 import platform
@@ -34,6 +36,7 @@ import httpx
 import websockets
 
 RESULTS = Path(__file__).parent / "results"
+PLANNER = "pyvrp"
 HEADERS = {"X-Swarmsearch-CSRF": "1"}
 
 
@@ -56,7 +59,7 @@ def _mission(base: str, rows: int, uavs: int, planner: str, limit: float) -> str
 
 
 def _figures(times: list[float]) -> dict[str, float]:
-    gaps = sorted(1000 * (b - a) for a, b in zip(times, times[1:], strict=False))
+    gaps = sorted(1000 * (b - a) for a, b in itertools.pairwise(times))
     if not gaps:
         return {"messages": len(times)}
     return {
@@ -88,7 +91,9 @@ def _poll(base: str, mid: str, stop: threading.Event, out: list[tuple[float, flo
             time.sleep(0.05)
 
 
-def run(limit: float, baseline: float, src: str | None) -> dict[str, Any]:
+def run(
+    limit: float, baseline: float, src: str | None, extra: tuple[str, ...] = ()
+) -> dict[str, Any]:
     port = _free_port()
     base = f"http://127.0.0.1:{port}"
     env = dict(os.environ)
@@ -96,7 +101,7 @@ def run(limit: float, baseline: float, src: str | None) -> dict[str, Any]:
         env["PYTHONPATH"] = str(Path(src).resolve())
     with tempfile.TemporaryDirectory() as tmp:
         cmd = [sys.executable, "-m", "swarmsearch", "serve", "--port", str(port), "--sim", "0"]
-        cmd += ["--db", str(Path(tmp) / "bench.db"), "--host", "127.0.0.1"]
+        cmd += ["--db", str(Path(tmp) / "bench.db"), "--host", "127.0.0.1", *extra]
         proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, env=env, cwd=tmp)
         try:
             deadline = time.monotonic() + 60
@@ -110,7 +115,7 @@ def run(limit: float, baseline: float, src: str | None) -> dict[str, Any]:
                     raise RuntimeError("the server did not start")
                 time.sleep(0.1)
             a = _mission(base, 10, 4, "dp", 2.0)
-            b = _mission(base, 20, 8, "swarm", limit)
+            b = _mission(base, 20, 8, PLANNER, limit)
             stop = threading.Event()
             arrivals: list[float] = []
             polls: list[tuple[float, float]] = []
@@ -155,7 +160,7 @@ def run(limit: float, baseline: float, src: str | None) -> dict[str, Any]:
         "api_during_p50_ms": pct(lat_during, 0.5),
         "api_during_p99_ms": pct(lat_during, 0.99),
         "api_during_max_ms": lat_during[-1] if lat_during else float("nan"),
-        "src": src or "this checkout",
+        "src": (src or "this checkout") + "".join(f" {e}" for e in extra),
     }
 
 
@@ -168,7 +173,7 @@ def report(rows: list[dict[str, Any]]) -> str:
         "--write`.",
         "",
         "A real server, speedup 1, ticks at 10 Hz. Mission A: 10 x 10 grid, 4 UAVs (dp).",
-        "Mission B: 20 x 20 grid, 8 UAVs, planner `swarm` with `replan_time_limit` as shown;",
+        "Mission B: 20 x 20 grid, 8 UAVs, planner `pyvrp` with `replan_time_limit` as shown;",
         "an operator replan of B is requested while a client follows A's stream. Intervals",
         "between A's state messages as they arrive (nominal 100 ms), A's REST latency.",
         "",
@@ -195,7 +200,8 @@ def main() -> None:
     parser.add_argument("--src", action="append", default=[], help="another source tree")
     parser.add_argument("--write", action="store_true", help="write benchmarks/results/")
     args = parser.parse_args()
-    rows = [run(args.limit, args.baseline, None)]
+    rows = [run(args.limit, args.baseline, None, ("--plan-in", "process"))]
+    rows.append(run(args.limit, args.baseline, None, ("--plan-in", "thread")))
     rows += [run(args.limit, args.baseline, src) for src in args.src]
     print(json.dumps(rows, indent=1))
     text = report(rows)

@@ -253,7 +253,8 @@ def test_a_failing_save_degrades_the_mission_visibly(client, app, monkeypatch):
 # -- 3. concurrency -------------------------------------------------------------------------------
 def test_planning_runs_outside_every_lock_and_a_stale_plan_is_replanned(tmp_path, monkeypatch):
     """Mission B's replan blocks in the planner; A ticks, reads and commands meanwhile."""
-    app = create_app(str(tmp_path / "c.db"), run_engine=False)  # no ticker: stepped by hand
+    settings = ServerSettings(plan_in="thread")  # the patched planner runs in this process
+    app = create_app(str(tmp_path / "c.db"), run_engine=False, settings=settings)
     service = app.state.service
     service.background = True  # but planning in worker threads, as in a running server
     gate, inside = threading.Event(), threading.Event()

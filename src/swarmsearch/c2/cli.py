@@ -102,6 +102,13 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
         metavar="BYTES",
         help="largest request body (default 2000000; larger: 413)",
     )
+    p.add_argument(
+        "--plan-in",
+        choices=("process", "thread"),
+        default="process",
+        help="where replans are computed: worker processes (default; no planner can slow "
+        "the ticks) or threads",
+    )
     p.set_defaults(func=_cmd_serve)
 
 
@@ -142,6 +149,7 @@ def _settings(args: argparse.Namespace) -> ServerSettings:
         allowed_hosts=hosts,
         allowed_origins=tuple(args.allow_origin),
         operators=operators,
+        plan_in=args.plan_in,
     )
 
 

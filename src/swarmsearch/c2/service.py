@@ -19,12 +19,13 @@ import io
 import json
 import logging
 import math
+import multiprocessing
 import threading
 import time
 import uuid
 import zipfile
 from collections.abc import Callable, Iterator, Mapping
-from concurrent.futures import Future, ThreadPoolExecutor
+from concurrent.futures import Future, ProcessPoolExecutor, ThreadPoolExecutor
 from contextlib import contextmanager
 from typing import Any
 
@@ -305,6 +306,7 @@ class C2Service:
         self.hub = Hub(self.settings.stream_queue, self.settings.stream_replay)
         self.background = background
         self._pool = ThreadPoolExecutor(self.settings.plan_workers, "swarmsearch-plan")
+        self._procs: ProcessPoolExecutor | None = None
         self._jobs: dict[str, Future[bool]] = {}
         self.ticks = 0
         self.tick_time = 0.0
@@ -508,7 +510,7 @@ class C2Service:
     def _plan_and_apply(self, engine: MissionEngine, job: ReplanJob) -> bool:
         """Worker thread: plan with no lock held, then apply under the mission's lock."""
         try:
-            result = compute_replan(job)
+            result = self._compute(job)
             error = None
         except Exception as err:  # a planner bug: the mission degrades, it does not stop
             result, error = None, err
@@ -522,6 +524,17 @@ class C2Service:
             applied = self._apply(engine, job, result)
             self._maybe_plan(engine)  # a stale plan asked again
             return applied
+
+    def _compute(self, job: ReplanJob) -> ReplanResult:
+        """Run the planner: in a worker process (``plan_in="process"``) or right here."""
+        if self.settings.plan_in == "thread":
+            return compute_replan(job)
+        with self.lock:
+            if self._procs is None:  # started on first use: most servers rarely replan
+                ctx = multiprocessing.get_context("spawn")  # no fork of a threaded server
+                self._procs = ProcessPoolExecutor(self.settings.plan_workers, mp_context=ctx)
+            procs = self._procs
+        return procs.submit(compute_replan, job).result()
 
     def _apply(self, engine: MissionEngine, job: ReplanJob, result: ReplanResult) -> bool:
         try:
@@ -621,6 +634,8 @@ class C2Service:
         """Stop ticking and planning (replans under way are abandoned)."""
         self._stop = True
         self._pool.shutdown(wait=False, cancel_futures=True)
+        if self._procs is not None:
+            self._procs.shutdown(wait=False, cancel_futures=True)
 
     def stats(self) -> dict[str, Any]:
         with self.lock:

@@ -73,7 +73,11 @@ class ServerSettings:
     stream_replay
         Messages per mission kept for clients resuming from a sequence number.
     plan_workers
-        Threads planning missions in the background (outside every lock).
+        Replans computed at once in the background (outside every lock).
+    plan_in
+        ``process`` (default): replans are computed in worker processes, so a planner
+        that holds the GIL cannot slow the ticks of other missions; ``thread``:
+        in worker threads of the server (cheaper, lets tests patch the planner).
     """
 
     max_nodes: int = 5000
@@ -91,9 +95,12 @@ class ServerSettings:
     send_timeout: float = 5.0
     stream_replay: int = 512
     plan_workers: int = 2
+    plan_in: str = "process"
     operators: tuple[Operator, ...] = ()
 
     def __post_init__(self) -> None:
+        if self.plan_in not in ("process", "thread"):
+            raise SwarmSearchError("plan_in: choose from process, thread")
         if self.safe_action not in SAFE_ACTIONS:
             raise SwarmSearchError(f"safe action: choose from {', '.join(SAFE_ACTIONS)}")
         for name in ("max_nodes", "max_uavs", "max_missions", "max_name", "max_body_bytes"):
