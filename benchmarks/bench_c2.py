@@ -1,6 +1,6 @@
 """C2 server figures (issue 7), results to benchmarks/results/c2.md (raw JSON on stdout).
 
-    python benchmarks/bench_c2.py [--duration 60] [--clients 50] [--uavs 20] [--skip-load]
+    python benchmarks/bench_c2.py [--duration 60] [--clients 50] [--uavs 20] [--skip-load] [--write]
 
 1. Simulator study: 100 small missions fast-stepped without wall clock, ±15 % battery
    consumption, 10 % reserve, two faults each at random times; UAVs that ran out of
@@ -133,7 +133,8 @@ def load(duration: float, clients: int, uavs: int) -> dict[str, Any]:
                 time.sleep(0.1)
             body = {"generator": "grid", "rows": 20, "cols": 20, "width": 2000, "height": 2000}
             body |= {"n_uavs": uavs, "budget_min": 20, "budget_max": 30, "start": True}
-            r = httpx.post(f"{base}/api/missions", json=body, timeout=30)
+            csrf = {"X-Swarmsearch-CSRF": "1"}  # the same-origin proof of a token-less server
+            r = httpx.post(f"{base}/api/missions", json=body, headers=csrf, timeout=30)
             r.raise_for_status()
             mid = r.json()["mission"]
             out = asyncio.run(_load(base, mid, clients, duration))
@@ -159,7 +160,7 @@ def report(rows: list[dict[str, Any]], loaded: dict[str, Any] | None) -> str:
         "# C2 server (issue 7)",
         "",
         f"Machine: {platform.machine()}, {os.cpu_count()} cores (shared), "
-        f"Python {platform.python_version()}. Produced by `python benchmarks/bench_c2.py`.",
+        f"Python {platform.python_version()}. Produced by `python benchmarks/bench_c2.py --write`.",
         "",
         "## Simulator: 100 missions each",
         "",
@@ -215,13 +216,15 @@ def main() -> None:
     parser.add_argument("--clients", type=int, default=50)
     parser.add_argument("--uavs", type=int, default=20)
     parser.add_argument("--skip-load", action="store_true")
+    parser.add_argument("--write", action="store_true", help="write benchmarks/results/c2.md")
     args = parser.parse_args()
     rows = study()
     loaded = None if args.skip_load else load(args.duration, args.clients, args.uavs)
-    RESULTS.mkdir(exist_ok=True)
     print(json.dumps({"study": rows, "load": loaded}))
-    (RESULTS / "c2.md").write_text(report(rows, loaded))
-    print(f"wrote {RESULTS / 'c2.md'}")
+    if args.write:
+        RESULTS.mkdir(exist_ok=True)
+        (RESULTS / "c2.md").write_text(report(rows, loaded))
+        print(f"wrote {RESULTS / 'c2.md'}")
 
 
 if __name__ == "__main__":

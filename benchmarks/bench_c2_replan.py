@@ -142,7 +142,11 @@ def run(
                 proc.kill()
     start = arrivals[0] if arrivals else began
     before = [t for t in arrivals if start + 1.0 <= t < began]
-    during = [t for t in arrivals if began <= t <= ended]
+    # the replan's window with the last message before it and the first after it, so
+    # a stall through the whole replan shows as one long interval
+    first = max([i for i, t in enumerate(arrivals) if t < began], default=0)
+    last = min([i for i, t in enumerate(arrivals) if t > ended], default=len(arrivals) - 1)
+    during = arrivals[first : last + 1]
     lat_before = sorted(1000 * d for t, d in polls if t < began)
     lat_during = sorted(1000 * d for t, d in polls if began <= t <= ended)
 
@@ -175,10 +179,11 @@ def report(rows: list[dict[str, Any]]) -> str:
         "A real server, speedup 1, ticks at 10 Hz. Mission A: 10 x 10 grid, 4 UAVs (dp).",
         "Mission B: 20 x 20 grid, 8 UAVs, planner `pyvrp` with `replan_time_limit` as shown;",
         "an operator replan of B is requested while a client follows A's stream. Intervals",
-        "between A's state messages as they arrive (nominal 100 ms), A's REST latency.",
+        "between A's state messages as they arrive (nominal 100 ms; *during* spans the replan",
+        "from the last message before it to the first after it), A's REST latency.",
         "",
         "| server | B's replan | A tick p50 / p99 / max before | A tick p50 / p99 / max during "
-        "| A messages during | A REST p50 / p99 / max during |",
+        "| A intervals during | A REST p50 / p99 / max during |",
         "|---|---|---|---|---|---|",
     ]
     for r in rows:
@@ -186,7 +191,7 @@ def report(rows: list[dict[str, Any]]) -> str:
         lines.append(
             f"| {r['src']} | {r['replan_s']:.1f} s | {b.get('p50_ms', 0):.0f} / "
             f"{b.get('p99_ms', 0):.0f} / {b.get('max_ms', 0):.0f} ms | {d.get('p50_ms', 0):.0f} / "
-            f"{d.get('p99_ms', 0):.0f} / {d.get('max_ms', 0):.0f} ms | {d['messages']} "
+            f"{d.get('p99_ms', 0):.0f} / {d.get('max_ms', 0):.0f} ms | {d['messages'] - 1} "
             f"| {r['api_during_p50_ms']:.0f} / {r['api_during_p99_ms']:.0f} / "
             f"{r['api_during_max_ms']:.0f} ms |"
         )
