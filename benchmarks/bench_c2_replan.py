@@ -21,6 +21,7 @@ import argparse
 import asyncio
 import itertools
 import json
+import math
 import os
 import platform
 import statistics
@@ -58,14 +59,19 @@ def _mission(base: str, rows: int, uavs: int, planner: str, limit: float) -> str
     return str(r.json()["mission"])
 
 
+def _rank(xs: list[float], q: float) -> float:
+    """The nearest-rank ``q`` quantile of sorted ``xs``."""
+    return xs[max(0, min(len(xs) - 1, math.ceil(q * len(xs)) - 1))] if xs else math.nan
+
+
 def _figures(times: list[float]) -> dict[str, float]:
     gaps = sorted(1000 * (b - a) for a, b in itertools.pairwise(times))
     if not gaps:
         return {"messages": len(times)}
     return {
         "messages": len(times),
-        "p50_ms": gaps[len(gaps) // 2],
-        "p99_ms": gaps[int(0.99 * (len(gaps) - 1))],
+        "p50_ms": _rank(gaps, 0.5),
+        "p99_ms": _rank(gaps, 0.99),
         "max_ms": gaps[-1],
         "mean_ms": statistics.fmean(gaps),
     }
@@ -150,19 +156,16 @@ def run(
     lat_before = sorted(1000 * d for t, d in polls if t < began)
     lat_during = sorted(1000 * d for t, d in polls if began <= t <= ended)
 
-    def pct(xs: list[float], q: float) -> float:
-        return xs[int(q * (len(xs) - 1))] if xs else float("nan")
-
     return {
         "limit_s": limit,
         "replan_s": ended - began,
         "replan_runtime_s": plans[-1].get("runtime"),
         "tick_before": _figures(before),
         "tick_during": _figures(during),
-        "api_before_p50_ms": pct(lat_before, 0.5),
-        "api_before_p99_ms": pct(lat_before, 0.99),
-        "api_during_p50_ms": pct(lat_during, 0.5),
-        "api_during_p99_ms": pct(lat_during, 0.99),
+        "api_before_p50_ms": _rank(lat_before, 0.5),
+        "api_before_p99_ms": _rank(lat_before, 0.99),
+        "api_during_p50_ms": _rank(lat_during, 0.5),
+        "api_during_p99_ms": _rank(lat_during, 0.99),
         "api_during_max_ms": lat_during[-1] if lat_during else float("nan"),
         "src": (src or "this checkout") + "".join(f" {e}" for e in extra),
     }
