@@ -514,3 +514,16 @@ def test_uavs_count_from_one_everywhere(client, app):
     rtl = [e for e in events if e["kind"] == "rtl"]
     assert rtl[-1]["uav"] == 3 and rtl[-1]["message"].startswith("UAV 3 ")
     assert dataclasses.is_dataclass(ServerSettings())
+
+
+def test_an_older_database_gets_the_new_columns(tmp_path):
+    import sqlite3
+
+    db = tmp_path / "old.db"
+    Store(str(db)).close()
+    with sqlite3.connect(db) as conn:
+        conn.execute("ALTER TABLE events DROP COLUMN level")
+        assert "level" not in {r[1] for r in conn.execute("PRAGMA table_info(events)")}
+    Store(str(db)).close()
+    with sqlite3.connect(db) as conn:
+        assert "level" in {r[1] for r in conn.execute("PRAGMA table_info(events)")}

@@ -171,7 +171,7 @@ class MissionRequest(_Strict):
             missing = [k for k in ("launch", "budgets", "spacing") if getattr(self, k) is None]
             if missing:
                 raise ValueError(f"geojson: {missing[0]!r} is needed ({', '.join(_GEO)})")
-        if (self.fleet == "mavlink") != (self.mavlink is not None) and self.mavlink is not None:
+        if self.mavlink is not None and self.fleet != "mavlink":
             raise ValueError('\'mavlink\' options need "fleet": "mavlink"')
         if self.fleet == "mavlink" and self.sim is not None:
             raise ValueError('\'sim\' options need "fleet": "sim"')
