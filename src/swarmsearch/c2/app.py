@@ -150,7 +150,11 @@ class AuthLimiter:
         return seen[0] + self.window - now if len(seen) >= self.limit else 0.0
 
     def fail(self, client: str) -> None:
-        self.failures.setdefault(client, collections.deque()).append(time.monotonic())
+        if len(self.failures) > 10_000:  # many addresses: forget the stale ones
+            for other in list(self.failures):
+                self.blocked(other)
+        seen = self.failures.setdefault(client, collections.deque(maxlen=self.limit))
+        seen.append(time.monotonic())
 
 
 def _host_of(value: str) -> str:
