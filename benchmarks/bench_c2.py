@@ -1,6 +1,6 @@
 """C2 server figures (issue 7), results to benchmarks/results/c2.md (raw JSON on stdout).
 
-    python benchmarks/bench_c2.py [--duration 60] [--clients 50] [--uavs 20] [--skip-load]
+    python benchmarks/bench_c2.py [--duration 60] [--clients 50] [--uavs 20] [--skip-load] [--write]
 
 1. Simulator study: 100 small missions fast-stepped without wall clock, ±15 % battery
    consumption, 10 % reserve, two faults each at random times; UAVs that ran out of
@@ -132,7 +132,8 @@ def load(duration: float, clients: int, uavs: int) -> dict[str, Any]:
                 time.sleep(0.1)
             body = {"generator": "grid", "rows": 20, "cols": 20, "width": 2000, "height": 2000}
             body |= {"n_uavs": uavs, "budget_min": 20, "budget_max": 30, "start": True}
-            r = httpx.post(f"{base}/api/missions", json=body, timeout=30)
+            csrf = {"X-Swarmsearch-CSRF": "1"}  # the same-origin proof of a token-less server
+            r = httpx.post(f"{base}/api/missions", json=body, headers=csrf, timeout=30)
             r.raise_for_status()
             mid = r.json()["mission"]
             out = asyncio.run(_load(base, mid, clients, duration))
@@ -158,7 +159,7 @@ def report(rows: list[dict[str, Any]], loaded: dict[str, Any] | None) -> str:
         "# C2 server (issue 7)",
         "",
         f"Machine: {platform.machine()}, {os.cpu_count()} cores (shared), "
-        f"Python {platform.python_version()}. Produced by `python benchmarks/bench_c2.py`.",
+        f"Python {platform.python_version()}. Produced by `python benchmarks/bench_c2.py --write`.",
         "",
         "## Simulator: 100 missions each",
         "",

@@ -18,12 +18,11 @@ from typing import Any
 
 import pytest
 
-from c2support import AREA
+from c2support import AREA, local_client
 
 pytest.importorskip("fastapi")
 pytest.importorskip("httpx")
 Image = pytest.importorskip("PIL.Image")
-from fastapi.testclient import TestClient  # noqa: E402
 
 from swarmsearch.c2.app import create_app  # noqa: E402
 
@@ -62,7 +61,7 @@ def colour_of(data: bytes) -> tuple[int, int, int]:
 def test_mbtiles_served_in_xyz_numbering(tmp_path: Path) -> None:
     tiles = make_mbtiles(tmp_path / "base.mbtiles")
     app = create_app(str(tmp_path / "c2.db"), run_engine=False, basemap=str(tiles))
-    with TestClient(app) as c:
+    with local_client(app) as c:
         north = c.get("/tiles/1/0/0")
         assert north.status_code == 200 and north.headers["content-type"] == "image/png"
         assert colour_of(north.content) == RED
@@ -80,7 +79,7 @@ def test_mbtiles_served_in_xyz_numbering(tmp_path: Path) -> None:
 def test_no_basemap_and_online_template(tmp_path: Path) -> None:
     url = "https://tile.example.org/{z}/{x}/{y}.png"
     app = create_app(str(tmp_path / "c2.db"), run_engine=False, tiles=url)
-    with TestClient(app) as c:
+    with local_client(app) as c:
         assert c.get("/tiles/0/0/0").status_code == 404
         assert c.get("/api/basemap").json() == {"offline": None, "online": url}
 
@@ -110,7 +109,7 @@ def test_serve_refuses_bad_basemaps(tmp_path: Path, args: list[str], needle: str
 @pytest.fixture
 def geo_client(tmp_path: Path) -> Any:
     app = create_app(str(tmp_path / "c2.db"), run_engine=False)
-    with TestClient(app) as c:
+    with local_client(app) as c:
         body = {
             "geojson": AREA,
             "launch": [47.3688, 8.5388],
@@ -147,7 +146,7 @@ def test_sighting_is_saved_located_exported_and_logged(geo_client: Any) -> None:
         and "UAV 2" in logged[0]["message"]
         and "red jacket" in logged[0]["message"]
     )
-    assert logged[0]["uav"] == 1  # the event log's own (0-based) UAV field
+    assert logged[0]["uav"] == 2  # the API counts UAVs from 1, as the message does
     gj = json.loads(c.get(f"/api/missions/{mid}/sightings/export?format=geojson").content)
     assert gj["features"][0]["geometry"]["coordinates"] == [lon, lat]
     kml = c.get(f"/api/missions/{mid}/sightings/export?format=kml")
@@ -186,7 +185,7 @@ def test_sighting_of_unknown_uav_is_404(geo_client: Any) -> None:
 
 def test_latlon_sighting_needs_a_geographic_mission(tmp_path: Path) -> None:
     app = create_app(str(tmp_path / "c2.db"), run_engine=False, demo_uavs=2)
-    with TestClient(app) as c:
+    with local_client(app) as c:
         mid = c.get("/api/missions").json()[0]["mission"]
         r = c.post(f"/api/missions/{mid}/sightings", json={"lat": 47.0, "lon": 8.0})
         assert r.status_code == 422 and "x, y" in r.json()["detail"]
@@ -216,21 +215,21 @@ def test_loiter_sends_one_uav_and_the_others_replan_without_it(geo_client: Any) 
     c, mid = geo_client, geo_client.mid
     app_service = c.app.state.service
     assert c.post(f"/api/missions/{mid}/loiter-missing").status_code in (404, 405)
-    r = c.post(f"/api/missions/{mid}/uavs/0/loiter", json={"x": 300.0, "y": 300.0})
+    r = c.post(f"/api/missions/{mid}/uavs/1/loiter", json={"x": 300.0, "y": 300.0})
     assert r.status_code == 409  # not started yet
     assert c.post(f"/api/missions/{mid}/start").status_code == 200
     app_service.tick(5.0)
     inst = c.get(f"/api/missions/{mid}/instance").json()
     xy = inst["nodes"]
     want = min(range(len(xy)), key=lambda i: (xy[i][0] - 300) ** 2 + (xy[i][1] - 300) ** 2)
-    r = c.post(f"/api/missions/{mid}/uavs/0/loiter", json={"x": 300.0, "y": 300.0})
+    r = c.post(f"/api/missions/{mid}/uavs/1/loiter", json={"x": 300.0, "y": 300.0})
     assert r.status_code == 200, r.text
     st = r.json()
     assert st["uavs"][0]["loiter"] == want
     assert st["uavs"][0]["route_left"] == 1
     plans = c.get(f"/api/missions/{mid}/plans").json()
-    assert plans[-1]["reason"] == "UAV 0 sent to the target"
-    assert "0" not in plans[-1]["routes"]  # the others were replanned without it
+    assert plans[-1]["reason"] == "UAV 1 sent to the target"
+    assert "1" not in plans[-1]["routes"]  # the others were replanned without it
     for _ in range(120):
         app_service.tick(5.0)
         u0 = c.get(f"/api/missions/{mid}").json()["uavs"][0]
@@ -240,11 +239,11 @@ def test_loiter_sends_one_uav_and_the_others_replan_without_it(geo_client: Any) 
     if u0["status"] == "holding":
         assert (u0["x"], u0["y"]) == pytest.approx(tuple(xy[want]), abs=0.01)
     later = c.get(f"/api/missions/{mid}/plans").json()
-    assert all("0" not in p["routes"] for p in later[len(plans) - 1 :])
+    assert all("1" not in p["routes"] for p in later[len(plans) - 1 :])
     events = c.get(f"/api/missions/{mid}/events").json()
     assert any(e["kind"] == "loiter" for e in events)
     bad = c.post(
-        f"/api/missions/{mid}/uavs/0/loiter",
+        f"/api/missions/{mid}/uavs/1/loiter",
         content=b'{"x": NaN, "y": 0}',
         headers={"content-type": "application/json"},
     )

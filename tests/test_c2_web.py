@@ -24,7 +24,7 @@ import httpx
 import pytest
 
 import c2support
-from c2support import AREA, free_port, wait_for
+from c2support import AREA, CSRF, free_port, wait_for
 from needs import need_module, unavailable
 
 CHROMIUM = "/usr/bin/chromium"
@@ -44,8 +44,8 @@ DOCS = Path(__file__).resolve().parents[1] / "docs"
 #: Screenshots go to docs/ with C2_WEB_SCREENSHOTS=1, else to a temporary directory.
 SAVE_DOCS = os.environ.get("C2_WEB_SCREENSHOTS") == "1"
 SPEEDUP = "20"
-#: How the server's own messages count UAVs (this server: from 0; the page always from 1).
-SERVER_UAV_BASE = 0
+#: How the server's own messages count UAVs (from 1, like the page, the CLI and the files).
+SERVER_UAV_BASE = 1
 TOKEN = "web-token-456"
 LAUNCH = "47.3688, 8.5388"
 # what the page knows, for failure messages (app.js exposes its state as window.__c2)
@@ -119,7 +119,9 @@ def missions(server: str) -> Iterator[list[str]]:
     made: list[str] = []
     yield made
     for mid in made:
-        httpx.post(f"{server}/api/missions/{mid}/abort", timeout=10)  # 409 if already over
+        httpx.post(
+            f"{server}/api/missions/{mid}/abort", headers=CSRF, timeout=10
+        )  # 409 if already over
 
 
 def _fleet(pg: Any) -> list[dict[str, Any]]:
@@ -284,7 +286,12 @@ def test_fault_from_page_triggers_a_visible_replan(
     pg.select_option("#fault-uav", str(k))
     pg.fill("#fault-amount", "0.3")
     pg.click("#btn-fault")
-    wait_for(lambda: _value(pg, "#m-replans") > replans, 20, "the replan count to rise")
+    wait_for(
+        lambda: _value(pg, "#m-replans") > replans,
+        20,
+        "the replan count to rise",
+        lambda: _messages(pg) + pg.evaluate(DEBUG_JS),
+    )
     wait_for(
         lambda: f"UAV {k - 1 + SERVER_UAV_BASE} battery drop" in pg.inner_text("#m-reason"),
         20,
@@ -538,17 +545,17 @@ def test_draw_area_hole_and_zone_then_plan_and_fly(browser: Any, server: str, sh
         p.close()
 
 
-def _geo_mission(url: str, start: bool = True, n: int = 3) -> str:
+def _geo_mission(url: str, start: bool = True, n: int = 3, budget: float = 600.0) -> str:
     body = {
         "geojson": AREA,
         "launch": [47.3688, 8.5388],
-        "budgets": [600.0] * n,
+        "budgets": [budget] * n,
         "spacing": 90.0,
         "planner": "gb",
         "start": start,
         "name": "incident",
     }
-    r = httpx.post(f"{url}/api/missions", json=body, timeout=30)
+    r = httpx.post(f"{url}/api/missions", json=body, headers=CSRF, timeout=30)
     assert r.status_code == 201, r.text
     return str(r.json()["mission"])
 
@@ -566,7 +573,9 @@ def test_mark_target_send_a_uav_and_acknowledge(browser: Any, tmp_path: Path, sh
     """Found: mark on the map, the sighting is saved and shown, a UAV loiters over it; a
     critical alert is acknowledged with a name and the server records it."""
     with serve(tmp_path / "found.db", "--sim", "0") as url:
-        mid = _geo_mission(url)
+        # batteries big enough that the UAV sent to the target is not called home by its
+        # battery before it gets there, however long the page takes to be driven
+        mid = _geo_mission(url, budget=1800.0)
         p = _new_page(browser, f"{url}/#m={mid}")
         pg = p.page
         try:
@@ -621,7 +630,10 @@ def test_mark_target_send_a_uav_and_acknowledge(browser: Any, tmp_path: Path, sh
                 ),
             )
             wait_for(
-                lambda: "over target" in pg.inner_text(f"{row} .status").lower(), 30, "over it"
+                lambda: "over target" in pg.inner_text(f"{row} .status").lower(),
+                30,
+                "over it",
+                lambda: pg.inner_text("#fleet") + " | " + pg.text_content("#events")[-600:],
             )
             u = httpx.get(f"{url}/api/missions/{mid}").json()["uavs"][k - 1]
             assert (
@@ -647,7 +659,9 @@ def test_mark_target_send_a_uav_and_acknowledge(browser: Any, tmp_path: Path, sh
             # a lost UAV is critical too and stays until acknowledged
             other = next(x["uav"] for x in _fleet(pg) if x["uav"] != k and x["status"] == "flying")
             fault = {"kind": "lost", "uav": other - 1 + SERVER_UAV_BASE}
-            assert httpx.post(f"{url}/api/missions/{mid}/faults", json=fault).is_success
+            assert httpx.post(
+                f"{url}/api/missions/{mid}/faults", json=fault, headers=CSRF
+            ).is_success
             wait_for(
                 lambda: any(
                     "lost" in a["text"] and a["sev"] == "critical" for a in _open_alerts(pg)
@@ -887,7 +901,7 @@ def test_event_history_pages_back_to_the_beginning(browser: Any, tmp_path: Path)
     """More events than one page (1000): the page lists every one, the first included."""
     with serve(tmp_path / "history.db", "--sim", "0") as url:
         mid = _geo_mission(url, start=False, n=2)
-        with httpx.Client(base_url=url, timeout=10) as c:
+        with httpx.Client(base_url=url, headers=CSRF, timeout=10) as c:
             for i in range(1105):
                 r = c.post(f"/api/missions/{mid}/alerts/ack", json={"key": f"k{i}", "who": "t"})
                 assert r.status_code == 201

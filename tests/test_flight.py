@@ -299,3 +299,17 @@ def test_a_uav_that_cannot_pay_for_takeoff_and_landing_is_grounded(method):
     assert plan.coverage == 1.0
     alone = swarmsearch.plan(inst.replace(budgets=[1.0]), method)
     assert alone.tours == ((0, 0),) and alone.is_feasible()
+
+
+def test_frozen_instances_and_plans_survive_pickle():
+    """Process pools (the C2's replans, Dask) pickle instances and plans: frozen mappings
+    must come back equal and still frozen."""
+    import pickle
+
+    inst = Instance(SQUARE, source=0, speed=10.0, budgets=[100.0], meta={"a": {"b": [1, 2]}})
+    plan = swarmsearch.plan(inst, "gb")
+    again = pickle.loads(pickle.dumps(plan))
+    assert again.instance.meta == {"a": {"b": (1, 2)}} and again.instance.digest == inst.digest
+    assert again.tours == plan.tours
+    with pytest.raises(TypeError):
+        again.instance.meta["c"] = 1  # type: ignore[index]

@@ -554,6 +554,17 @@ class FrozenDict(dict[str, Any]):
     def __hash__(self) -> int:  # type: ignore[override]
         return id(self)
 
+    def __reduce__(self) -> tuple[Any, ...]:
+        # pickle (process pools, Dask) would refill a dict subclass through __setitem__
+        return (_frozen_from_items, (list(self.items()),))
+
+
+def _frozen_from_items(items: list[tuple[str, Any]]) -> FrozenDict:
+    out = FrozenDict()
+    for key, value in items:
+        dict.__setitem__(out, key, value)
+    return out
+
 
 def freeze(value: Any, where: str = "value", finite: bool = True) -> Any:
     """A deep, read-only copy of JSON-like data (dicts -> FrozenDict, lists -> tuples).

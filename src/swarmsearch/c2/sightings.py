@@ -293,11 +293,12 @@ def incident_routes(service: C2Service) -> APIRouter:
     def loiter(mid: str, uav: int, body: LoiterIn) -> dict[str, Any]:
         """Send one UAV to hold over the waypoint nearest ``(x, y)``; the others replan.
 
-        ``uav`` counts as the other mission commands do. 409 unless the mission runs
-        (or is paused) and the UAV flies.
+        ``uav`` counts from 1, as the other mission commands do. 409 unless the mission
+        runs (or is paused) and the UAV flies.
         """
         with service.changing(mid) as engine:
-            engine.loiter(uav, body.x, body.y)
+            engine.track(uav - 1)
+            engine.loiter(uav - 1, body.x, body.y)
             return engine.state_message()
 
     @router.post("/alerts/ack", status_code=201, tags=["alerts"])

@@ -168,7 +168,7 @@ class SimFleet:
 
     def _vehicle(self, uav: int) -> SimVehicle:
         if not 0 <= uav < len(self.vehicles):
-            raise SwarmSearchError(f"unknown UAV {uav} (UAVs 0..{len(self.vehicles) - 1})")
+            raise SwarmSearchError(f"unknown UAV {uav + 1} (UAVs 1..{len(self.vehicles)})")
         return self.vehicles[uav]
 
     # -- commands ------------------------------------------------------------------------------

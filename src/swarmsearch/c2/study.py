@@ -42,10 +42,10 @@ def _check_replan(engine: MissionEngine, seen: set[int]) -> list[str]:
         if t.status in ("flying", "holding") and t.route:
             need = engine.route_time(t)
             if need > t.available * (1 + 1e-9):
-                bad.append(f"UAV {t.uav} needs {need:.1f} s, has {t.available:.1f} s")
+                bad.append(f"UAV {t.uav + 1} needs {need:.1f} s, has {t.available:.1f} s")
             again = (set(t.route) - {engine.instance.source}) & set(engine.visited)
             if again:
-                bad.append(f"UAV {t.uav} is sent to visited nodes {sorted(again)}")
+                bad.append(f"UAV {t.uav + 1} is sent to visited nodes {sorted(again)}")
     if not seen <= set(engine.visited):
         bad.append("a visited node was forgotten")
     return bad

@@ -1,6 +1,9 @@
 // REST and WebSocket access to the C2 server, with the bearer token kept in sessionStorage.
 // Everything the page sends to or reads from the server goes through this module, so a
 // change of authentication, CSRF header, stream handshake or UAV numbering lands here only.
+// Every request carries the same-origin proof header (the server refuses mutating requests
+// without it when it has no token); the token goes in a header or the stream's first
+// message, never in a URL.
 
 const TOKEN_KEY = "swarmsearch-c2-token";
 
@@ -71,21 +74,20 @@ export async function api(path, { method = "GET", body, raw = false, retry = tru
   return resp.json();
 }
 
-/** The WebSocket URL of a mission's stream (token as ?token=, what this server reads;
- * servers that take it in the first message get it from streamHello). */
-export function streamUrl(mid) {
+/** The WebSocket URL of a mission's stream, resuming after sequence `after` if given
+ * (the token never goes in the URL: streamHello sends it as the first message). */
+export function streamUrl(mid, after) {
   const proto = location.protocol === "https:" ? "wss" : "ws";
-  const token = getToken();
-  const q = token ? `?token=${encodeURIComponent(token)}` : "";
+  const q = Number.isInteger(after) ? `?after=${after}` : "";
   return `${proto}://${location.host}/api/missions/${encodeURIComponent(mid)}/stream${q}`;
 }
 
 /**
- * UAV numbering of the mission API (0: the API counts UAVs from 0, 1: from 1). The page
+ * UAV numbering of the mission API (1: it counts UAVs from 1, as the CLI and files). The page
  * keeps UAVs as 0-based indexes internally and shows them to people from 1.
  * The sightings endpoints always count from 1 (they are read by people).
  */
-export const API_UAV_BASE = 0;
+export const API_UAV_BASE = 1;
 export const toApiUav = (k) => k + API_UAV_BASE;
 export const fromApiUav = (k) => (k === null || k === undefined ? k : k - API_UAV_BASE);
 

@@ -404,6 +404,27 @@ async function acknowledge(alert) {
 }
 
 // -- stream -----------------------------------------------------------------------------------
+// How late messages arrive: local time minus the server's `ts`, less the smallest such
+// difference seen (which absorbs any clock offset between the two machines).
+function noteDelay(ts) {
+  const offset = Date.now() / 1000 - ts;
+  S.skew = S.skew === null || S.skew === undefined ? offset : Math.min(S.skew, offset);
+  S.delay = offset - S.skew;
+  S.lastMessageAt = Date.now();
+}
+
+setInterval(() => {
+  if (!S.ws || $("conn").dataset.state === "offline" || $("conn").dataset.state === "connecting") return;
+  const silent = (Date.now() - (S.lastMessageAt || Date.now())) / 1000;
+  if (silent > 20) setConn("stale", `stale: nothing for ${silent.toFixed(0)} s`);
+  else if ((S.delay || 0) > 2) setConn("stale", `behind by ${S.delay.toFixed(1)} s`);
+  else setConn("live");
+}, 1000);
+
+function refreshHistory() {
+  if (S.mid && S.state) refreshPlans(S.state.plan_version).catch(() => {});
+}
+
 function setConn(state, text) {
   const el = $("conn");
   el.dataset.state = state;
@@ -427,7 +448,12 @@ function closeStream() {
 function openStream(mid, delay = 0) {
   const gen = S.wsGen;
   setConn("connecting", "connecting...");
-  const ws = new WebSocket(streamUrl(mid));
+  if (S.seqMid !== mid) {
+    S.seqMid = mid;
+    S.lastSeq = null;
+    S.skew = null;
+  }
+  const ws = new WebSocket(streamUrl(mid, S.lastSeq ?? undefined));
   S.ws = ws;
   let got = false;
   ws.onopen = () => streamHello(ws);
@@ -436,11 +462,21 @@ function openStream(mid, delay = 0) {
     S.lastMsgAt = Date.now();
     let msg;
     try { msg = JSON.parse(ev.data); } catch { return; }
+    if (typeof msg.seq === "number") {
+      // a message already seen (sent again after a lag notice) is skipped
+      if (!msg.snapshot && msg.type !== "ping" && S.lastSeq !== null && msg.seq <= S.lastSeq) return;
+      S.lastSeq = Math.max(S.lastSeq ?? 0, msg.seq);
+    }
+    if (typeof msg.ts === "number") noteDelay(msg.ts);
     if (!got) {
       got = true;
       S.wsOpen = true;
       setConn("live");
       if (S.outage) resync(mid); // back after an outage: catch up on what was missed
+    }
+    if (msg.type === "lag") {
+      showMessage(`The live stream fell behind${msg.missed ? ` (${msg.missed} messages skipped)` : ""}; the state was reloaded.`, "info");
+      refreshHistory();
     }
     if (msg.type === "state") {
       S.lastStateAt = Date.now();
@@ -527,6 +563,9 @@ function onState(st) {
   const prev = S.state;
   S.state = st;
   const now = Date.now();
+  const alarm = $("alarm");
+  alarm.hidden = !st.degraded;
+  if (st.degraded) alarm.textContent = `Mission degraded: ${st.failures} failed step(s) in a row — ${st.last_error || "see the events"}`;
   if (st.uavs.length > S.inst.budgets.length) refreshInstance();
   if (st.plan_version > S.planVersion) refreshPlans(st.plan_version);
   if (st.visited > S.visits.size + 1) refreshVisits();
@@ -1435,10 +1474,10 @@ async function main() {
   bindPlan();
   renderAll();
   renderAges();
-  const fromUrl = new URLSearchParams(location.search).get("token");
-  if (fromUrl) {
-    setToken(fromUrl);
+  if (new URLSearchParams(location.search).has("token")) {
+    // tokens never travel in URLs (logs, history, Referer): drop it and ask instead
     history.replaceState(null, "", location.pathname + location.hash);
+    showMessage("A token in the page address is not used: enter it when asked.", "info");
   }
   try {
     const health = await api("/api/health");
