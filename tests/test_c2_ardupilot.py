@@ -24,7 +24,7 @@ import numpy as np
 import pytest
 
 from ardupilot_peer import AUTO, ArduCopterPeer
-from c2support import free_port, free_udp_port, wait_for
+from c2support import CSRF, free_port, free_udp_port, wait_for
 from swarmsearch import geo
 from swarmsearch.c2.fleet import make_fleet, restore_fleet
 from swarmsearch.c2.mission import MissionEngine
@@ -404,12 +404,13 @@ def test_server_sigkill_mid_flight_with_two_vehicles(peers, tmp_path):
         "start": True,
     }
     with serve(db, port, "--sim", "0") as proc:
-        r = httpx.post(f"{base}/api/missions", json=body, timeout=60)
+        r = httpx.post(f"{base}/api/missions", json=body, headers=CSRF, timeout=60)
         assert r.status_code == 201, r.text
         mid = r.json()["mission"]
         wait_for(lambda: len(get(f"/api/missions/{mid}/visits")) >= 3, GUARD, "visits")
         busy = max(range(2), key=lambda k: len(aps[k].reached))
-        assert httpx.post(f"{base}/api/missions/{mid}/uavs/{busy}/rtl", timeout=10).is_success
+        rtl = f"{base}/api/missions/{mid}/uavs/{busy + 1}/rtl"  # the API counts UAVs from 1
+        assert httpx.post(rtl, headers=CSRF, timeout=10).is_success
         wait_for(lambda: aps[busy].mode == 6, GUARD, "the RTL flown")  # ArduCopter RTL
         clock = get(f"/api/missions/{mid}")["clock"]
         os.kill(proc.pid, signal.SIGKILL)
@@ -432,7 +433,7 @@ def test_server_sigkill_mid_flight_with_two_vehicles(peers, tmp_path):
     assert "refused" not in kinds and "lost" not in kinds and "no_telemetry" not in kinds, evs
     assert state["clock"] > clock
     for v in visits:  # every visit on the track of the UAV it is credited to
-        track = track_xy(inst, aps[v["uav"]])
+        track = track_xy(inst, aps[v["uav"] - 1])  # UAVs from 1 in the API
         assert distance_to_track(inst.coords[v["node"]], track) <= 5.0, v
     for ap in aps:  # one take-off and one landing each, both home
         assert ap.texts.count("Disarming motors") == 1 and ap.landed

@@ -484,7 +484,7 @@ def create_app(
     api = APIRouter(prefix="/api", dependencies=[Depends(authorize)], responses=ERRORS)
     _add_routes(api, service)
     app.include_router(api)
-    app.include_router(tile_routes(offline))
+    app.include_router(tile_routes(offline), responses=ERRORS)
     for extra in (basemap_routes(offline, online), incident_routes(service)):
         app.include_router(extra, dependencies=[Depends(authorize)], responses=ERRORS)
     _add_stream(app, service, settings, check_token, _origin_ok, limiter, _client)

@@ -271,7 +271,17 @@ def incident_routes(service: C2Service) -> APIRouter:
         service.get(mid)
         return _list(mid)
 
-    @router.get("/sightings/export", tags=["sightings"])
+    @router.get(
+        "/sightings/export",
+        tags=["sightings"],
+        response_class=Response,
+        responses={
+            200: {
+                "content": {"application/geo+json": {}, "application/vnd.google-earth.kml+xml": {}},
+                "description": "the sightings as a GeoJSON or KML file",
+            }
+        },
+    )
     def export(
         mid: str, format: Annotated[str, Query(pattern="^(geojson|kml)$")] = "geojson"
     ) -> Response:

@@ -232,7 +232,13 @@ class Store:
             if not database or database == ":memory:":
                 return
             path = f"{database}.lock"
-            handle = open(path, "a+")  # kept open: it is the lock
+            try:
+                handle = open(path, "a+")  # kept open: it is the lock
+            except OSError as err:
+                raise SwarmSearchError(
+                    f"--db {database}: cannot open the database there "
+                    f"({err.strerror or err}: {path})"
+                ) from None
             try:
                 fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except OSError:

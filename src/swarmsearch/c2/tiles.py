@@ -123,7 +123,17 @@ def tile_routes(basemap: MBTiles | None) -> APIRouter:
     """``/tiles/{z}/{x}/{y}``: the offline base map's tiles (404 without one)."""
     router = APIRouter(tags=["map"])
 
-    @router.get("/tiles/{z}/{x}/{y}")
+    @router.get(
+        "/tiles/{z}/{x}/{y}",
+        response_class=Response,
+        responses={
+            200: {
+                "content": {m: {} for m in sorted(set(_MEDIA.values()))},
+                "description": "a tile",
+            },
+            204: {"description": "the file has no tile there"},
+        },
+    )
     def tile(
         z: Annotated[int, PathParam(ge=0, le=MAX_ZOOM)],
         x: Annotated[int, PathParam(ge=0)],
