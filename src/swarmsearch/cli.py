@@ -509,11 +509,17 @@ def _run(argv: Sequence[str] | None) -> int:
         format="swarmsearch: %(levelname)s: %(message)s",
     )
     try:
-        with _CtrlC():
+        with _CtrlC() as ctrl:
             preflight = getattr(args, "preflight", None)
             if preflight is not None:
                 preflight(args)
-            return int(args.func(args))
+            try:
+                return int(args.func(args))
+            except SystemExit:
+                # uvicorn exits 3 when a Ctrl-C lands during its start-up: still a Ctrl-C
+                if ctrl.seen:
+                    raise KeyboardInterrupt from None
+                raise
     except SwarmSearchError as err:
         return _fail(err)
     except OSError as err:  # a file or device the user named: missing, a folder, no access
