@@ -2,15 +2,12 @@
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from swarmsearch.airspace import flown_path
-from swarmsearch.errors import SwarmSearchError
 from swarmsearch.plan import Plan
 
 if TYPE_CHECKING:
@@ -106,19 +103,8 @@ def save_figure_atomic(fig: Figure, path: str | Path, *, dpi: int) -> None:
     An existing file is replaced only by a complete one; a failure leaves no partial file.
     The folder is created if needed, as for the JSON outputs.
     """
+    from swarmsearch.atomic import write_atomic
+
     path = Path(path)
     fmt = path.suffix.lstrip(".").lower()
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    except OSError as err:
-        raise SwarmSearchError(f"{path}: cannot write: {err.strerror or err}") from None
-    try:
-        with os.fdopen(fd, "wb") as f:
-            fig.savefig(f, format=fmt, dpi=dpi)
-        os.replace(tmp, path)
-    except BaseException as err:
-        Path(tmp).unlink(missing_ok=True)
-        if isinstance(err, OSError):
-            raise SwarmSearchError(f"{path}: cannot write: {err.strerror or err}") from None
-        raise
+    write_atomic(path, lambda f: fig.savefig(f, format=fmt, dpi=dpi), binary=True)
