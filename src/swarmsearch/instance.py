@@ -628,17 +628,15 @@ def read_json(path: str | Path) -> Any:
 
 
 def write_json_atomic(path: str | Path, data: Any) -> None:
-    """Write JSON next to ``path`` and rename it into place, so no half file is left."""
-    path = Path(path)
-    if path.parent and not path.parent.exists():
-        path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
+    """Write JSON next to ``path`` and rename it into place, so no half file is left
+    (:func:`swarmsearch.atomic.write_atomic`)."""
+    from swarmsearch.atomic import write_atomic
+
     try:
-        tmp.write_text(json.dumps(data, allow_nan=False), encoding="utf-8")
-        tmp.replace(path)
-    except OSError as err:
-        tmp.unlink(missing_ok=True)
+        text = json.dumps(data, allow_nan=False)
+    except ValueError as err:  # a NaN or infinity: JSON has none
         raise SwarmSearchError(f"{path}: cannot write: {err}") from None
+    write_atomic(path, lambda f: f.write(text))
 
 
 # -- validation ---------------------------------------------------------------------------------
