@@ -537,7 +537,8 @@ def test_draw_area_hole_and_zone_then_plan_and_fly(browser: Any, server: str, sh
         pg.click("#p-fly")
         pg.click("#confirm-yes")
         wait_for(lambda: pg.get_attribute("#m-state", "data-value") == "running", 10, "flying")
-        assert not pg.is_visible("#plan-panel")
+        # the stream may say "running" before the page's own start request has returned
+        wait_for(lambda: not pg.is_visible("#plan-panel"), 10, "the plan panel to close")
         wait_for(lambda: len(_fleet(pg)) == 3, 10, "three UAVs")
         assert [u["uav"] for u in _fleet(pg)] == [1, 2, 3]  # people count from 1
         assert p.errors == []
