@@ -321,3 +321,42 @@ def test_replan_and_export_endpoints(tmp_path: Path) -> None:
         assert c.post("/api/missions/nope/replan").status_code == 404
         assert c.get("/api/missions/nope/export").status_code == 404
         assert c.get("/static/app.js").status_code == 200
+
+
+def test_the_operator_sets_the_wind_and_the_mission_replans_with_it(client, app):
+    """POST /wind: both forms, the replan it causes, the event, and bad winds refused."""
+    m = _create(client, name="w", budget_min=6, budget_max=6)
+    mid = m["mission"]
+    assert m["wind"] == [0.0, 0.0]
+    assert client.post(f"/api/missions/{mid}/start").status_code == 200
+    app.state.service.tick(1.0)
+    before = client.get(f"/api/missions/{mid}").json()["plan_version"]
+    r = client.post(f"/api/missions/{mid}/wind", json={"speed": 4.0, "from_deg": 270.0})
+    assert r.status_code == 200, r.text
+    wx, wy = r.json()["wind"]
+    assert abs(wx - 4.0) < 1e-9 and abs(wy) < 1e-9  # a west wind blows towards the east
+    app.state.service.tick(1.0)
+    after = client.get(f"/api/missions/{mid}").json()
+    assert after["plan_version"] > before
+    inst = client.get(f"/api/missions/{mid}/instance").json()
+    assert inst["wind"] == [wx, wy]
+    events = client.get(f"/api/missions/{mid}/events").json()
+    assert any(e["kind"] == "wind" and "from 270" in e["message"] for e in events)
+    r = client.post(f"/api/missions/{mid}/wind", json={"wind": [-2.0, 1.5]})
+    assert r.status_code == 200 and r.json()["wind"] == [-2.0, 1.5]
+    for bad in (
+        {"wind": [50.0, 0.0]},  # faster than the UAVs
+        {"speed": 3.0},  # no direction
+        {"wind": [1.0, 2.0], "speed": 3.0, "from_deg": 10.0},  # both forms
+        {"wind": [1.0]},
+    ):
+        r = client.post(f"/api/missions/{mid}/wind", json=bad)
+        assert r.status_code == 422, (bad, r.text)
+        assert len(r.json()["detail"].splitlines()) == 1
+    r = client.post(
+        f"/api/missions/{mid}/wind",
+        content=b'{"wind": [NaN, 0]}',
+        headers={"content-type": "application/json"},
+    )
+    assert r.status_code == 422
+    assert client.get(f"/api/missions/{mid}/instance").json()["wind"] == [-2.0, 1.5]

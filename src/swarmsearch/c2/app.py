@@ -52,7 +52,7 @@ from fastapi.staticfiles import StaticFiles
 
 import swarmsearch
 from swarmsearch.c2.mission import MissionStateError, UnknownUavError
-from swarmsearch.c2.schemas import MAX_INT, Error, Fault, MissionRequest, error_line
+from swarmsearch.c2.schemas import MAX_INT, Error, Fault, MissionRequest, Wind, error_line
 from swarmsearch.c2.service import (
     LAG,
     C2Service,
@@ -583,6 +583,14 @@ def _add_routes(api: APIRouter, service: C2Service) -> None:
             media_type="application/zip",
             headers={"Content-Disposition": f'attachment; filename="{name}"'},
         )
+
+    @api.post("/missions/{mid}/wind", tags=["commands"])
+    def set_wind(mid: MissionId, body: Wind) -> dict[str, Any]:
+        """Plan with this wind from now on (a running mission replans at once); telemetry
+        may correct it later. 422 when it is too close to the slowest UAV's airspeed."""
+        with service.changing(mid) as engine:
+            engine.set_wind(list(body.vector()))
+            return engine.state_message()
 
     @api.post("/missions/{mid}/faults", tags=["simulator"])
     def inject(mid: MissionId, fault: Fault) -> dict[str, Any]:

@@ -920,6 +920,7 @@ class MissionEngine:
             "progress": len(set(self.visited) | {self.instance.source}) / len(planned),
             "plan_version": self.version,
             "planner": self.planner,
+            "wind": list(self.instance.wind),  # planned with (m/s towards east, north)
             "degraded": self.failures > 0,
             "failures": self.failures,
             "last_error": self.last_error,

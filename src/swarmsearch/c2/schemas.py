@@ -187,6 +187,34 @@ class MissionRequest(_Strict):
         return {k: getattr(self, k) for k in keys}
 
 
+class Wind(_Strict):
+    """The wind to plan with, from the operator or a forecast: either ``wind`` (the vector
+    ``[wx, wy]`` in m/s the air moves towards, east/north) or ``speed`` with ``from_deg``
+    (meteorological: where it blows from, degrees true)."""
+
+    wind: (
+        Annotated[list[Annotated[float, Field(ge=-100, le=100)]], Field(min_length=2, max_length=2)]
+        | None
+    ) = None
+    speed: Annotated[float, Field(ge=0, le=100, description="m/s")] | None = None
+    from_deg: Annotated[float, Field(ge=0, le=360, description="degrees true")] | None = None
+
+    @model_validator(mode="after")
+    def _one_form(self) -> Wind:
+        if (self.wind is None) == (self.speed is None or self.from_deg is None):
+            raise ValueError("give either 'wind' [wx, wy] or both 'speed' and 'from_deg'")
+        return self
+
+    def vector(self) -> tuple[float, float]:
+        """``(wx, wy)`` in m/s."""
+        if self.wind is not None:
+            return (float(self.wind[0]), float(self.wind[1]))
+        from swarmsearch.flight import wind_from
+
+        assert self.speed is not None and self.from_deg is not None
+        return wind_from(self.speed, self.from_deg)
+
+
 class Fault(_Strict):
     """A simulator fault: ``battery_drop`` (``amount``, fraction of a full battery),
     ``lost``, ``return_early`` (these three name a ``uav``) or ``join`` (``budget`` s)."""
