@@ -9,6 +9,20 @@ import { forward as mgrsForward } from "./vendor/mgrs/mgrs.esm.js";
 
 const L = window.L;
 
+// Leaflet 1.9's canvas renderer can be asked to draw after its map was removed (an
+// animation frame or a zoom end still pending when the page re-creates the map): it then
+// throws "Cannot read properties of undefined (reading 'save')". Drawing on a renderer
+// that has no canvas any more is meaningless, so those calls are skipped (the vendored
+// file stays unmodified).
+for (const name of ["_redraw", "_update", "_updatePaths", "_draw", "_clear", "_updateStyle"]) {
+  const orig = L.Canvas.prototype[name];
+  if (typeof orig !== "function") continue;
+  L.Canvas.prototype[name] = function guarded(...args) {
+    if (!this._ctx) return undefined;
+    return orig.apply(this, args);
+  };
+}
+
 export const STATUS_LABEL = {
   idle: "on ground",
   flying: "flying",
