@@ -256,6 +256,10 @@ def route_mission(
     return items, seqs
 
 
+class _NoFreshTelemetry(SwarmSearchError):
+    """A command found no fresh telemetry to decide on: it waits, it is not refused."""
+
+
 class _Link:
     """One vehicle: its connection, telemetry cache and command worker."""
 
@@ -290,6 +294,8 @@ class _Link:
         self.connected_at = math.inf
         self.quiet_since: float | None = None  # no fresh position/battery since then
         self.quiet_alerted = False
+        #: The command waiting for fresh telemetry (said once, then retried quietly).
+        self._waiting: tuple[str, tuple[int, ...]] | None = None
         #: Last fresh position in the instance's metres (engine thread), to route from.
         self.last_xy: tuple[float, float] | None = None
         self.thread = threading.Thread(target=self._run, name=f"mavlink-uav{uav + 1}", daemon=True)
@@ -369,9 +375,29 @@ class _Link:
                 self.busy = kind
             ok = False
             began = time.monotonic()
+            retry = False
             try:
                 self._execute(kind, route, missions)
                 self.error, ok = None, True
+                self._waiting = None
+            except _NoFreshTelemetry as err:
+                # nothing was decided: keep the command until the vehicle reports (a newer
+                # command replaces it); say so once, not at every try
+                self.error = str(err)
+                with self.lock:
+                    if self.pending is None and not self.closed:
+                        self.pending = (kind, route, missions)
+                        retry = True
+                first = self._waiting != (kind, tuple(route))
+                self._waiting = (kind, tuple(route))
+                if first:
+                    logger.warning("%s (%s): %s waits: %s", self.name, self.url, kind, self.error)
+                    with self.lock:
+                        self.notices.append(
+                            Notice("no_telemetry", f"{self.name}: {kind} waits: {self.error}")
+                        )
+                elif retry:
+                    continue
             except SwarmSearchError as err:
                 self.error = self._with_reason(str(err), began)
                 logger.warning("%s (%s): %s failed: %s", self.name, self.url, kind, self.error)
@@ -513,9 +539,9 @@ class _Link:
         if not self._wait(self._fresh_state, self.fleet.timeout):
             if self.pending is not None or self.closed:
                 return  # replaced by a newer command
-            raise SwarmSearchError(
+            raise _NoFreshTelemetry(
                 f"no fresh telemetry (heartbeat, landed state; in the air a position) within "
-                f"{self.fleet.timeout:g} s: nothing decided, nothing sent"
+                f"{self.fleet.timeout:g} s: nothing decided, nothing sent yet"
             )
         nodes = route_nodes(route, self.fleet.instance.source)
         if kind == "rtl" or (kind == "upload" and not nodes):
