@@ -13,10 +13,11 @@ from __future__ import annotations
 import argparse
 import csv
 import io
-import os
 import tempfile
 from collections.abc import Sequence
 from pathlib import Path
+
+from swarmsearch.atomic import write_text_atomic
 
 #: The committed results.
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -67,9 +68,7 @@ def write_text(folder: Path, name: str, text: str) -> Path:
         old = path.read_text(encoding="utf-8")
         if NOTES in old:
             text = text.rstrip("\n") + "\n\n" + old[old.index(NOTES) :]
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
+    write_text_atomic(path, text)
     print(f"wrote {path}")
     return path
 

@@ -20,19 +20,15 @@ import asyncio
 import json
 import os
 import platform
-import socket
 import statistics
-import subprocess
-import sys
-import tempfile
 import time
-from pathlib import Path
 from typing import Any
 
 import httpx
 import websockets
 
 from _results import add_options, output_dir, write_text
+from _server import c2_server
 from swarmsearch.c2.study import run_study
 
 
@@ -55,12 +51,6 @@ def study() -> list[dict[str, Any]]:
             f"vs offline {figures['offline_mean']:.1%} ({figures['seconds']:.1f} s)"
         )
     return rows
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 async def _client(url: str, stop: float, counts: list[int], i: int) -> None:
@@ -112,39 +102,16 @@ async def _load(base: str, mid: str, clients: int, duration: float) -> dict[str,
 
 
 def load(duration: float, clients: int, uavs: int) -> dict[str, Any]:
-    port = _free_port()
-    base = f"http://127.0.0.1:{port}"
-    with tempfile.TemporaryDirectory() as tmp:
-        db = Path(tmp) / "bench.db"
-        cmd = [sys.executable, "-m", "swarmsearch", "serve", "--port", str(port)]
-        cmd += ["--db", str(db), "--sim", "0", "--host", "127.0.0.1"]
-        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, env=dict(os.environ))
-        try:
-            deadline = time.monotonic() + 30
-            while True:
-                try:
-                    if httpx.get(f"{base}/api/health", timeout=1).is_success:
-                        break
-                except httpx.TransportError:
-                    pass
-                if time.monotonic() > deadline or proc.poll() is not None:
-                    raise RuntimeError("the server did not start")
-                time.sleep(0.1)
-            body = {"generator": "grid", "rows": 20, "cols": 20, "width": 2000, "height": 2000}
-            body |= {"n_uavs": uavs, "budget_min": 20, "budget_max": 30, "start": True}
-            csrf = {"X-Swarmsearch-CSRF": "1"}  # the same-origin proof of a token-less server
-            r = httpx.post(f"{base}/api/missions", json=body, headers=csrf, timeout=30)
-            r.raise_for_status()
-            mid = r.json()["mission"]
-            out = asyncio.run(_load(base, mid, clients, duration))
-            out |= {"uavs": uavs, "clients": clients, "duration_s": duration}
-            out["db_bytes"] = sum(p.stat().st_size for p in Path(tmp).glob("bench.db*"))
-        finally:
-            proc.terminate()
-            try:
-                proc.wait(10)
-            except subprocess.TimeoutExpired:
-                proc.kill()
+    with c2_server(start_timeout=30.0) as (base, folder):
+        body = {"generator": "grid", "rows": 20, "cols": 20, "width": 2000, "height": 2000}
+        body |= {"n_uavs": uavs, "budget_min": 20, "budget_max": 30, "start": True}
+        csrf = {"X-Swarmsearch-CSRF": "1"}  # the same-origin proof of a token-less server
+        r = httpx.post(f"{base}/api/missions", json=body, headers=csrf, timeout=30)
+        r.raise_for_status()
+        mid = r.json()["mission"]
+        out = asyncio.run(_load(base, mid, clients, duration))
+        out |= {"uavs": uavs, "clients": clients, "duration_s": duration}
+        out["db_bytes"] = sum(p.stat().st_size for p in folder.glob("bench.db*"))
     print(
         f"load: {out['delivered']} messages to {clients} clients "
         f"({out['per_client_min']}..{out['per_client_mean']:.0f} per client, "

@@ -12,7 +12,8 @@ state messages as they arrive (the tick period, 100 ms nominal: p50 / p99 / max 
 the longest gap) and A's REST latency. ``--src`` runs the server from another source
 tree (e.g. an older checkout) for comparison; this checkout runs with ``--plan-in
 process`` and ``--plan-in thread``. Results go to
-``benchmarks/results/c2-replan.md`` only with ``--write``.
+``benchmarks/results/c2-replan.md`` only with ``--write`` (else a new temporary folder or
+``--out DIR``, as every benchmark: ``benchmarks/_results.py``).
 """
 
 from __future__ import annotations
@@ -25,28 +26,18 @@ import math
 import os
 import platform
 import statistics
-import subprocess
-import sys
-import tempfile
 import threading
 import time
-from pathlib import Path
 from typing import Any
 
 import httpx
 import websockets
 
-RESULTS = Path(__file__).parent / "results"
+from _results import add_options, output_dir, write_text
+from _server import c2_server
+
 PLANNER = "pyvrp"
 HEADERS = {"X-Swarmsearch-CSRF": "1"}
-
-
-def _free_port() -> int:
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def _mission(base: str, rows: int, uavs: int, planner: str, limit: float) -> str:
@@ -100,52 +91,27 @@ def _poll(base: str, mid: str, stop: threading.Event, out: list[tuple[float, flo
 def run(
     limit: float, baseline: float, src: str | None, extra: tuple[str, ...] = ()
 ) -> dict[str, Any]:
-    port = _free_port()
-    base = f"http://127.0.0.1:{port}"
-    env = dict(os.environ)
-    if src:
-        env["PYTHONPATH"] = str(Path(src).resolve())
-    with tempfile.TemporaryDirectory() as tmp:
-        cmd = [sys.executable, "-m", "swarmsearch", "serve", "--port", str(port), "--sim", "0"]
-        cmd += ["--db", str(Path(tmp) / "bench.db"), "--host", "127.0.0.1", *extra]
-        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, env=env, cwd=tmp)
-        try:
-            deadline = time.monotonic() + 60
-            while True:
-                try:
-                    if httpx.get(f"{base}/api/health", timeout=1).is_success:
-                        break
-                except httpx.TransportError:
-                    pass
-                if time.monotonic() > deadline or proc.poll() is not None:
-                    raise RuntimeError("the server did not start")
-                time.sleep(0.1)
-            a = _mission(base, 10, 4, "dp", 2.0)
-            b = _mission(base, 20, 8, PLANNER, limit)
-            stop = threading.Event()
-            arrivals: list[float] = []
-            polls: list[tuple[float, float]] = []
-            url = base.replace("http", "ws") + f"/api/missions/{a}/stream"
-            follower = threading.Thread(target=lambda: asyncio.run(_follow(url, stop, arrivals)))
-            poller = threading.Thread(target=_poll, args=(base, a, stop, polls))
-            follower.start()
-            poller.start()
-            time.sleep(baseline)
-            began = time.monotonic()
-            r = httpx.post(f"{base}/api/missions/{b}/replan", headers=HEADERS, timeout=limit * 10)
-            r.raise_for_status()
-            ended = time.monotonic()
-            time.sleep(1.0)
-            stop.set()
-            follower.join(10)
-            poller.join(70)
-            plans = httpx.get(f"{base}/api/missions/{b}/plans", timeout=10).json()
-        finally:
-            proc.terminate()
-            try:
-                proc.wait(10)
-            except subprocess.TimeoutExpired:
-                proc.kill()
+    with c2_server(*extra, src=src) as (base, _):
+        a = _mission(base, 10, 4, "dp", 2.0)
+        b = _mission(base, 20, 8, PLANNER, limit)
+        stop = threading.Event()
+        arrivals: list[float] = []
+        polls: list[tuple[float, float]] = []
+        url = base.replace("http", "ws") + f"/api/missions/{a}/stream"
+        follower = threading.Thread(target=lambda: asyncio.run(_follow(url, stop, arrivals)))
+        poller = threading.Thread(target=_poll, args=(base, a, stop, polls))
+        follower.start()
+        poller.start()
+        time.sleep(baseline)
+        began = time.monotonic()
+        r = httpx.post(f"{base}/api/missions/{b}/replan", headers=HEADERS, timeout=limit * 10)
+        r.raise_for_status()
+        ended = time.monotonic()
+        time.sleep(1.0)
+        stop.set()
+        follower.join(10)
+        poller.join(70)
+        plans = httpx.get(f"{base}/api/missions/{b}/plans", timeout=10).json()
     start = arrivals[0] if arrivals else began
     before = [t for t in arrivals if start + 1.0 <= t < began]
     # the replan's window with the last message before it and the first after it, so
@@ -206,19 +172,18 @@ def main() -> None:
     parser.add_argument("--limit", type=float, default=10.0, help="B's replan time limit, s")
     parser.add_argument("--baseline", type=float, default=5.0, help="s before the replan")
     parser.add_argument("--src", action="append", default=[], help="another source tree")
-    parser.add_argument("--write", action="store_true", help="write benchmarks/results/")
+    add_options(parser)
     args = parser.parse_args()
+    # the committed table has a row for an older checkout (--src): a run without one is partial
+    out = output_dir(parser, args, skipped=[] if args.src else ["a run without --src"])
     rows = [run(args.limit, args.baseline, None, ("--plan-in", "process"))]
     rows.append(run(args.limit, args.baseline, None, ("--plan-in", "thread")))
     rows += [run(args.limit, args.baseline, src) for src in args.src]
     print(json.dumps(rows, indent=1))
     text = report(rows)
     print(text)
-    if args.write:
-        RESULTS.mkdir(exist_ok=True)
-        (RESULTS / "c2-replan.md").write_text(text)
-        (RESULTS / "c2-replan.json").write_text(json.dumps(rows, indent=1) + "\n")
-        print(f"wrote {RESULTS / 'c2-replan.md'}")
+    write_text(out, "c2-replan.md", text)
+    write_text(out, "c2-replan.json", json.dumps(rows, indent=1) + "\n")
 
 
 if __name__ == "__main__":

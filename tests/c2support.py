@@ -15,6 +15,14 @@ from typing import Any
 
 import httpx
 
+#: A small generated mission for the API tests: a 6 x 6 grid, 3 UAVs.
+GRID = {"generator": "grid", "rows": 6, "cols": 6, "width": 600, "height": 600, "n_uavs": 3}
+#: A plain GeoJSON polygon of about 750 m x 1.1 km near Zurich (the API tests' area).
+SQUARE_AREA = {
+    "type": "Polygon",
+    "coordinates": [[[8.54, 47.37], [8.55, 47.37], [8.55, 47.38], [8.54, 47.38], [8.54, 47.37]]],
+}
+
 # about 800 m x 800 m near Zurich; the launch point just south-west of it
 AREA = {
     "type": "Feature",

@@ -11,7 +11,8 @@ from typing import Any
 import pytest
 
 from c2support import AREA as WEB_AREA
-from c2support import local_client
+from c2support import GRID, local_client
+from c2support import SQUARE_AREA as AREA
 
 with warnings.catch_warnings():
     warnings.simplefilter("ignore")
@@ -21,12 +22,6 @@ from starlette.websockets import WebSocketDisconnect
 
 from swarmsearch import generators
 from swarmsearch.c2.app import create_app
-
-GRID = {"generator": "grid", "rows": 6, "cols": 6, "width": 600, "height": 600, "n_uavs": 3}
-AREA = {
-    "type": "Polygon",
-    "coordinates": [[[8.54, 47.37], [8.55, 47.37], [8.55, 47.38], [8.54, 47.38], [8.54, 47.37]]],
-}
 
 
 @pytest.fixture

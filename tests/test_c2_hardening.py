@@ -21,7 +21,15 @@ from typing import Any
 import httpx
 import pytest
 
-from c2support import CSRF, free_port, local_client, two_servers_refused, wait_for
+from c2support import (
+    CSRF,
+    GRID,
+    free_port,
+    local_client,
+    two_servers_refused,
+    wait_for,
+)
+from c2support import SQUARE_AREA as AREA
 
 pytest.importorskip("fastapi")
 with warnings.catch_warnings():
@@ -35,11 +43,6 @@ from swarmsearch.c2.service import Hub
 from swarmsearch.c2.settings import Operator, ServerSettings
 from swarmsearch.c2.store import DatabaseInUseError, Store
 
-GRID = {"generator": "grid", "rows": 6, "cols": 6, "width": 600, "height": 600, "n_uavs": 3}
-AREA = {
-    "type": "Polygon",
-    "coordinates": [[[8.54, 47.37], [8.55, 47.37], [8.55, 47.38], [8.54, 47.38], [8.54, 47.37]]],
-}
 WORLD = {
     "type": "Polygon",
     "coordinates": [[[-180, -85], [180, -85], [180, 85], [-180, 85], [-180, -85]]],

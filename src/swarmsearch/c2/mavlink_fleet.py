@@ -256,6 +256,12 @@ def route_mission(
     return items, seqs
 
 
+#: Telemetry kinds kept as they come, each in the vehicle state's field of that name.
+_PLAIN_TELEMETRY = frozenset(
+    {"battery", "flight_mode", "landed_state", "armed", "gps_fix", "prearm"}
+)
+
+
 class _NoFreshTelemetry(SwarmSearchError):
     """A command found no fresh telemetry to decide on: it waits, it is not refused."""
 
@@ -615,18 +621,8 @@ class _Link:
                 st.lat, st.lon, st.alt = value
                 if self.flown is not None:
                     self.fixes.append((st.lat, st.lon))
-            elif kind == "battery":
-                st.battery = value
-            elif kind == "flight_mode":
-                st.flight_mode = value
-            elif kind == "landed_state":
-                st.landed_state = value
-            elif kind == "armed":
-                st.armed = value
-            elif kind == "gps_fix":
-                st.gps_fix = value
-            elif kind == "prearm":
-                st.prearm = value
+            elif kind in _PLAIN_TELEMETRY:
+                setattr(st, kind, value)
             elif kind == "current":
                 st.current = value
                 self._progress(*value)
