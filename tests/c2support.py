@@ -23,6 +23,15 @@ SQUARE_AREA = {
     "coordinates": [[[8.54, 47.37], [8.55, 47.37], [8.55, 47.38], [8.54, 47.38], [8.54, 47.37]]],
 }
 
+#: A small area (about 150 m x 130 m) and its launch point for the MAVLink tests.
+MAVLINK_AREA = {
+    "type": "Polygon",
+    "coordinates": [
+        [[8.5400, 47.3700], [8.5420, 47.3700], [8.5420, 47.3712], [8.5400, 47.3712], [8.54, 47.37]]
+    ],
+}
+MAVLINK_LAUNCH = (47.3695, 8.5395)
+
 # about 800 m x 800 m near Zurich; the launch point just south-west of it
 AREA = {
     "type": "Feature",

@@ -3,6 +3,7 @@ from __future__ import annotations
 import os
 import sys
 from pathlib import Path
+from typing import Any
 
 import pytest
 from hypothesis import settings
@@ -32,3 +33,20 @@ def top_dir() -> Path:
     if not TOP_DIR.is_dir():
         pytest.skip(f"no TOP benchmark folder at {TOP_DIR} (set SWARMSEARCH_TOP_DIR)")
     return TOP_DIR
+
+
+@pytest.fixture
+def app(tmp_path: Path) -> Any:
+    """A C2 app on a fresh SQLite database, without its ticker (tests tick it)."""
+    from swarmsearch.c2.app import create_app
+
+    return create_app(str(tmp_path / "c2.db"), run_engine=False)
+
+
+@pytest.fixture
+def client(app: Any) -> Any:
+    """FastAPI's test client for ``app``, as the server's own page would call it."""
+    from c2support import local_client
+
+    with local_client(app) as c:
+        yield c

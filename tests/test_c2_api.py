@@ -24,17 +24,6 @@ from swarmsearch import generators
 from swarmsearch.c2.app import create_app
 
 
-@pytest.fixture
-def app(tmp_path: Path) -> Any:
-    return create_app(str(tmp_path / "c2.db"), run_engine=False)
-
-
-@pytest.fixture
-def client(app: Any) -> Any:
-    with local_client(app) as c:
-        yield c
-
-
 def _create(client: Any, **body: Any) -> dict[str, Any]:
     r = client.post("/api/missions", json={**GRID, **body})
     assert r.status_code == 201, r.text

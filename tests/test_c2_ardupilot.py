@@ -25,6 +25,8 @@ import pytest
 
 from ardupilot_peer import AUTO, ArduCopterPeer
 from c2support import CSRF, free_port, free_udp_port, wait_for
+from c2support import MAVLINK_AREA as AREA
+from c2support import MAVLINK_LAUNCH as LAUNCH
 from swarmsearch import geo
 from swarmsearch.c2.fleet import make_fleet, restore_fleet
 from swarmsearch.c2.mission import MissionEngine
@@ -43,13 +45,6 @@ except Exception as err:  # the native library cannot load on this machine
 
 mavsdk.log_subscribe(lambda *_: True)
 
-AREA = {
-    "type": "Polygon",
-    "coordinates": [
-        [[8.5400, 47.3700], [8.5420, 47.3700], [8.5420, 47.3712], [8.5400, 47.3712], [8.54, 47.37]]
-    ],
-}
-LAUNCH = (47.3695, 8.5395)
 GUARD = 30.0  # s: failure guard of every wait
 
 

@@ -15,7 +15,6 @@ import subprocess
 import sys
 import threading
 import warnings
-from pathlib import Path
 from typing import Any
 
 import httpx
@@ -47,17 +46,6 @@ WORLD = {
     "type": "Polygon",
     "coordinates": [[[-180, -85], [180, -85], [180, 85], [-180, 85], [-180, -85]]],
 }
-
-
-@pytest.fixture
-def app(tmp_path: Path) -> Any:
-    return create_app(str(tmp_path / "c2.db"), run_engine=False)
-
-
-@pytest.fixture
-def client(app: Any) -> Any:
-    with local_client(app) as c:
-        yield c
 
 
 def _raw(client: Any, path: str, text: str) -> Any:

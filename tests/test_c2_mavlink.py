@@ -17,6 +17,8 @@ from typing import Any
 import numpy as np
 import pytest
 
+from c2support import MAVLINK_AREA as AREA
+from c2support import MAVLINK_LAUNCH as LAUNCH
 from c2support import free_udp_port, wait_for
 from needs import unavailable
 from swarmsearch import geo
@@ -37,14 +39,6 @@ except Exception as err:  # not installed, or the native library cannot load her
 from swarmsearch.c2.mavlink_fleet import MavlinkFleet
 
 mavsdk.log_subscribe(lambda *_: True)
-
-AREA = {
-    "type": "Polygon",
-    "coordinates": [
-        [[8.5400, 47.3700], [8.5420, 47.3700], [8.5420, 47.3712], [8.5400, 47.3712], [8.54, 47.37]]
-    ],
-}
-LAUNCH = (47.3695, 8.5395)
 
 
 def geo_instance(n_uavs: int = 1) -> Instance:
