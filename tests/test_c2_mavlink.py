@@ -288,6 +288,42 @@ def test_a_reupload_in_flight_starts_the_new_mission_at_its_first_node(autopilot
         fleet.close()
 
 
+def test_a_route_given_before_a_reach_was_reported_is_not_uploaded_again(autopilots):
+    """The engine replans from the visits reported so far; a node reached since (known to
+    the link, not yet reported) leaves the route it gives unchanged for the vehicle."""
+    inst = geo_instance()
+    ap = autopilots()
+    fleet = make_fleet("mavlink", inst, {"connections": [ap.url], "timeout": 5})
+    assert isinstance(fleet, MavlinkFleet)
+    try:
+        route = [3, 1, 4, 2, inst.source]
+        fleet.upload(0, route)
+        assert ap.uploaded.wait(20.0)
+        wait_for(lambda: "MISSION" in ap.modes)
+        lon, lat = lonlat_of(inst, 3)
+        ap.landed(tls.LandedState.IN_AIR)
+        ap.publish(lat, lon, 0.9)
+        collect(fleet, lambda t, _: t.mode == "mission")
+        link = fleet.links[0]
+        for _ in range(3):  # takeoff, speed, the first waypoint
+            ap.mission.set_current_item_complete()
+
+        def reached_unreported() -> bool:
+            with link.lock:
+                return link.flown is not None and bool(link.flown.reached)
+
+        wait_for(reached_unreported)  # no advance(): the engine has not heard of it
+        fleet.upload(0, route)  # the engine's route, still with node 3
+        fleet.upload(0, route[1:])  # and once it heard
+        with link.lock:
+            assert (link.pending, link.busy) == (None, None)
+        assert ap.uploads == 1
+        fleet.upload(0, [4, 1, 2, inst.source])  # a real change is sent
+        wait_for(lambda: ap.uploads == 2)
+    finally:
+        fleet.close()
+
+
 def test_engine_flies_a_plan_on_two_vehicles(autopilots):
     inst = geo_instance(2)
     aps = [autopilots(), autopilots()]

@@ -349,6 +349,17 @@ class _Link:
         if busy == "upload" and vehicle is not None:
             vehicle.cancel_upload()  # the new command is what counts now
 
+    def _unreported_reached_dropped(self, nodes: list[int]) -> list[int]:
+        """``nodes`` without its leading nodes reached but not yet reported: the engine
+        planned from the visits reported so far, so its route may still begin with nodes
+        the vehicle has flown over since (on MAVSDK's thread); for the vehicle that route is
+        the mission it is flying, and uploading it again would restart its leg."""
+        unreported = set(self.reached)
+        start = 0
+        while start < len(nodes) and nodes[start] in unreported:
+            start += 1
+        return nodes[start:]
+
     def _flying(self, nodes: list[int]) -> bool:
         """Whether the vehicle is flying our mission and has exactly ``nodes`` left."""
         st = self.state
@@ -357,7 +368,7 @@ class _Link:
             and self.pending is None
             and self.busy is None
             and (FLIGHT_MODES.get(st.flight_mode or "") == "mission" or self.intent == "mission")
-            and self.flown.remaining() == nodes
+            and self._unreported_reached_dropped(nodes) == self.flown.remaining()
         )
 
     # -- worker thread -------------------------------------------------------------------------
