@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+import importlib.metadata
 import json
 import subprocess
 import sys
@@ -423,6 +424,29 @@ def test_ctrl_c_while_planning_exits_130_in_one_line(tmp_path):
     assert "planning swarm" in seen
     assert code == 130 and rest == "swarmsearch: interrupted\n"
     assert not (tmp_path / "p.json").exists()
+
+
+def test_ctrl_c_while_the_command_line_loads_exits_130_in_one_line(tmp_path):
+    # the console script's entry imports swarmsearch.cli inside its guard: a Ctrl-C that
+    # lands during that import (made certain here) ends in one line, not a traceback
+    code = (
+        "import builtins, sys\n"
+        "real = builtins.__import__\n"
+        "def interrupted(name, *a, **k):\n"
+        "    if name == 'swarmsearch.cli':\n"
+        "        raise KeyboardInterrupt\n"
+        "    return real(name, *a, **k)\n"
+        "builtins.__import__ = interrupted\n"
+        "from swarmsearch._entry import main\n"
+        "sys.exit(main())\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, timeout=60
+    )
+    assert (done.returncode, done.stdout, done.stderr) == (130, "", "swarmsearch: interrupted\n")
+    # and the installed command goes through that entry
+    scripts = importlib.metadata.entry_points(group="console_scripts")
+    assert [e.value for e in scripts if e.name == "swarmsearch"] == ["swarmsearch._entry:main"]
 
 
 def test_ctrl_c_stops_the_server_with_130_in_one_line(tmp_path):

@@ -2,7 +2,7 @@
 
 import sys
 
-from swarmsearch.cli import main
+from swarmsearch._entry import main
 
 if __name__ == "__main__":  # not when a spawned worker process imports this module
     sys.exit(main())

@@ -8,7 +8,10 @@ import ipaddress
 import json
 import os
 import secrets
+import signal
+import threading
 from pathlib import Path
+from typing import Any
 
 from swarmsearch.argtypes import nonneg_int, port, positive_float, positive_int
 from swarmsearch.c2.settings import LOOPBACK_HOSTS, Operator, ServerSettings, operators_from
@@ -202,8 +205,8 @@ def _cmd_serve(args: argparse.Namespace) -> int:
         f"speedup {args.speedup:g}, {len(settings.operators)} token(s))",
         flush=True,
     )
-    try:
-        uvicorn.run(
+    server = uvicorn.Server(
+        uvicorn.Config(
             app,
             host=args.host,
             port=args.port,
@@ -211,9 +214,30 @@ def _cmd_serve(args: argparse.Namespace) -> int:
             ssl_certfile=None if args.certfile is None else str(args.certfile),
             ssl_keyfile=None if args.keyfile is None else str(args.keyfile),
         )
+    )
+    # A Ctrl-C from here on only asks the server to stop: raised as KeyboardInterrupt
+    # inside uvicorn's start-up (e.g. half-way through making its event loop) it would
+    # leave "Exception ignored" tracebacks on stderr. uvicorn takes SIGINT over while it
+    # serves and hands it back to this handler when it has shut down.
+    interrupted = False
+
+    def stop(signum: int, frame: Any) -> None:
+        nonlocal interrupted
+        interrupted = server.should_exit = True
+
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGINT, stop) if main_thread else None
+    try:
+        server.run()
     finally:
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
         service.close()
         service.store.close()
+    if interrupted:
+        raise KeyboardInterrupt
+    if not server.started:
+        raise SwarmSearchError(f"the server did not start on {args.host}:{args.port}")
     return 0
 
 
