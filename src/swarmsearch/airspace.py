@@ -372,7 +372,7 @@ class Router:
         self._prev = np.ascontiguousarray((np.vstack(prev) if prev else np.empty((0, 2)))[keep])
         self._next = np.ascontiguousarray((np.vstack(nxt) if nxt else np.empty((0, 2)))[keep])
         self._build_graph()
-        self._times: dict[tuple[float, float, float], np.ndarray] = {}
+        self._times: dict[tuple[Any, ...], np.ndarray] = {}
 
     # -- the graph -----------------------------------------------------------------------
     def _invalid(self, xy: np.ndarray) -> np.ndarray:
@@ -409,15 +409,17 @@ class Router:
             self._pred = np.zeros((0, 0), dtype=np.intp)
         self.edges = len(i)
 
-    def _graph_times(self, airspeed: float, wind: tuple[float, float]) -> np.ndarray:
+    def _graph_times(
+        self, airspeed: float, wind: tuple[float, float], vertical: flight.Vertical | None
+    ) -> np.ndarray:
         """``T[u, v]``: time along the graph's shortest path from ``u`` to ``v``, the sum
-        of its edges' times (:func:`flight.leg_times`) in path order."""
-        key = (float(airspeed), float(wind[0]), float(wind[1]))
+        of its edges' times (:func:`flight.segment_times`) in path order."""
+        key = (float(airspeed), float(wind[0]), float(wind[1]), vertical and vertical.key)
         cached = self._times.get(key)
         if cached is not None:
             return cached
         v = self.vertices
-        edge_time = flight.leg_times(v[:, None, :], v[None, :, :], airspeed, wind)
+        edge_time = flight.segment_times(v[:, None, :], v[None, :, :], airspeed, wind, vertical)
         order = np.argsort(self._dist, axis=1, kind="stable")
         t = kernels.path_times(order, self._pred, np.ascontiguousarray(edge_time))
         t.flags.writeable = False
@@ -477,14 +479,20 @@ class Router:
         return out | bad[: len(a)] | bad[len(a) :]
 
     def leg_times(
-        self, a: np.ndarray, b: np.ndarray, airspeed: float, wind: tuple[float, float]
+        self,
+        a: np.ndarray,
+        b: np.ndarray,
+        airspeed: float,
+        wind: tuple[float, float],
+        vertical: flight.Vertical | None = None,
     ) -> np.ndarray:
         """Seconds to fly each leg ``a -> b`` (broadcastable ``(..., 2)`` arrays), routed
-        around the airspace when the straight leg is blocked (inf when no route exists).
+        around the airspace when the straight leg is blocked (inf when no route exists);
+        each straight segment timed by :func:`flight.segment_times`.
         """
         a = np.asarray(a, dtype=np.float64)
         b = np.asarray(b, dtype=np.float64)
-        straight = flight.leg_times(a, b, airspeed, wind)
+        straight = flight.segment_times(a, b, airspeed, wind, vertical)
         shape = straight.shape
         # Points are made unique before broadcasting (a matrix has n points, n^2 legs).
         pts, inv = np.unique(
@@ -510,7 +518,7 @@ class Router:
         out = straight.reshape(-1).copy()
         legs = np.flatnonzero(blocked)
         if len(legs):
-            out[legs] = self._routed_times(pts, ia[legs], ib[legs], airspeed, wind)
+            out[legs] = self._routed_times(pts, ia[legs], ib[legs], airspeed, wind, vertical)
         return out.reshape(shape)
 
     def _routed_times(
@@ -520,16 +528,17 @@ class Router:
         ib: np.ndarray,
         airspeed: float,
         wind: tuple[float, float],
+        vertical: flight.Vertical | None,
     ) -> np.ndarray:
         length, first, last = self._solve(pts, ia, ib)
         out = np.full(len(ia), np.inf)
         ok = np.isfinite(length)
         if not np.any(ok):
             return out
-        t = self._graph_times(airspeed, wind)
+        t = self._graph_times(airspeed, wind, vertical)
         u, v = first[ok], last[ok]
-        head = flight.leg_times(pts[ia[ok]], self.vertices[u], airspeed, wind)
-        tail = flight.leg_times(self.vertices[v], pts[ib[ok]], airspeed, wind)
+        head = flight.segment_times(pts[ia[ok]], self.vertices[u], airspeed, wind, vertical)
+        tail = flight.segment_times(self.vertices[v], pts[ib[ok]], airspeed, wind, vertical)
         out[ok] = (head + t[u, v]) + tail
         return out
 

@@ -11,7 +11,9 @@ The options are read as text and checked here, so that bad input ends in one lin
 - ``generate``: ``--takeoff-time S`` and ``--landing-time S`` (a number, or one per UAV);
 - ``area``: ``--climb-rate`` and ``--descent-rate`` in m/s, which with ``--altitude``
   give each sortie's take-off time ``altitude / climb`` and landing time
-  ``altitude / descent`` (seconds, stored in the instance).
+  ``altitude / descent`` (seconds, stored in the instance); with ``--dem`` they also
+  cap the climbs and descents of the legs between waypoints at different heights
+  (:class:`swarmsearch.flight.Vertical`; default 2.5 and 1.5 m/s over terrain).
 
 The instance then validates the whole flight model (e.g. a wind at or above a UAV's
 airspeed is refused with the UAV named).
@@ -24,7 +26,7 @@ import math
 from typing import TYPE_CHECKING, Any
 
 from swarmsearch.errors import SwarmSearchError
-from swarmsearch.flight import wind_from, wind_report
+from swarmsearch.flight import MAX_VERTICAL_RATE, wind_from, wind_report
 from swarmsearch.limits import MAX_SECONDS, MAX_SPEED
 
 if TYPE_CHECKING:
@@ -128,10 +130,11 @@ def flight_changes(args: argparse.Namespace, n_uavs: int) -> dict[str, Any]:
         text = getattr(args, rate, None)
         if text is not None:
             option = "--" + rate.replace("_", "-")
-            value = number(text, option, positive=True, limit=MAX_SPEED)
+            value = number(text, option, positive=True, limit=MAX_VERTICAL_RATE)
             if altitude is None:
                 raise SwarmSearchError(f"{option} needs an --altitude")
             changes[field] = float(altitude) / value
+            changes[rate] = value  # the legs' climbs and descents over terrain too
     for field in ("takeoff_time", "landing_time"):
         text = getattr(args, field, None)
         if text is not None:
@@ -164,4 +167,11 @@ def describe(inst: Instance) -> str:
             parts.append(f"{label} " + "/".join(f"{v:.0f}" for v in shown) + " s")
     if inst.waypoint_time:
         parts.append(f"{inst.waypoint_time:g} s per waypoint")
+    vertical = inst.vertical
+    if vertical is not None:
+        given = inst.climb_rate is not None and inst.descent_rate is not None
+        parts.append(
+            f"climbs over terrain at {vertical.climb_rate:g} m/s up, "
+            f"{vertical.descent_rate:g} m/s down" + ("" if given else " (default rates)")
+        )
     return "flight model: " + ", ".join(parts)

@@ -63,6 +63,8 @@ _FIELDS = (
     "takeoff_time",
     "landing_time",
     "waypoint_time",
+    "climb_rate",
+    "descent_rate",
     "frame",
     "meta",
     "airspace",
@@ -99,6 +101,14 @@ class Instance:
         for every UAV or one per UAV (default 0).
     waypoint_time
         Seconds of overhead per waypoint arrival (stop-and-go, photo, turn; default 0).
+    climb_rate, descent_rate
+        Largest vertical speeds in m/s over terrain (a geographic ``frame`` with a
+        ground model, ``swarmsearch area --dem``): a leg between waypoints at different
+        heights above the launch takes at least its height change at these rates
+        (:class:`swarmsearch.flight.Vertical`). Default without them, or with a frame
+        with a terrain: :data:`~swarmsearch.flight.DEFAULT_CLIMB_RATE` and
+        :data:`~swarmsearch.flight.DEFAULT_DESCENT_RATE`; without a terrain every
+        waypoint is at one height and they change nothing.
     name
         Free-form label.
     frame
@@ -137,6 +147,8 @@ class Instance:
     takeoff_time: tuple[float, ...]
     landing_time: tuple[float, ...]
     waypoint_time: float
+    climb_rate: float | None
+    descent_rate: float | None
     airspace: Airspace | None
 
     def __init__(
@@ -156,6 +168,8 @@ class Instance:
         landing_time: float | Sequence[float] | np.ndarray = 0.0,
         waypoint_time: float = 0.0,
         airspace: Airspace | Mapping[str, Any] | None = None,
+        climb_rate: float | None = None,
+        descent_rate: float | None = None,
     ) -> None:
         # All validation lives here, so every way of building an instance is checked.
         xy = _coords(coords)
@@ -195,10 +209,13 @@ class Instance:
             ("takeoff_time", _per_uav(takeoff_time, len(fleet), "takeoff_time", 0.0)),
             ("landing_time", _per_uav(landing_time, len(fleet), "landing_time", 0.0)),
             ("waypoint_time", _seconds(waypoint_time, "waypoint_time")),
+            ("climb_rate", _rate(climb_rate, "climb_rate")),
+            ("descent_rate", _rate(descent_rate, "descent_rate")),
             ("airspace", _airspace(airspace, xy, s, begin)),
         )
         for field, value in values:
             object.__setattr__(self, field, value)
+        _ = self.vertical  # validates the frame's terrain when there is one
 
     # -- sizes ---------------------------------------------------------------------------
     @property
@@ -231,6 +248,28 @@ class Instance:
             and len(set(self.landing_time)) == 1
         )
 
+    @cached_property
+    def vertical(self) -> flight.Vertical | None:
+        """The heights over terrain and their rates, if the frame has a ground model."""
+        terrain = None if self.frame is None else self.frame.get("terrain")
+        if terrain is None:
+            return None
+        from swarmsearch.terrain import Terrain
+
+        altitude = _finite(self.frame.get("altitude"), "frame.altitude")  # type: ignore[union-attr]
+        return flight.Vertical(
+            Terrain.from_dict(terrain),
+            altitude,
+            flight.DEFAULT_CLIMB_RATE if self.climb_rate is None else self.climb_rate,
+            flight.DEFAULT_DESCENT_RATE if self.descent_rate is None else self.descent_rate,
+        )
+
+    @property
+    def symmetric(self) -> bool:
+        """Whether every leg takes as long both ways: calm air, and over terrain equal
+        climb and descent rates."""
+        return self.calm and (self.vertical is None or self.vertical.symmetric)
+
     @property
     def has_flight_model(self) -> bool:
         """Whether any optional flight-model field differs from still air and no overheads."""
@@ -240,6 +279,7 @@ class Instance:
             and not any(self.takeoff_time)
             and not any(self.landing_time)
             and self.waypoint_time == 0.0
+            and self.vertical is None
         )
 
     def _uav(self, k: int | None) -> int:
@@ -256,12 +296,13 @@ class Instance:
 
         ``k`` may be omitted when every UAV flies at the same speed. With an
         airspace, a blocked leg is timed along its route (:meth:`leg_route`): the sum
-        of its sub-legs' times (inf when no route exists).
+        of its sub-legs' times (inf when no route exists). Over terrain each straight
+        segment takes at least its height change at the climb or descent rate.
         """
         speed = self.speeds[self._uav(k)]
         if self.airspace is None:
-            return flight.leg_times(a, b, speed, self.wind)
-        return self._router.leg_times(a, b, speed, self.wind)
+            return flight.segment_times(a, b, speed, self.wind, self.vertical)
+        return self._router.leg_times(a, b, speed, self.wind, self.vertical)
 
     def leg_route(
         self, a: Sequence[float] | np.ndarray, b: Sequence[float] | np.ndarray
@@ -472,6 +513,9 @@ class Instance:
                 out[field] = values[0] if len(set(values)) == 1 else list(values)
         if self.waypoint_time:
             out["waypoint_time"] = self.waypoint_time
+        for field in ("climb_rate", "descent_rate"):
+            if getattr(self, field) is not None:
+                out[field] = getattr(self, field)
         if self.frame is not None:
             out["frame"] = thaw(self.frame)
         if self.meta is not None:
@@ -509,6 +553,8 @@ class Instance:
             landing_time=data.get("landing_time", 0.0),
             waypoint_time=data.get("waypoint_time", 0.0),
             airspace=data.get("airspace"),
+            climb_rate=data.get("climb_rate"),
+            descent_rate=data.get("descent_rate"),
         )
 
     def save(self, path: str | Path) -> None:
@@ -687,6 +733,12 @@ def _per_uav(
     if positive:
         raise InvalidInstanceError(f"{field}: must be a list with one speed per UAV")
     return (check(value, field),) * count
+
+
+def _rate(value: Any, field: str) -> float | None:
+    if value is None:
+        return None
+    return _bounded(_positive(value, field), flight.MAX_VERTICAL_RATE, field, "m/s")
 
 
 def _wind(value: Any, speeds: tuple[float, ...]) -> tuple[float, float]:

@@ -61,6 +61,9 @@ class SimVehicle:
     #: Via-points still to fly before the next target (a leg routed around no-fly zones),
     #: or ``None`` when the route to the current target is not worked out yet.
     via: list[list[float]] | None = None
+    #: Where the straight segment being flown began (``None`` before it starts): over
+    #: terrain its climb is spread along it, as an autopilot flies the 3-D line.
+    segment_start: list[float] | None = None
 
 
 class SimFleet:
@@ -177,7 +180,7 @@ class SimFleet:
         if v.mode in ("depleted", "landed") or v.silent:
             return
         v.targets = [int(r) for r in route] or [self.source]
-        v.via = None
+        v.via = v.segment_start = None
         v.mode = "mission"
         v.descent = 0.0  # a UAV landing at the source stays up and flies the new route
         self._take_off(v)
@@ -191,7 +194,7 @@ class SimFleet:
         v = self._vehicle(uav)
         if v.mode in ("mission", "hold", "rtl") and not v.silent:
             v.targets = [self.source]
-            v.via = None
+            v.via = v.segment_start = None
             v.mode = "rtl"
             v.dwell = 0.0
 
@@ -322,7 +325,7 @@ class SimFleet:
         if v.via:
             return self._via(v, here, left, rate, wind)
         target = self.coords[v.targets[0]]
-        leg = float(flight.leg_times(here[None, :], target[None, :], v.speed, wind)[0])
+        leg = self._segment_time(v, here, target, wind)
         step = self._burn(v, min(leg, left), rate)
         if leg > 0:
             frac = step / leg
@@ -333,7 +336,7 @@ class SimFleet:
             return left - step
         v.x, v.y = float(target[0]), float(target[1])
         node = v.targets.pop(0)
-        v.via = None
+        v.via = v.segment_start = None
         if node != self.source:
             if v.mode == "mission":
                 v.reached.append(node)
@@ -350,7 +353,7 @@ class SimFleet:
         """Fly towards the next via-point (a plain waypoint: no visit, no overhead)."""
         assert v.via
         point = np.asarray(v.via[0], dtype=np.float64)
-        leg = float(flight.leg_times(here[None, :], point[None, :], v.speed, wind)[0])
+        leg = self._segment_time(v, here, point, wind)
         step = self._burn(v, min(leg, left), rate)
         dx, dy = float(point[0]) - v.x, float(point[1]) - v.y
         if leg > 0:
@@ -361,7 +364,28 @@ class SimFleet:
             return left - step
         v.x, v.y = float(point[0]), float(point[1])
         v.via.pop(0)
+        v.segment_start = None
         return left - step
+
+    def _segment_time(
+        self, v: SimVehicle, here: np.ndarray, point: np.ndarray, wind: tuple[float, float]
+    ) -> float:
+        """Seconds left to ``point`` on the straight segment being flown: the horizontal
+        time in this step's wind, or the segment's height change (the instance's
+        :class:`~swarmsearch.flight.Vertical`, from where the segment began) in
+        proportion to the distance left, whichever is longer."""
+        flat = float(flight.leg_times(here[None, :], point[None, :], v.speed, wind)[0])
+        vertical = self.instance.vertical
+        if vertical is None:
+            return flat
+        if v.segment_start is None:
+            v.segment_start = [float(here[0]), float(here[1])]
+        start = np.asarray(v.segment_start, dtype=np.float64)
+        full = math.hypot(*(point - start))
+        if full == 0.0:
+            return flat
+        climb = float(vertical.times(start[None, :], point[None, :])[0])
+        return max(flat, climb * math.hypot(*(point - here)) / full)
 
     def now(self) -> None:
         """``None``: simulated time is what the engine steps (no wall clock)."""

@@ -30,9 +30,9 @@ class DenseNearest:
 
     def __init__(self, instance: Instance, visited: np.ndarray) -> None:
         self._cost = [instance.cost_matrix(k) for k in range(instance.n_uavs)]
-        # In calm air the arc costs to and from a node differ only by the constant
-        # waypoint overhead, so "nearest to" is "nearest from".
-        self._symmetric = instance.calm
+        # With symmetric legs the arc costs to and from a node differ only by the
+        # constant waypoint overhead, so "nearest to" is "nearest from".
+        self._symmetric = instance.symmetric
         self._penalty = np.where(visited, np.inf, 0.0)
         self.remaining = int(np.count_nonzero(~visited))
 
@@ -92,7 +92,7 @@ class SpatialNearest:
 
     def nearest_to(self, i: int, k: int) -> int | None:
         """The unvisited node from which UAV ``k`` reaches ``i`` soonest (or ``None``)."""
-        return self._query(i, k, towards=not self._instance.calm)
+        return self._query(i, k, towards=not self._instance.symmetric)
 
     def nearest(self, i: int, k: int) -> int | None:
         """The unvisited node nearest to ``i`` for UAV ``k``, or ``None`` when all are visited."""
@@ -118,10 +118,10 @@ class SpatialNearest:
         # The tree's distances may differ from ours in the last bit: take every node
         # within a hair of the first free one, then decide with our own flight times.
         inst = self._instance
-        if not inst.calm or inst.airspace is not None:
+        if not inst.calm or inst.airspace is not None or inst.vertical is not None:
             # No node farther than (time of the nearest) x (fastest ground speed) can
             # be reached sooner (a leg routed around a zone is only longer than the
-            # straight line): widen the ball to that distance.
+            # straight line, a climb only slows it): widen the ball to that distance.
             first = self._ids[local[np.argmax(free)]]
             fastest = inst.speeds[k] + float(np.hypot(*inst.wind))
             nearest_time = float(self._times(k, i, np.array([first]), towards)[0])

@@ -301,8 +301,10 @@ def plan(
 def _check_flight_model(spec: PlannerSpec, instance: Instance) -> None:
     """Refuse, naming the planners that can, what the planner's model cannot express."""
     needs = []
-    if not instance.calm and not spec.asymmetric:
-        needs.append(("asymmetric", "flight times that differ by direction (wind)"))
+    if not instance.symmetric and not spec.asymmetric:
+        needs.append(
+            ("asymmetric", "flight times that differ by direction (wind, or climbs over terrain)")
+        )
     if len(set(instance.speeds)) > 1 and not spec.mixed_speeds:
         needs.append(("mixed_speeds", "UAVs with different speeds"))
     if not needs:

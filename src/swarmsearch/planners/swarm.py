@@ -249,9 +249,9 @@ def _context(
 ) -> _Context:
     cost, cls = costs if costs is not None else _cost_stack(instance)
     k = SMALL_NEIGHBOURS if instance.n <= INSERTION_SEED_NODES else NEIGHBOURS
-    # in calm air c + c.T orders every row like c (the waypoint overhead adds the same to
+    # with symmetric legs c + c.T orders every row like c (the waypoint overhead adds the same to
     # every other node but the source), so calm instances keep the one-matrix lists
-    near = cost[0] if instance.calm else cost[0] + cost[0].T
+    near = cost[0] if instance.symmetric else cost[0] + cost[0].T
     nb = _neighbours(near, min(k, instance.n - 1))
     starts = np.array(instance.starts, dtype=np.int64)
     flags = np.ones(instance.n, dtype=np.uint8)
