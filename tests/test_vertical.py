@@ -166,3 +166,37 @@ def test_the_simulator_flies_the_climbs_and_detours(tmp_path):
     used = (1 - fleet.vehicles[k].energy / fleet.vehicles[k].capacity) * inst.budgets[k]
     assert used == pytest.approx(plan.tour_times[k], rel=1e-9)
     assert reached == [v for v in tour[1:] if v != inst.source]
+
+
+def test_the_exported_mission_flies_the_planned_time_with_its_climbs(hilly, tmp_path):
+    """Duration from the ``.waypoints`` file alone: geodesic legs at the file's speed,
+    the file's heights at the rates; without the climbs it would be more than 1 % off."""
+    from pymavlink import mavwp
+    from pyproj import Geod
+
+    from swarmsearch import export
+
+    geod = Geod(ellps="WGS84")
+    slow = hilly.replace(climb_rate=1.0, descent_rate=0.8)  # a heavy climber
+    plan = swarmsearch.plan(slow, "gb")
+    k = max(range(slow.n_uavs), key=lambda k: len(plan.tours[k]))
+    path = tmp_path / "uav.waypoints"
+    path.write_bytes(export.render(plan, "wpl", "p")[f"p-uav{k + 1}.waypoints"])
+    loader = mavwp.MAVWPLoader()
+    loader.load(str(path))
+    items = [loader.wp(i) for i in range(loader.count())]
+    speed = next(it.param2 for it in items if it.command == 178)
+    takeoff = next(it for it in items if it.command == 22)
+    # launch at the take-off height, the waypoints, back over the launch (RTL)
+    points = [(takeoff.y, takeoff.x, takeoff.z)]
+    points += [(it.y, it.x, it.z) for it in items[1:] if it.command == 16]
+    points.append(points[0])
+    flat = climbs = 0.0
+    for (lon1, lat1, z1), (lon2, lat2, z2) in itertools.pairwise(points):
+        metres = geod.inv(lon1, lat1, lon2, lat2)[2]
+        dz = z2 - z1
+        flat += metres / speed
+        climbs += max(metres / speed, dz / 1.0 if dz > 0 else -dz / 0.8)
+    planned = plan.tour_times[k] - slow.takeoff_time[k] - slow.landing_time[k]
+    assert climbs == pytest.approx(planned, rel=0.01)
+    assert abs(flat / planned - 1) > 0.01
