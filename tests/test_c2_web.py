@@ -900,12 +900,26 @@ def test_offline_basemap_and_cursor_coordinates(browser: Any, tmp_path: Path) ->
 
 def test_event_history_pages_back_to_the_beginning(browser: Any, tmp_path: Path) -> None:
     """More events than one page (1000): the page lists every one, the first included."""
-    with serve(tmp_path / "history.db", "--sim", "0") as url:
+    from sqlalchemy import create_engine, insert
+
+    from swarmsearch.c2.store import EventRow
+
+    db = tmp_path / "history.db"
+    with serve(db, "--sim", "0") as url:
         mid = _geo_mission(url, start=False, n=2)
+    # 1105 more events written straight into the stopped server's database, in one
+    # transaction (through the API each is a mission save: half a minute)
+    engine = create_engine(f"sqlite:///{db}")
+    rows = [
+        {"mission_id": mid, "clock": 0.0, "kind": "info", "uav": None, "level": "info"}
+        | {"message": f"note {i}", "created_at": 1.7e9 + i}
+        for i in range(1105)
+    ]
+    with engine.begin() as conn:
+        conn.execute(insert(EventRow), rows)
+    engine.dispose()
+    with serve(db, "--sim", "0") as url:
         with httpx.Client(base_url=url, headers=CSRF, timeout=10) as c:
-            for i in range(1105):
-                r = c.post(f"/api/missions/{mid}/alerts/ack", json={"key": f"k{i}", "who": "t"})
-                assert r.status_code == 201
             events = c.get(f"/api/missions/{mid}/events?limit=10000").json()
         assert len(events) > 1100
         p = _new_page(browser, f"{url}/#m={mid}")

@@ -292,14 +292,14 @@ def test_resume_does_not_duplicate_rows(small_run: tuple[Path, Path], tmp_path: 
     lines = (outdir / "raw.csv").read_text().splitlines(keepends=True)
     # header, 10 rows and half of the next one, as a hard kill would leave it
     (copy / "raw.csv").write_text("".join(lines[:11]) + lines[11][:20])
-    code = main(
-        ["experiment", "run", str(config), "-o", str(copy), "--workers", "1", "--no-progress"]
-    )
+    quick = ["--no-progress", "--no-plots"]  # the figures are tested above
+    code = main(["experiment", "run", str(config), "-o", str(copy), "--workers", "1", *quick])
     assert code == 0
     pd.testing.assert_frame_equal(_table(copy), _table(outdir))
+    assert not list(copy.glob("*.png")) and (copy / "report.md").is_file()
     # a finished folder: nothing is run again
     before = (copy / "raw.csv").read_text()
-    assert main(["experiment", "run", str(config), "-o", str(copy), "--no-progress"]) == 0
+    assert main(["experiment", "run", str(config), "-o", str(copy), *quick]) == 0
     assert (copy / "raw.csv").read_text() == before
 
 
@@ -315,6 +315,7 @@ def test_two_workers_give_the_same_table(small_run: tuple[Path, Path], tmp_path:
             "--workers",
             "2",
             "--no-progress",
+            "--no-plots",
         ]
     )
     assert code == 0

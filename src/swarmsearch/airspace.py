@@ -574,6 +574,15 @@ class Router:
         return len(self.vertices), self.edges
 
 
+def warmup() -> None:
+    """Compile (or load from numba's cache) the routing kernels: one routed leg."""
+    from shapely.geometry import box
+
+    Router(Airspace.build(box(-10.0, -10.0, 10.0, 10.0), margin=0.0)).leg_times(
+        np.array([[-20.0, 0.0]]), np.array([[20.0, 0.0]]), 1.0, (0.0, 0.0)
+    )
+
+
 def flown_path(instance: Any, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The polyline a UAV flies through ``points`` (local metres, in order).
 

@@ -20,6 +20,7 @@ import os
 import signal
 import sys
 import threading
+import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NoReturn
@@ -373,9 +374,16 @@ def _preflight_serve(args: argparse.Namespace) -> None:
 
 # -- warmup -----------------------------------------------------------------------------------
 def _cmd_warmup(args: argparse.Namespace) -> int:
+    from swarmsearch import airspace
     from swarmsearch.planners.swarm import warmup
 
-    print(f"swarm kernels ready ({warmup():.1f} s: compiled or loaded from numba's cache)")
+    began = time.perf_counter()
+    airspace.warmup()
+    routing = time.perf_counter() - began
+    print(
+        f"swarm kernels ready ({warmup():.1f} s), routing kernels ready ({routing:.1f} s): "
+        "compiled or loaded from numba's cache"
+    )
     return 0
 
 
@@ -453,7 +461,9 @@ def build_parser() -> argparse.ArgumentParser:
     pt.add_argument("-o", "--output", required=True, help="FILE.png or FILE.svg")
     pt.set_defaults(func=_cmd_plot)
 
-    warm = sub.add_parser("warmup", help="compile the swarm planner's kernels ahead of use")
+    warm = sub.add_parser(
+        "warmup", help="compile the swarm planner's and the routing kernels ahead of use"
+    )
     warm.set_defaults(func=_cmd_warmup)
 
     demo = sub.add_parser("demo", help="the paper's Fig. 3-5 setup with all four heuristics")

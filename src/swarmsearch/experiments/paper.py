@@ -50,6 +50,11 @@ def _add_execution(p: argparse.ArgumentParser) -> None:
         help="run on an existing Dask cluster, e.g. tcp://host:8786",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--no-plots",
+        action="store_true",
+        help="tables and report only: no figures or tour plots (much faster on small runs)",
+    )
 
 
 def add_parser(group: argparse._SubParsersAction) -> None:
@@ -131,7 +136,7 @@ def _execute(exp: Experiment, args: argparse.Namespace) -> int:
         ) from None
     if made < exp.n_plans:
         print(f"resumed: {exp.n_plans - made} plans were already done, {made} new")
-    out = write_outputs(outdir, exp)
+    out = write_outputs(outdir, exp, plots=not args.no_plots)
     if is_paper_setup(exp):
         _print_comparison(out["summary"])
     bad = int((~out["raw"]["feasible"]).sum())

@@ -423,14 +423,17 @@ def save_tour_examples(outdir: Path, exp: Experiment, draw: int = 0) -> list[Pat
     return written
 
 
-def write_outputs(outdir: Path, exp: Experiment, *, tours: bool = True) -> dict[str, Any]:
-    """Summary, figures, example tours and report from the raw table of ``outdir``."""
+def write_outputs(
+    outdir: Path, exp: Experiment, *, tours: bool = True, plots: bool = True
+) -> dict[str, Any]:
+    """Summary, figures, example tours and report from the raw table of ``outdir``
+    (``plots=False``: no figures and no example tours)."""
     from swarmsearch.plotting import save_experiment_figures
 
     raw = load_raw(outdir)
     summary = summarise(raw, exp)
     write_text_atomic(outdir / SUMMARY, summary.to_csv(index=False))
-    figures = save_experiment_figures(raw, outdir, algorithms=exp.algorithms)
-    examples = save_tour_examples(outdir, exp) if tours else []
+    figures = save_experiment_figures(raw, outdir, algorithms=exp.algorithms) if plots else []
+    examples = save_tour_examples(outdir, exp) if tours and plots else []
     report = write_report(outdir, exp, summary, raw, figures, examples)
     return {"raw": raw, "summary": summary, "figures": figures, "tours": examples, "report": report}
