@@ -214,6 +214,7 @@ def test_upload_telemetry_hold_rtl_and_restore(autopilots):
             fleet,
             lambda t, reached: (
                 len(reached) >= 2
+                and t.x is not None
                 and t.battery is not None
                 and t.battery < 0.99
                 and t.mode == "mission"
@@ -256,7 +257,10 @@ def test_upload_telemetry_hold_rtl_and_restore(autopilots):
         lon, lat = lonlat_of(inst, 2)
         wait_for(lambda: again.status()[0]["connected"])
         ap.publish(lat, lon, 0.5)
-        tel = collect(again, lambda t, _: abs(t.battery - 0.5) < 1e-6)
+        tel = collect(
+            again,  # a report of stale telemetry has no battery or position (None)
+            lambda t, _: None not in (t.battery, t.x) and abs(t.battery - 0.5) < 1e-6,
+        )
         assert np.hypot(tel.x - inst.coords[2][0], tel.y - inst.coords[2][1]) < 0.5
     finally:
         again.close()

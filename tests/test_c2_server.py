@@ -81,7 +81,16 @@ def test_non_loopback_bind_needs_a_token(monkeypatch, tmp_path, capsys):
     from swarmsearch.cli import main
 
     seen: dict[str, Any] = {}
-    monkeypatch.setattr(uvicorn, "run", lambda app, **kw: seen.update(app=app, **kw))
+
+    class Server:  # uvicorn's, not started: what it was given is kept
+        def __init__(self, config: uvicorn.Config) -> None:
+            self.config, self.started, self.should_exit = config, False, False
+
+        def run(self) -> None:
+            seen.update(app=self.config.app, host=self.config.host)
+            self.started = True
+
+    monkeypatch.setattr(uvicorn, "Server", Server)
     # nothing listens (uvicorn is not started), so the CLI's port check is not run either:
     # 192.0.2.10 is no address of this machine
     monkeypatch.setattr("swarmsearch.cli.check_port_free", lambda host, port: None)

@@ -614,9 +614,12 @@ def test_mark_target_send_a_uav_and_acknowledge(browser: Any, tmp_path: Path, sh
             )
             # send the nearest UAV: it flies to the target and the others replan
             send = "#sightings .sighting .btn[data-act=send]"
-            label = pg.inner_text(send)
-            k = int(label.split("UAV ")[1].split(" ")[0])
+            assert pg.inner_text(send).startswith("Send UAV ")
             pg.click(send)
+            # the nearest UAV may change while the page is driven: the UAV sent is the one
+            # the confirmation names
+            pg.wait_for_selector("#confirm-dialog[open]")
+            k = int(pg.inner_text("#confirm-yes").split("UAV ")[1])
             pg.click("#confirm-yes")
             row = f'#fleet .uav[data-uav="{k}"]'
             wait_for(
