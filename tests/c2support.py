@@ -51,6 +51,14 @@ AREA = {
     },
 }
 
+#: A no-fly zone (lon/lat) across the middle of :data:`AREA`: waypoints on both sides of it.
+ZONE = {
+    "type": "Polygon",
+    "coordinates": [
+        [[8.543, 47.37], [8.545, 47.37], [8.545, 47.3745], [8.543, 47.3745], [8.543, 47.37]]
+    ],
+}
+
 
 def free_port() -> int:
     """A TCP port on 127.0.0.1 that nothing listens on right now."""

@@ -8,10 +8,11 @@ import zipfile
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 from c2support import AREA as WEB_AREA
-from c2support import GRID, local_client
+from c2support import GRID, ZONE, local_client
 from c2support import SQUARE_AREA as AREA
 
 with warnings.catch_warnings():
@@ -305,6 +306,75 @@ def test_replan_and_export_endpoints(tmp_path: Path) -> None:
         assert c.post("/api/missions/nope/replan").status_code == 404
         assert c.get("/api/missions/nope/export").status_code == 404
         assert c.get("/static/app.js").status_code == 200
+
+
+def _drawn_routes(client: Any, mid: str) -> dict[int, tuple[list[tuple[float, float]], list[int]]]:
+    """Per UAV with a route left: the polyline the page draws (local metres) and its nodes.
+
+    Built from the state alone as the page builds it: the UAV's position, then for each
+    node left of its route (the plan's route, the last ``route_left`` nodes) the leg's
+    via-points (``vias``, lon/lat) and the node.
+    """
+    from swarmsearch import geo
+    from swarmsearch.instance import Instance
+
+    inst = Instance.from_dict(client.get(f"/api/missions/{mid}/instance").json())
+    frame = geo.frame_of(inst)
+    state = client.get(f"/api/missions/{mid}").json()
+    plan = client.get(f"/api/missions/{mid}/plans/{state['plan_version']}").json()
+    out = {}
+    for u in state["uavs"]:
+        route = plan["routes"].get(str(u["uav"]), [])
+        route = route[len(route) - u["route_left"] :] if u["route_left"] else []
+        if u["status"] not in ("idle", "flying", "holding") or not route:
+            continue
+        assert set(u["vias"]) <= {str(i) for i in range(len(route))}, (u["vias"], route)
+        path = [(u["x"], u["y"])]
+        for i, node in enumerate(route):
+            vias = np.array(u["vias"].get(str(i), []), dtype=float).reshape(-1, 2)
+            path += [(float(x), float(y)) for x, y in frame.from_lonlat(vias)]
+            path.append((float(inst.coords[node][0]), float(inst.coords[node][1])))
+        out[u["uav"]] = (path, route)
+    return out
+
+
+def test_the_state_draws_routes_round_a_no_fly_zone(client, app):
+    """The routes the state carries (via-points of the detoured legs) keep out of the zone
+    grown by its margin, checked with shapely on the zone itself, planned and in flight;
+    flown straight, the same routes would cross it."""
+    import shapely
+    from shapely.geometry import LineString, Point, shape
+
+    from swarmsearch import geo
+    from swarmsearch.instance import Instance
+
+    body = {"geojson": WEB_AREA, "launch": [47.3688, 8.5388], "budgets": [1500.0] * 2}
+    body |= {"spacing": 90.0, "planner": "gb", "exclusions": ZONE}
+    r = client.post("/api/missions", json=body)
+    assert r.status_code == 201, r.text
+    mid = r.json()["mission"]
+    inst = Instance.from_dict(client.get(f"/api/missions/{mid}/instance").json())
+    zone = shapely.transform(shape(ZONE), geo.frame_of(inst).from_lonlat)
+    keep_out = zone.buffer(geo.ZONE_MARGIN - 0.5)  # the margin, less what rounding may take
+    seen_detours = 0
+    for step in range(3):
+        drawn = _drawn_routes(client, mid)
+        assert drawn, f"no routes left to check at step {step}"
+        for k, (path, route) in drawn.items():
+            line = LineString(path)
+            assert line.intersection(keep_out).length == 0.0, (k, step)
+            # every node of the route in order, and only those besides via-points
+            nodes = [tuple(map(float, inst.coords[v])) for v in route]
+            at = [path.index(p, 1) for p in nodes]
+            assert at == sorted(at) and len(path) - 1 - len(nodes) >= 0
+            assert all(Point(p).distance(zone) > 0 for p in path)
+            straight = LineString([path[0], *nodes])
+            seen_detours += int(straight.intersects(zone))
+        if step == 0:
+            assert client.post(f"/api/missions/{mid}/start").status_code == 200
+        for _ in range(40):
+            app.state.service.tick(1.0)
+    assert seen_detours > 0, "the zone is in no route's way: the test checks nothing"
 
 
 def test_the_operator_sets_the_wind_and_the_mission_replans_with_it(client, app):

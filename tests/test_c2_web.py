@@ -24,7 +24,7 @@ import httpx
 import pytest
 
 import c2support
-from c2support import AREA, CSRF, free_port, wait_for
+from c2support import AREA, CSRF, ZONE, free_port, wait_for
 from needs import need_module, unavailable
 
 CHROMIUM = "/usr/bin/chromium"
@@ -559,6 +559,71 @@ def _geo_mission(url: str, start: bool = True, n: int = 3, budget: float = 600.0
     r = httpx.post(f"{url}/api/missions", json=body, headers=CSRF, timeout=30)
     assert r.status_code == 201, r.text
     return str(r.json()["mission"])
+
+
+#: The route polylines the map draws, by layer key (0, 1, ... in flight; plan0, plan1, ...
+#: for the planned routes of a mission not flying yet): [lon, lat] points in order.
+DRAWN_JS = """() => Object.fromEntries([...__c2map.uavLayers.entries()].filter(([, e]) => e.route)
+  .map(([k, e]) => [String(k), e.route.getLatLngs().map((p) => [p.lng, p.lat])]))"""
+
+
+def test_routes_are_drawn_round_a_no_fly_zone(
+    browser: Any, server: str, missions: list[str]
+) -> None:
+    """The map draws each route as flown: the server's via-points round the zone between
+    the waypoints, planned (before the start) and what is left of it in flight."""
+    import numpy as np
+    import shapely
+    from shapely.geometry import LineString, shape
+
+    from swarmsearch import geo
+    from swarmsearch.instance import Instance
+
+    body = {"geojson": AREA, "launch": [47.3688, 8.5388], "budgets": [1500.0] * 2}
+    body |= {"spacing": 90.0, "planner": "gb", "exclusions": ZONE, "name": "zone"}
+    r = httpx.post(f"{server}/api/missions", json=body, headers=CSRF, timeout=30)
+    assert r.status_code == 201, r.text
+    mid = r.json()["mission"]
+    missions.append(mid)
+    inst = Instance.from_dict(httpx.get(f"{server}/api/missions/{mid}/instance").json())
+    frame = geo.frame_of(inst)
+    zone = shapely.transform(shape(ZONE), frame.from_lonlat)
+    keep_out = zone.buffer(geo.ZONE_MARGIN - 0.5)  # the margin, less what rounding may take
+    vias = [p for u in r.json()["uavs"] for v in u["vias"].values() for p in v]
+    assert vias, "no leg detours round the zone: the test checks nothing"
+
+    def drawn(prefix: str) -> dict[str, list[list[float]]]:
+        lines = pg.evaluate(DRAWN_JS)
+        return {k: v for k, v in lines.items() if k.startswith(prefix) and len(v) > 1}
+
+    def clear_of_zone(lines: dict[str, list[list[float]]]) -> None:
+        for k, pts in lines.items():
+            line = LineString(frame.from_lonlat(np.array(pts)))
+            assert line.intersection(keep_out).length == 0.0, (k, pts)
+
+    p = _new_page(browser, f"{server}/#m={mid}")
+    pg = p.page
+    try:
+        wait_for(lambda: pg.get_attribute("#m-state", "data-value") == "created", 20, "created")
+        planned = wait_for(lambda: len(drawn("plan")) == 2 and drawn("plan"), 10, "two routes")
+        points = [tuple(q) for pts in planned.values() for q in pts]
+        missing = [v for v in vias if not any(np.allclose(v, q, atol=1e-9) for q in points)]
+        assert missing == [], missing
+        plan = httpx.get(f"{server}/api/missions/{mid}/plans/1").json()
+        n_nodes = sum(len(rt) + 1 for rt in plan["routes"].values())  # and each start
+        assert len(points) == n_nodes + len(vias)  # via-points are plain points in the line
+        clear_of_zone(planned)
+        pg.click("#btn-start")
+        wait_for(lambda: pg.get_attribute("#m-state", "data-value") == "running", 20, "running")
+        flying = wait_for(lambda: len(drawn("")) == 2 and drawn(""), 20, "two routes in flight")
+        assert not any(k.startswith("plan") for k in flying)
+        for _ in range(3):  # the routes left, as the UAVs fly on
+            clock = _clock(pg)
+            wait_for(lambda c=clock: _clock(pg) > c + 20, 20, "the mission to fly on")
+            clear_of_zone(drawn(""))
+        assert p.errors == []
+    finally:
+        p.close()
 
 
 def _open_alerts(pg: Any) -> list[dict[str, str]]:

@@ -303,6 +303,12 @@ class MissionEngine:
         self.estimate_wind = bool(estimate_wind)
         self.winds = WindEstimator()
         self.last_wind_check = 0.0
+        #: Who set the wind planned with ("mission": as created, "operator", "estimate")
+        #: and when (mission seconds; None: as created).
+        self.wind_source = "mission"
+        self.wind_clock: float | None = None
+        #: Via-points (lon, lat) of the leg between two nodes, for the state message.
+        self._leg_vias: dict[tuple[int, int], list[list[float]]] = {}
         self._steady: dict[int, tuple[int, float]] = {}
         #: Replans asked for (their reasons) and not yet snapshotted.
         self.pending: list[str] = []
@@ -461,6 +467,7 @@ class MissionEngine:
                 f"wind: {speed:g} m/s is too close to the slowest airspeed ({slowest:g} m/s)"
             )
         self.instance = self.instance.replace(wind=[float(wind[0]), float(wind[1])])
+        self.wind_source, self.wind_clock = who, self.clock
         self._event("wind", None, f"wind set by the {who}: {speed:.1f} m/s from {origin:.0f} deg")
         if self.state == "running":
             self.replan(f"wind set by the {who}")
@@ -649,6 +656,7 @@ class MissionEngine:
             return []
         was, was_from = wind_report(inst.wind)
         self.instance = inst.replace(wind=estimate)
+        self.wind_source, self.wind_clock = "estimate", self.clock
         self._event(
             "wind",
             None,
@@ -908,6 +916,7 @@ class MissionEngine:
         """The live state sent on the stream and by ``GET /api/missions/{id}``."""
         planned = set(self.visited) | {v for t in self.tracks for v in t.route}
         planned.add(self.instance.source)
+        speed, origin = wind_report(self.instance.wind)
         return {
             "type": "state",
             "mission": self.id,
@@ -921,6 +930,10 @@ class MissionEngine:
             "plan_version": self.version,
             "planner": self.planner,
             "wind": list(self.instance.wind),  # planned with (m/s towards east, north)
+            "wind_speed": round(speed, 2),
+            "wind_from": round(origin, 1),  # degrees true it blows from (meteorological)
+            "wind_source": self.wind_source,
+            "wind_clock": self.wind_clock,
             "degraded": self.failures > 0,
             "failures": self.failures,
             "last_error": self.last_error,
@@ -945,7 +958,50 @@ class MissionEngine:
             out["loiter"] = t.loiter
         if self.lonlat is not None:
             out["lon"], out["lat"] = self.lonlat(t.x, t.y)
+            out["vias"] = self._vias(t)
         return out
+
+    def _vias(self, t: Track) -> dict[str, list[list[float]]]:
+        """Via-points (lon, lat) of the legs still to fly that detour round no-fly zones.
+
+        Keyed by leg: leg ``i`` ends at ``route[i]`` (leg 0 from where the UAV is; a UAV
+        returning to launch flies one leg to the source); straight legs are left out, so
+        the message grows only with the detours. The route drawn is the UAV's position,
+        each leg's via-points and its end node in turn: the path the fleet flies
+        (:meth:`~swarmsearch.instance.Instance.leg_route`, as the simulator and uploads).
+        """
+        inst = self.instance
+        if inst.airspace is None or t.status not in ("idle", *AIRBORNE):
+            return {}
+        route = [inst.source] if t.status == "rtl" else t.route
+        out: dict[str, list[list[float]]] = {}
+        for i, node in enumerate(route):
+            if i == 0:
+                via = self._lonlat_vias((t.x, t.y), inst.coords[node])
+            else:
+                via = self._node_vias(route[i - 1], node)
+            if via:
+                out[str(i)] = via
+        return out
+
+    def _node_vias(self, a: int, b: int) -> list[list[float]]:
+        """:meth:`_lonlat_vias` of the leg between nodes ``a`` and ``b``, kept (they never move)."""
+        key = (a, b)
+        if key not in self._leg_vias:
+            if len(self._leg_vias) > 4 * self.instance.n:  # old plans' legs: start afresh
+                self._leg_vias.clear()
+            coords = self.instance.coords
+            self._leg_vias[key] = self._lonlat_vias(coords[a], coords[b])
+        return self._leg_vias[key]
+
+    def _lonlat_vias(self, a: Any, b: Any) -> list[list[float]]:
+        """Via-points of the leg ``a -> b`` (metres) in lon/lat, 7 decimals (about 1 cm)."""
+        assert self.lonlat is not None
+        try:
+            via = self.instance.leg_route(a, b)
+        except SwarmSearchError:  # an end in a zone: the plan's zone_crossing event says so
+            return []
+        return [[round(c, 7) for c in self.lonlat(float(x), float(y))] for x, y in via]
 
     # -- bookkeeping ---------------------------------------------------------------------------
     def _require(self, state: str, action: str) -> None:
@@ -994,6 +1050,8 @@ class MissionEngine:
             "instance": self.instance.to_dict(),
             "tracks": [dataclasses.asdict(t) for t in self.tracks],
             "wall": self.wall,
+            "wind_source": self.wind_source,
+            "wind_clock": self.wind_clock,
             "fleet_kind": self.fleet.kind,
             "fleet": self.fleet.snapshot(),
         }
@@ -1008,6 +1066,9 @@ class MissionEngine:
         self.visited = dict(visited)
         wall = saved.get("wall")
         self.wall = float(wall) if wall is not None else None
+        self.wind_source = str(saved.get("wind_source", "mission"))
+        wind_clock = saved.get("wind_clock")
+        self.wind_clock = float(wind_clock) if wind_clock is not None else None
         self.restored = True
         for t in self.tracks:  # where they are now is unknown until they report
             t.stale = t.stale or (self.wall is not None and t.status in (*AIRBORNE, "idle"))

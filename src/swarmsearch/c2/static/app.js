@@ -714,6 +714,14 @@ function remainingRoute(u) {
   return i >= 0 ? route.slice(i) : [];
 }
 
+/** The state's via-points of UAV u's legs (leg i ends at route[i], leg 0 from where the UAV
+ * is; a UAV returning to launch flies one leg home), if they fit the route drawn for it. */
+function viasFor(u, route) {
+  const v = u.vias || {};
+  if (u.status === "rtl" || route.length === u.route_left) return v;
+  return route.length && route[0] === u.next && v[0] ? { 0: v[0] } : {};
+}
+
 function routeTime(u, nodes) {
   const c = S.inst.nodes;
   let d = 0;
@@ -922,18 +930,20 @@ function renderMap() {
   const routes = new Map();
   const assigned = new Map();
   const visited = new Set(S.visits.keys());
+  const notFlying = !S.state || S.state.state === "created";
+  const cur = currentPlan();
+  const vias = new Map();
   uavs.forEach((u) => {
     const r = u.loiter !== undefined ? [u.loiter] : remainingRoute(u);
     routes.set(u.uav, r);
+    vias.set(u.uav, viasFor(u, notFlying ? (cur && cur.routes.get(u.uav)) || [] : r));
     r.forEach((n) => {
       if (!visited.has(n) && n !== S.inst.source && !assigned.has(n)) assigned.set(n, u.uav);
     });
   });
   let plannedRoutes = null;
-  const notFlying = !S.state || S.state.state === "created";
   if (notFlying) {
     // not flying yet: the whole plan is assigned
-    const cur = currentPlan();
     if (cur) {
       plannedRoutes = cur.routes;
       cur.routes.forEach((r, k) => r.forEach((n) => n !== S.inst.source && assigned.set(n, k)));
@@ -952,6 +962,7 @@ function renderMap() {
     assigned,
     routes,
     plannedRoutes,
+    vias,
     uavs: notFlying ? [] : uavs.map((u) => ({ ...u, stale: isGrey(u.uav, u.status, now) })),
     trails: S.trails,
     headings: S.headings,

@@ -372,7 +372,7 @@ export class MapView {
       }
       const airborne = AIRBORNE.has(u.status);
       const route = airborne ? (u.status === "rtl" ? [s.source] : s.routes.get(u.uav) || []) : [];
-      e.route.setLatLngs(route.length ? [here, ...route.map((n) => this.toLatLng(...s.coords[n]))] : []);
+      e.route.setLatLngs(route.length ? this._flown(here, route, s.vias && s.vias.get(u.uav), s.coords) : []);
       e.route.setStyle({ dashArray: u.status === "rtl" ? "8 6" : null, color: u.stale ? "#9ca3af" : colour });
       const trail = s.trails.get(u.uav) || [];
       e.trail.setLatLngs(trail.map(([x, y]) => this.toLatLng(x, y)));
@@ -386,8 +386,8 @@ export class MapView {
           e = { route: L.polyline([], { color: colour, weight: 2.5, opacity: 0.8, interactive: false, pmIgnore: true }).addTo(this.groups.routes) };
           this.uavLayers.set(`plan${k}`, e);
         }
-        const start = s.starts ? s.starts[k] : s.source;
-        e.route.setLatLngs([start, ...r].map((n) => this.toLatLng(...s.coords[n])));
+        const start = this.toLatLng(...s.coords[s.starts ? s.starts[k] : s.source]);
+        e.route.setLatLngs(this._flown(start, r, s.vias && s.vias.get(k), s.coords));
         seen.add(`plan${k}`);
       });
     }
@@ -397,6 +397,19 @@ export class MapView {
       Object.values(e).forEach((layer) => layer.remove());
       this.uavLayers.delete(k);
     });
+  }
+
+  /** The polyline flown from `start` through the nodes `route`: before each node, the
+   * via-points of the leg that ends there (`vias[i]`, lon/lat, routed round the no-fly zones
+   * by the server; plain points, not waypoints), then the node. */
+  _flown(start, route, vias, coords) {
+    const pts = [start];
+    route.forEach((n, i) => {
+      const via = this.geo && vias ? vias[i] : null;
+      if (via) via.forEach(([lon, lat]) => pts.push(L.latLng(lat, lon)));
+      pts.push(this.toLatLng(...coords[n]));
+    });
+    return pts;
   }
 
   _sightings(s) {
