@@ -568,7 +568,7 @@ DRAWN_JS = """() => Object.fromEntries([...__c2map.uavLayers.entries()].filter((
 
 
 def test_routes_are_drawn_round_a_no_fly_zone(
-    browser: Any, server: str, missions: list[str]
+    browser: Any, server: str, missions: list[str], shots: Path
 ) -> None:
     """The map draws each route as flown: the server's via-points round the zone between
     the waypoints, planned (before the start) and what is left of it in flight."""
@@ -613,6 +613,7 @@ def test_routes_are_drawn_round_a_no_fly_zone(
         n_nodes = sum(len(rt) + 1 for rt in plan["routes"].values())  # and each start
         assert len(points) == n_nodes + len(vias)  # via-points are plain points in the line
         clear_of_zone(planned)
+        pg.screenshot(path=str(shots / "c2-page-zone.png"))
         pg.click("#btn-start")
         wait_for(lambda: pg.get_attribute("#m-state", "data-value") == "running", 20, "running")
         flying = wait_for(lambda: len(drawn("")) == 2 and drawn(""), 20, "two routes in flight")
@@ -622,6 +623,88 @@ def test_routes_are_drawn_round_a_no_fly_zone(
             wait_for(lambda c=clock: _clock(pg) > c + 20, 20, "the mission to fly on")
             clear_of_zone(drawn(""))
         assert p.errors == []
+    finally:
+        p.close()
+
+
+def test_wind_set_from_the_page_replans_and_is_shown(
+    browser: Any, server: str, missions: list[str], shots: Path
+) -> None:
+    """The wind form: bad values are refused in the page (nothing sent), a wind too close
+    to the airspeed is refused by the server (its reason shown), a good one is planned
+    with (a replan for it), shown in the wind panel and by the arrow on the map."""
+    # the simulator flies in a 4 m/s west wind: the estimate from telemetry agrees with the
+    # one set below (within 1 m/s), so it does not replace it while the test looks
+    body = {"geojson": AREA, "launch": [47.3688, 8.5388], "budgets": [1800.0] * 2}
+    body |= {"spacing": 90.0, "planner": "gb", "start": True, "name": "wind"}
+    body |= {"sim": {"wind": [4.0, 0.0], "noise": 0.0, "variability": 0.0}}
+    r = httpx.post(f"{server}/api/missions", json=body, headers=CSRF, timeout=30)
+    assert r.status_code == 201, r.text
+    mid = r.json()["mission"]
+    missions.append(mid)
+    p = _new_page(browser, f"{server}/#m={mid}")
+    pg = p.page
+    sent: list[str] = []
+    pg.on("request", lambda req: req.url.endswith("/wind") and sent.append(req.method))
+    try:
+        wait_for(lambda: pg.get_attribute("#m-state", "data-value") == "running", 20, "running")
+        wait_for(lambda: pg.get_attribute("#conn", "data-state") == "live", 20, "live")
+        pg.click("#wind-box > summary")
+        assert pg.get_attribute("#map-wind", "data-speed") is not None
+        for speed, origin, why in [("-1", "90", "speed"), ("3", "361", "0 to 360"), ("", "9", "")]:
+            pg.fill("#wind-speed", speed)
+            pg.fill("#wind-from", origin)
+            pg.click("#btn-wind")
+            assert why in pg.inner_text("#wind-error") and pg.inner_text("#wind-error")
+        assert sent == []
+        pg.fill("#wind-speed", "9.8")  # the UAVs fly at 10 m/s
+        pg.fill("#wind-from", "90")
+        pg.click("#btn-wind")
+        wait_for(lambda: "too close" in pg.inner_text("#wind-error"), 10, "the server's refusal")
+        assert sent == ["POST"] and "slowest airspeed" in pg.inner_text("#wind-error")
+        replans = _value(pg, "#m-replans")
+        pg.fill("#wind-speed", "4")
+        pg.fill("#wind-from", "275")
+        pg.click("#btn-wind")
+        wait_for(
+            lambda: pg.evaluate(
+                "__c2.state.wind_source === 'operator' && __c2.state.wind_speed === 4"
+                " && __c2.state.wind_from === 275"
+            ),
+            10,
+            "the state to say the operator's wind",
+            lambda: str(pg.evaluate("[__c2.state.wind_speed, __c2.state.wind_from]")),
+        )
+        assert pg.inner_text("#wind-error") == "" and sent == ["POST", "POST"]
+        text = pg.inner_text("#wind-text")
+        assert "4.0 m/s from 275°" in text and "set by the operator" in text, text
+        assert pg.get_attribute("#map-wind", "data-speed") == "4"
+        assert pg.get_attribute("#map-wind", "data-from") == "275"
+        assert "4.0 m/s 275°" in pg.inner_text("#map-wind")
+        pg.screenshot(path=str(shots / "c2-page-wind.png"))
+        wait_for(
+            lambda: pg.evaluate(
+                "[...__c2.plans.values()]"
+                ".some((p) => p.reason.includes('wind set by the operator'))"
+            ),
+            20,
+            "the replan for the wind",
+        )
+        assert _value(pg, "#m-replans") > replans
+        said = "wind set by the operator: 4.0 m/s from 275 deg"
+        wait_for(
+            lambda: any(
+                said in t
+                for t in pg.eval_on_selector_all(
+                    "#events li[data-kind=wind]", "ls => ls.map((l) => l.textContent)"
+                )
+            ),
+            10,
+            "the wind event in the event list",
+        )
+        # the deliberate 422 (the wind too strong) is the only console error
+        assert [e for e in p.errors if "status of 422" not in e] == []
+        assert len(p.errors) == 1, p.errors
     finally:
         p.close()
 
@@ -870,6 +953,9 @@ def test_layout_and_button_contrast_in_every_state(
                 assert box["y"] >= 0 and box["y"] + min(box["height"], 40) <= height
             assert pg.evaluate("document.scrollingElement.scrollHeight") <= height + 1
             pg.screenshot(path=str(shots / f"c2-page-{width}x{height}.png"))
+            pg.click("#wind-box > summary")  # its Set wind button is checked too
+            for label in ("#wind-text", "#map-wind"):
+                assert float(pg.locator(label).evaluate(CONTRAST_JS)) >= 4.5, label
             buttons = pg.locator("button.btn:visible")
             n = buttons.count()
             assert n >= 8

@@ -748,6 +748,7 @@ function directHome(u) {
 // -- rendering --------------------------------------------------------------------------------
 function renderAll() {
   renderSummary();
+  renderWind();
   renderButtons();
   renderFleet();
   renderMap();
@@ -780,6 +781,30 @@ function renderSummary() {
   } else {
     set("m-reason", "no replan yet");
   }
+}
+
+const WIND_SOURCE = { mission: "as the mission was created", operator: "set by the operator", estimate: "estimated from telemetry" };
+
+/** The wind planned with (the server's speed and from-degrees), who set it and how long ago
+ * in mission time; the map's arrow. */
+function renderWind() {
+  const st = S.state;
+  const el = $("wind-text");
+  if (!st || !isFinite(st.wind_speed) || !isFinite(st.wind_from)) {
+    el.textContent = "-";
+    el.dataset.speed = el.dataset.from = el.dataset.source = "";
+    map.setWind(null);
+    return;
+  }
+  const from = String(Math.round(st.wind_from) % 360).padStart(3, "0");
+  const what = st.wind_speed > 0 ? `${st.wind_speed.toFixed(1)} m/s from ${from}°` : "calm";
+  const who = WIND_SOURCE[st.wind_source] || st.wind_source;
+  const when = st.wind_clock === null || st.wind_clock === undefined ? "" : ` at ${fmtClock(st.wind_clock)} (${fmtClock(st.clock - st.wind_clock)} ago)`;
+  el.textContent = `${what}, ${who}${when}`;
+  el.dataset.speed = String(st.wind_speed);
+  el.dataset.from = String(st.wind_from);
+  el.dataset.source = st.wind_source || "";
+  map.setWind({ speed: st.wind_speed, from: st.wind_from });
 }
 
 /** Ages, once a second and on every message: the state, each UAV's last news, the UTC clock. */
@@ -830,6 +855,7 @@ function renderButtons() {
   $("btn-rtl-all").disabled = down || !(st === "running" || st === "paused");
   $("btn-abort").disabled = down || !st || st === "completed" || st === "aborted";
   $("btn-fault").disabled = down || !st || st === "completed" || st === "aborted";
+  $("btn-wind").disabled = down || !st || st === "completed" || st === "aborted";
   $("btn-export").disabled = !S.inst;
   $("btn-mark").disabled = down || !S.inst;
   document.querySelectorAll(".sighting .btn[data-act]").forEach((b) => { b.disabled = down || !sightingActionOk(b.dataset.act); });
@@ -1293,6 +1319,32 @@ function bindControls() {
     if (!S.mid) return;
     const done = await guarded(() => api(`/api/missions/${S.mid}/faults`, { method: "POST", body: fault }), "Fault");
     if (done) showMessage(`Fault injected: ${k}${k !== "join" ? ` on ${name1(uav)}` : ""}.`, "info");
+  });
+
+  $("wind-form").addEventListener("submit", async (ev) => {
+    ev.preventDefault();
+    const err = $("wind-error");
+    err.textContent = "";
+    const read = (id) => ($(id).value.trim() === "" ? NaN : Number($(id).value));
+    const speed = read("wind-speed");
+    const fromDeg = read("wind-from");
+    if (!isFinite(speed) || speed < 0) {
+      err.textContent = "Wind: the speed must be a number of m/s, 0 or more";
+      return;
+    }
+    if (!isFinite(fromDeg) || fromDeg < 0 || fromDeg > 360) {
+      err.textContent = "Wind: the direction it blows from must be a number of degrees from 0 to 360";
+      return;
+    }
+    if (!S.mid) return;
+    const mid = S.mid;
+    try {
+      const st = await api(`/api/missions/${mid}/wind`, { method: "POST", body: { speed, from_deg: fromDeg } });
+      if (mid === S.mid && st && st.type === "state") onState(normaliseState(st));
+      showMessage(`Wind set: ${speed} m/s from ${fromDeg}°${S.state && S.state.state === "running" ? "; the mission replans with it" : ""}.`, "info");
+    } catch (e) {
+      err.textContent = `Wind refused: ${errorText(e)}`;
+    }
   });
 
   $("export-form").addEventListener("submit", async (ev) => {

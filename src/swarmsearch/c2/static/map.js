@@ -154,6 +154,18 @@ export class MapView {
       },
     });
     new North({ position: "topright" }).addTo(map);
+    const Wind = L.Control.extend({
+      onAdd: () => {
+        const d = L.DomUtil.create("div", "leaflet-control map-wind");
+        d.id = "map-wind";
+        d.setAttribute("role", "img");
+        d.innerHTML = '<svg viewBox="-12 -12 24 24" width="26" height="26" aria-hidden="true"><path d="M0,-11 L7,3 L1.6,0.5 L1.6,11 L-1.6,11 L-1.6,0.5 L-7,3 Z"/></svg><span class="wind-val"></span>';
+        this.windEl = d;
+        this._showWind();
+        return d;
+      },
+    });
+    new Wind({ position: "topright" }).addTo(map);
     this.layerControl = L.control.layers({}, {
       "Search area and no-fly zones": this.groups.area,
       "Waypoints": this.groups.waypoints,
@@ -162,6 +174,29 @@ export class MapView {
       "UAVs and launch": this.groups.uavs,
       "Sightings": this.groups.sightings,
     }, { position: "topright", collapsed: true }).addTo(map);
+  }
+
+  /** The wind planned with: {speed (m/s), from (degrees true it blows from)} or null. The
+   * arrow points where it blows to; the label says speed and where it comes from. */
+  setWind(w) {
+    this.wind = w;
+    this._showWind();
+  }
+
+  _showWind() {
+    const d = this.windEl;
+    if (!d) return;
+    const w = this.wind;
+    d.hidden = !w;
+    if (!w) return;
+    const calm = !(w.speed > 0);
+    d.dataset.calm = calm ? "yes" : "no";
+    d.dataset.speed = String(w.speed);
+    d.dataset.from = String(w.from);
+    d.querySelector("svg").style.transform = `rotate(${(w.from + 180) % 360}deg)`;
+    const from = String(Math.round(w.from) % 360).padStart(3, "0");
+    d.querySelector(".wind-val").textContent = calm ? "calm" : `${w.speed.toFixed(1)} m/s ${from}°`;
+    d.setAttribute("aria-label", calm ? "wind: calm" : `wind ${w.speed.toFixed(1)} m/s from ${from} degrees`);
   }
 
   /** Base maps: {offline: {url, minzoom, maxzoom, bounds, attribution} | null, online: url | null, custom: url}. */
