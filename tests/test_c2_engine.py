@@ -566,3 +566,33 @@ def test_a_refused_start_pauses_instead_of_completing():
     assert "start_refused" in [e["kind"] for e in engine.outbox.events]
     engine.resume()  # tries again
     assert engine.state == "running"
+
+
+def test_a_return_home_is_drawn_round_a_zone_only_when_the_fleet_flies_it_so():
+    """The state's via-points of an RTL leg: the simulator routes it round the zone; a
+    real autopilot's RTL flies straight home, so none are claimed for it."""
+    from c2support import AREA, ZONE
+    from swarmsearch import geo
+    from swarmsearch.c2.service import lonlat_of
+
+    inst = geo.area_instance(
+        geo.parse_area(AREA),
+        (47.3688, 8.5388),
+        [1500.0],
+        spacing=90.0,
+        exclusions=geo.parse_area(ZONE),
+    )
+    s = inst.coords[inst.source]
+    far = next(v for v in range(inst.n) if len(inst.leg_route(inst.coords[v], s)))
+    vias = inst.leg_route(inst.coords[far], s)
+    for kind, drawn in (("sim", len(vias)), ("mavlink", 0)):
+        fleet = SimFleet(inst)
+        fleet.kind = kind
+        engine = MissionEngine("m", inst, fleet, planner="gb")
+        engine.lonlat = lonlat_of(inst)
+        t = engine.tracks[0]
+        t.x, t.y = (float(c) for c in inst.coords[far])
+        t.status, t.route = "rtl", []
+        got = engine.state_message()["uavs"][0]["vias"]
+        assert sum(len(v) for v in got.values()) == drawn, (kind, got)
+        assert set(got) <= {"0"}

@@ -969,9 +969,13 @@ class MissionEngine:
         the message grows only with the detours. The route drawn is the UAV's position,
         each leg's via-points and its end node in turn: the path the fleet flies
         (:meth:`~swarmsearch.instance.Instance.leg_route`, as the simulator and uploads).
+        Only the simulator routes a return to launch; a real autopilot's RTL flies its
+        own way home (straight), so it gets no via-points.
         """
         inst = self.instance
         if inst.airspace is None or t.status not in ("idle", *AIRBORNE):
+            return {}
+        if t.status == "rtl" and self.fleet.kind != "sim":
             return {}
         route = [inst.source] if t.status == "rtl" else t.route
         out: dict[str, list[list[float]]] = {}
