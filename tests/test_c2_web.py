@@ -651,6 +651,10 @@ def test_wind_set_from_the_page_replans_and_is_shown(
         wait_for(lambda: pg.get_attribute("#conn", "data-state") == "live", 20, "live")
         pg.click("#wind-box > summary")
         assert pg.get_attribute("#map-wind", "data-speed") is not None
+        # the form starts from the wind planned with (which telemetry may move meanwhile)
+        wait_for(lambda: pg.input_value("#wind-speed") != "", 5, "the form filled in")
+        assert 0 <= float(pg.input_value("#wind-speed")) < 10
+        assert 0 <= float(pg.input_value("#wind-from")) <= 360
         for speed, origin, why in [("-1", "90", "speed"), ("3", "361", "0 to 360"), ("", "9", "")]:
             pg.fill("#wind-speed", speed)
             pg.fill("#wind-from", origin)

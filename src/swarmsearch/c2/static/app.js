@@ -1321,6 +1321,13 @@ function bindControls() {
     if (done) showMessage(`Fault injected: ${k}${k !== "join" ? ` on ${name1(uav)}` : ""}.`, "info");
   });
 
+  $("wind-box").addEventListener("toggle", () => {
+    // opened: start from the wind planned with, unless the operator is typing one
+    const st = S.state;
+    if (!$("wind-box").open || !st || $("wind-speed").value || $("wind-from").value) return;
+    $("wind-speed").value = String(Math.round(st.wind_speed * 10) / 10);
+    $("wind-from").value = String(Math.round(st.wind_from));
+  });
   $("wind-form").addEventListener("submit", async (ev) => {
     ev.preventDefault();
     const err = $("wind-error");
