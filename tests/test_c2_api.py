@@ -370,6 +370,12 @@ def test_the_state_draws_routes_round_a_no_fly_zone(client, app):
             assert all(Point(p).distance(zone) > 0 for p in path)
             straight = LineString([path[0], *nodes])
             seen_detours += int(straight.intersects(zone))
+        for u in client.get(f"/api/missions/{mid}").json()["uavs"]:
+            # the time straight home is the instance's (round the zone, landing included)
+            k, home = u["uav"] - 1, inst.coords[inst.source]
+            legs = inst.time_between((u["x"], u["y"]), home, k)
+            want = legs + inst.landing_time[k] if legs > 0 or u["status"] != "idle" else 0.0
+            assert u["home_time"] == pytest.approx(want, abs=0.1), (u, want)
         if step == 0:
             assert client.post(f"/api/missions/{mid}/start").status_code == 200
         for _ in range(40):

@@ -954,6 +954,8 @@ class MissionEngine:
             "route_left": len(t.route),
             "stale": t.stale,
         }
+        home = self.home_time(t)  # per the flight model: wind, zones, landing (inf: no way)
+        out["home_time"] = round(home, 1) if math.isfinite(home) else None
         if t.loiter is not None:
             out["loiter"] = t.loiter
         if self.lonlat is not None:

@@ -613,7 +613,7 @@ function stateAlerts(st) {
   st.uavs.forEach((u) => {
     const k = u.uav + 1;
     const airborne = AIRBORNE.has(u.status);
-    // the straight flight home: what it needs if it is recalled now
+    // the flight straight home: what it needs if it is recalled now
     const home = airborne ? directHome(u) : 0;
     cond(`battery-home:${k}`, airborne && u.flight_left < home + CFG.marginS, () => ({
       severity: "critical",
@@ -738,7 +738,11 @@ function routeTime(u, nodes) {
   return d / S.inst.speed;
 }
 
+/** Seconds from where UAV u is straight home, landing included: the server's flight model
+ * (its speed in the wind planned with, round the no-fly zones); the distance over the speed
+ * only when the state has none (no way home found). */
 function directHome(u) {
+  if (u.home_time !== null && u.home_time !== undefined && isFinite(u.home_time)) return u.home_time;
   const [sx, sy] = S.inst.nodes[S.inst.source];
   return Math.hypot(u.x - sx, u.y - sy) / S.inst.speed;
 }
