@@ -24,7 +24,7 @@ import httpx
 import pytest
 
 import c2support
-from c2support import AREA, CSRF, free_port, wait_for
+from c2support import AREA, CSRF, ZONE, free_port, wait_for
 from needs import need_module, unavailable
 
 CHROMIUM = "/usr/bin/chromium"
@@ -561,6 +561,158 @@ def _geo_mission(url: str, start: bool = True, n: int = 3, budget: float = 600.0
     return str(r.json()["mission"])
 
 
+#: The route polylines the map draws, by layer key (0, 1, ... in flight; plan0, plan1, ...
+#: for the planned routes of a mission not flying yet): [lon, lat] points in order.
+DRAWN_JS = """() => Object.fromEntries([...__c2map.uavLayers.entries()].filter(([, e]) => e.route)
+  .map(([k, e]) => [String(k), e.route.getLatLngs().map((p) => [p.lng, p.lat])]))"""
+
+
+def test_routes_are_drawn_round_a_no_fly_zone(
+    browser: Any, server: str, missions: list[str], shots: Path
+) -> None:
+    """The map draws each route as flown: the server's via-points round the zone between
+    the waypoints, planned (before the start) and what is left of it in flight."""
+    import numpy as np
+    import shapely
+    from shapely.geometry import LineString, shape
+
+    from swarmsearch import geo
+    from swarmsearch.instance import Instance
+
+    body = {"geojson": AREA, "launch": [47.3688, 8.5388], "budgets": [1500.0] * 2}
+    body |= {"spacing": 90.0, "planner": "gb", "exclusions": ZONE, "name": "zone"}
+    r = httpx.post(f"{server}/api/missions", json=body, headers=CSRF, timeout=30)
+    assert r.status_code == 201, r.text
+    mid = r.json()["mission"]
+    missions.append(mid)
+    inst = Instance.from_dict(httpx.get(f"{server}/api/missions/{mid}/instance").json())
+    frame = geo.frame_of(inst)
+    zone = shapely.transform(shape(ZONE), frame.from_lonlat)
+    keep_out = zone.buffer(geo.ZONE_MARGIN - 0.5)  # the margin, less what rounding may take
+    vias = [p for u in r.json()["uavs"] for v in u["vias"].values() for p in v]
+    assert vias, "no leg detours round the zone: the test checks nothing"
+
+    def drawn(prefix: str) -> dict[str, list[list[float]]]:
+        lines = pg.evaluate(DRAWN_JS)
+        return {k: v for k, v in lines.items() if k.startswith(prefix) and len(v) > 1}
+
+    def clear_of_zone(lines: dict[str, list[list[float]]]) -> None:
+        for k, pts in lines.items():
+            line = LineString(frame.from_lonlat(np.array(pts)))
+            assert line.intersection(keep_out).length == 0.0, (k, pts)
+
+    p = _new_page(browser, f"{server}/#m={mid}")
+    pg = p.page
+    try:
+        wait_for(lambda: pg.get_attribute("#m-state", "data-value") == "created", 20, "created")
+        planned = wait_for(lambda: len(drawn("plan")) == 2 and drawn("plan"), 10, "two routes")
+        points = [tuple(q) for pts in planned.values() for q in pts]
+        missing = [v for v in vias if not any(np.allclose(v, q, atol=1e-9) for q in points)]
+        assert missing == [], missing
+        plan = httpx.get(f"{server}/api/missions/{mid}/plans/1").json()
+        n_nodes = sum(len(rt) + 1 for rt in plan["routes"].values())  # and each start
+        assert len(points) == n_nodes + len(vias)  # via-points are plain points in the line
+        clear_of_zone(planned)
+        pg.screenshot(path=str(shots / "c2-page-zone.png"))
+        pg.click("#btn-start")
+        wait_for(lambda: pg.get_attribute("#m-state", "data-value") == "running", 20, "running")
+        flying = wait_for(lambda: len(drawn("")) == 2 and drawn(""), 20, "two routes in flight")
+        assert not any(k.startswith("plan") for k in flying)
+        for _ in range(3):  # the routes left, as the UAVs fly on
+            clock = _clock(pg)
+            wait_for(lambda c=clock: _clock(pg) > c + 20, 20, "the mission to fly on")
+            clear_of_zone(drawn(""))
+        assert p.errors == []
+    finally:
+        p.close()
+
+
+def test_wind_set_from_the_page_replans_and_is_shown(
+    browser: Any, server: str, missions: list[str], shots: Path
+) -> None:
+    """The wind form: bad values are refused in the page (nothing sent), a wind too close
+    to the airspeed is refused by the server (its reason shown), a good one is planned
+    with (a replan for it), shown in the wind panel and by the arrow on the map."""
+    # the simulator flies in a 4 m/s west wind: the estimate from telemetry agrees with the
+    # one set below (within 1 m/s), so it does not replace it while the test looks
+    body = {"geojson": AREA, "launch": [47.3688, 8.5388], "budgets": [1800.0] * 2}
+    body |= {"spacing": 90.0, "planner": "gb", "start": True, "name": "wind"}
+    body |= {"sim": {"wind": [4.0, 0.0], "noise": 0.0, "variability": 0.0}}
+    r = httpx.post(f"{server}/api/missions", json=body, headers=CSRF, timeout=30)
+    assert r.status_code == 201, r.text
+    mid = r.json()["mission"]
+    missions.append(mid)
+    p = _new_page(browser, f"{server}/#m={mid}")
+    pg = p.page
+    sent: list[str] = []
+    pg.on("request", lambda req: req.url.endswith("/wind") and sent.append(req.method))
+    try:
+        wait_for(lambda: pg.get_attribute("#m-state", "data-value") == "running", 20, "running")
+        wait_for(lambda: pg.get_attribute("#conn", "data-state") == "live", 20, "live")
+        pg.click("#wind-box > summary")
+        assert pg.get_attribute("#map-wind", "data-speed") is not None
+        # the form starts from the wind planned with (which telemetry may move meanwhile)
+        wait_for(lambda: pg.input_value("#wind-speed") != "", 5, "the form filled in")
+        assert 0 <= float(pg.input_value("#wind-speed")) < 10
+        assert 0 <= float(pg.input_value("#wind-from")) <= 360
+        for speed, origin, why in [("-1", "90", "speed"), ("3", "361", "0 to 360"), ("", "9", "")]:
+            pg.fill("#wind-speed", speed)
+            pg.fill("#wind-from", origin)
+            pg.click("#btn-wind")
+            assert why in pg.inner_text("#wind-error") and pg.inner_text("#wind-error")
+        assert sent == []
+        pg.fill("#wind-speed", "9.8")  # the UAVs fly at 10 m/s
+        pg.fill("#wind-from", "90")
+        pg.click("#btn-wind")
+        wait_for(lambda: "too close" in pg.inner_text("#wind-error"), 10, "the server's refusal")
+        assert sent == ["POST"] and "slowest airspeed" in pg.inner_text("#wind-error")
+        replans = _value(pg, "#m-replans")
+        pg.fill("#wind-speed", "4")
+        pg.fill("#wind-from", "275")
+        pg.click("#btn-wind")
+        wait_for(
+            lambda: pg.evaluate(
+                "__c2.state.wind_source === 'operator' && __c2.state.wind_speed === 4"
+                " && __c2.state.wind_from === 275"
+            ),
+            10,
+            "the state to say the operator's wind",
+            lambda: str(pg.evaluate("[__c2.state.wind_speed, __c2.state.wind_from]")),
+        )
+        assert pg.inner_text("#wind-error") == "" and sent == ["POST", "POST"]
+        text = pg.inner_text("#wind-text")
+        assert "4.0 m/s from 275°" in text and "set by the operator" in text, text
+        assert pg.get_attribute("#map-wind", "data-speed") == "4"
+        assert pg.get_attribute("#map-wind", "data-from") == "275"
+        assert "4.0 m/s 275°" in pg.inner_text("#map-wind")
+        pg.screenshot(path=str(shots / "c2-page-wind.png"))
+        wait_for(
+            lambda: pg.evaluate(
+                "[...__c2.plans.values()]"
+                ".some((p) => p.reason.includes('wind set by the operator'))"
+            ),
+            20,
+            "the replan for the wind",
+        )
+        assert _value(pg, "#m-replans") > replans
+        said = "wind set by the operator: 4.0 m/s from 275 deg"
+        wait_for(
+            lambda: any(
+                said in t
+                for t in pg.eval_on_selector_all(
+                    "#events li[data-kind=wind]", "ls => ls.map((l) => l.textContent)"
+                )
+            ),
+            10,
+            "the wind event in the event list",
+        )
+        # the deliberate 422 (the wind too strong) is the only console error
+        assert [e for e in p.errors if "status of 422" not in e] == []
+        assert len(p.errors) == 1, p.errors
+    finally:
+        p.close()
+
+
 def _open_alerts(pg: Any) -> list[dict[str, str]]:
     return list(
         pg.eval_on_selector_all(
@@ -808,6 +960,9 @@ def test_layout_and_button_contrast_in_every_state(
                 assert box["y"] >= 0 and box["y"] + min(box["height"], 40) <= height
             assert pg.evaluate("document.scrollingElement.scrollHeight") <= height + 1
             pg.screenshot(path=str(shots / f"c2-page-{width}x{height}.png"))
+            pg.click("#wind-box > summary")  # its Set wind button is checked too
+            for label in ("#wind-text", "#map-wind"):
+                assert float(pg.locator(label).evaluate(CONTRAST_JS)) >= 4.5, label
             buttons = pg.locator("button.btn:visible")
             n = buttons.count()
             assert n >= 8

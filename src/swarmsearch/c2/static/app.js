@@ -613,7 +613,7 @@ function stateAlerts(st) {
   st.uavs.forEach((u) => {
     const k = u.uav + 1;
     const airborne = AIRBORNE.has(u.status);
-    // the straight flight home: what it needs if it is recalled now
+    // the flight straight home: what it needs if it is recalled now
     const home = airborne ? directHome(u) : 0;
     cond(`battery-home:${k}`, airborne && u.flight_left < home + CFG.marginS, () => ({
       severity: "critical",
@@ -714,6 +714,14 @@ function remainingRoute(u) {
   return i >= 0 ? route.slice(i) : [];
 }
 
+/** The state's via-points of UAV u's legs (leg i ends at route[i], leg 0 from where the UAV
+ * is; a UAV returning to launch flies one leg home), if they fit the route drawn for it. */
+function viasFor(u, route) {
+  const v = u.vias || {};
+  if (u.status === "rtl" || route.length === u.route_left) return v;
+  return route.length && route[0] === u.next && v[0] ? { 0: v[0] } : {};
+}
+
 function routeTime(u, nodes) {
   const c = S.inst.nodes;
   let d = 0;
@@ -730,7 +738,11 @@ function routeTime(u, nodes) {
   return d / S.inst.speed;
 }
 
+/** Seconds from where UAV u is straight home, landing included: the server's flight model
+ * (its speed in the wind planned with, round the no-fly zones); the distance over the speed
+ * only when the state has none (no way home found). */
 function directHome(u) {
+  if (u.home_time !== null && u.home_time !== undefined && isFinite(u.home_time)) return u.home_time;
   const [sx, sy] = S.inst.nodes[S.inst.source];
   return Math.hypot(u.x - sx, u.y - sy) / S.inst.speed;
 }
@@ -740,6 +752,7 @@ function directHome(u) {
 // -- rendering --------------------------------------------------------------------------------
 function renderAll() {
   renderSummary();
+  renderWind();
   renderButtons();
   renderFleet();
   renderMap();
@@ -772,6 +785,30 @@ function renderSummary() {
   } else {
     set("m-reason", "no replan yet");
   }
+}
+
+const WIND_SOURCE = { mission: "as the mission was created", operator: "set by the operator", estimate: "estimated from telemetry" };
+
+/** The wind planned with (the server's speed and from-degrees), who set it and how long ago
+ * in mission time; the map's arrow. */
+function renderWind() {
+  const st = S.state;
+  const el = $("wind-text");
+  if (!st || !isFinite(st.wind_speed) || !isFinite(st.wind_from)) {
+    el.textContent = "-";
+    el.dataset.speed = el.dataset.from = el.dataset.source = "";
+    map.setWind(null);
+    return;
+  }
+  const from = String(Math.round(st.wind_from) % 360).padStart(3, "0");
+  const what = st.wind_speed > 0 ? `${st.wind_speed.toFixed(1)} m/s from ${from}°` : "calm";
+  const who = WIND_SOURCE[st.wind_source] || st.wind_source;
+  const when = st.wind_clock === null || st.wind_clock === undefined ? "" : ` at ${fmtClock(st.wind_clock)} (${fmtClock(st.clock - st.wind_clock)} ago)`;
+  el.textContent = `${what}, ${who}${when}`;
+  el.dataset.speed = String(st.wind_speed);
+  el.dataset.from = String(st.wind_from);
+  el.dataset.source = st.wind_source || "";
+  map.setWind({ speed: st.wind_speed, from: st.wind_from });
 }
 
 /** Ages, once a second and on every message: the state, each UAV's last news, the UTC clock. */
@@ -822,6 +859,7 @@ function renderButtons() {
   $("btn-rtl-all").disabled = down || !(st === "running" || st === "paused");
   $("btn-abort").disabled = down || !st || st === "completed" || st === "aborted";
   $("btn-fault").disabled = down || !st || st === "completed" || st === "aborted";
+  $("btn-wind").disabled = down || !st || st === "completed" || st === "aborted";
   $("btn-export").disabled = !S.inst;
   $("btn-mark").disabled = down || !S.inst;
   document.querySelectorAll(".sighting .btn[data-act]").forEach((b) => { b.disabled = down || !sightingActionOk(b.dataset.act); });
@@ -922,18 +960,20 @@ function renderMap() {
   const routes = new Map();
   const assigned = new Map();
   const visited = new Set(S.visits.keys());
+  const notFlying = !S.state || S.state.state === "created";
+  const cur = currentPlan();
+  const vias = new Map();
   uavs.forEach((u) => {
     const r = u.loiter !== undefined ? [u.loiter] : remainingRoute(u);
     routes.set(u.uav, r);
+    vias.set(u.uav, viasFor(u, notFlying ? (cur && cur.routes.get(u.uav)) || [] : r));
     r.forEach((n) => {
       if (!visited.has(n) && n !== S.inst.source && !assigned.has(n)) assigned.set(n, u.uav);
     });
   });
   let plannedRoutes = null;
-  const notFlying = !S.state || S.state.state === "created";
   if (notFlying) {
     // not flying yet: the whole plan is assigned
-    const cur = currentPlan();
     if (cur) {
       plannedRoutes = cur.routes;
       cur.routes.forEach((r, k) => r.forEach((n) => n !== S.inst.source && assigned.set(n, k)));
@@ -952,6 +992,7 @@ function renderMap() {
     assigned,
     routes,
     plannedRoutes,
+    vias,
     uavs: notFlying ? [] : uavs.map((u) => ({ ...u, stale: isGrey(u.uav, u.status, now) })),
     trails: S.trails,
     headings: S.headings,
@@ -1282,6 +1323,39 @@ function bindControls() {
     if (!S.mid) return;
     const done = await guarded(() => api(`/api/missions/${S.mid}/faults`, { method: "POST", body: fault }), "Fault");
     if (done) showMessage(`Fault injected: ${k}${k !== "join" ? ` on ${name1(uav)}` : ""}.`, "info");
+  });
+
+  $("wind-box").addEventListener("toggle", () => {
+    // opened: start from the wind planned with, unless the operator is typing one
+    const st = S.state;
+    if (!$("wind-box").open || !st || $("wind-speed").value || $("wind-from").value) return;
+    $("wind-speed").value = String(Math.round(st.wind_speed * 10) / 10);
+    $("wind-from").value = String(Math.round(st.wind_from));
+  });
+  $("wind-form").addEventListener("submit", async (ev) => {
+    ev.preventDefault();
+    const err = $("wind-error");
+    err.textContent = "";
+    const read = (id) => ($(id).value.trim() === "" ? NaN : Number($(id).value));
+    const speed = read("wind-speed");
+    const fromDeg = read("wind-from");
+    if (!isFinite(speed) || speed < 0) {
+      err.textContent = "Wind: the speed must be a number of m/s, 0 or more";
+      return;
+    }
+    if (!isFinite(fromDeg) || fromDeg < 0 || fromDeg > 360) {
+      err.textContent = "Wind: the direction it blows from must be a number of degrees from 0 to 360";
+      return;
+    }
+    if (!S.mid) return;
+    const mid = S.mid;
+    try {
+      const st = await api(`/api/missions/${mid}/wind`, { method: "POST", body: { speed, from_deg: fromDeg } });
+      if (mid === S.mid && st && st.type === "state") onState(normaliseState(st));
+      showMessage(`Wind set: ${speed} m/s from ${fromDeg}°${S.state && S.state.state === "running" ? "; the mission replans with it" : ""}.`, "info");
+    } catch (e) {
+      err.textContent = `Wind refused: ${errorText(e)}`;
+    }
   });
 
   $("export-form").addEventListener("submit", async (ev) => {
