@@ -295,6 +295,51 @@ def test_the_simulator_flies_the_routes_around_the_zones(wind):
     assert abs(clock - plan.tour_times[k]) <= 0.25 + 1e-9
 
 
+def test_a_uav_on_a_zone_outline_is_routed_from_there():
+    """A UAV flying a routed leg is on a zone's outline (between two via-points): a route
+    from any point of it, the vertices and every edge's middle, exists and stays out of
+    the zone (a replan in flight there found none, and the simulator's step failed)."""
+    inst = zoned_instance()
+    inner = shapely.union_all(list(inst.airspace.zones)).buffer(-0.01)
+    home = inst.coords[inst.source]
+    checked = 0
+    for zone in inst.airspace.zones:
+        ring = np.asarray(zone.exterior.coords)[:-1]
+        for p in np.vstack([ring, (ring + np.roll(ring, -1, axis=0)) / 2]):
+            if not inst.airspace.router.blocked(p[None, :], home[None, :])[0]:
+                continue
+            via = inst.leg_route(p, home)  # raised "no route" before
+            checked += 1
+            path = LineString(np.vstack([p, via, home]))
+            assert path.intersection(inner).length < 1e-6  # along the outline at most
+            assert np.isfinite(inst.time_between(p, home, 0))
+    assert checked >= 4
+
+
+def test_replanning_while_flying_along_a_zone_keeps_the_mission_going():
+    """The simulated mission that used to fail a step as a UAV, on a zone's outline, got
+    a new route: replans every few seconds, to the end."""
+    from c2support import ZONE
+    from swarmsearch.c2.mission import MissionEngine
+    from swarmsearch.c2.sim import SimFleet
+    from test_c2_api import WEB_AREA
+
+    area, zone = geo.parse_area(WEB_AREA), geo.parse_area(ZONE)
+    inst = geo.area_instance(area, (47.3688, 8.5388), [1500.0] * 2, spacing=90.0, exclusions=zone)
+    engine = MissionEngine(
+        "m", inst, SimFleet(inst, variability=0.0, noise=0.0), planner="gb", replan_every=7.0
+    )
+    engine.initial_plan()
+    engine.start()
+    for _ in range(20_000):
+        if engine.state != "running":
+            break
+        engine.step(1.0)
+    kinds = [e["kind"] for e in engine.take_outbox().events]
+    assert engine.state == "completed", kinds
+    assert "step_failed" not in kinds and "safe_action" not in kinds
+
+
 def test_mavlink_missions_fly_the_via_points_and_number_the_visits():
     """The C2's MAVLink upload: via-points are plain waypoints, the node numbering skips
     them, and an airborne UAV's first leg is routed from where it is."""

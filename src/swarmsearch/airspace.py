@@ -58,6 +58,8 @@ logger = logging.getLogger("swarmsearch")
 
 #: Obstacles are tested shrunk by this many metres: touching a buffered zone is allowed.
 EPS = 1e-3
+#: Points this close (metres) to an obstacle's outline are routed from this far out of it.
+ON_OUTLINE = 1e-2
 #: Largest coordinate (metres) and vertex count the loader accepts.
 MAX_COORD = 1e7
 MAX_VERTICES = 200_000
@@ -348,6 +350,9 @@ class Router:
         self.airspace = airspace
         polys = _obstacle_rings(airspace)
         self._obs = _shrunk_edges(polys)
+        self._outline = shapely.union_all(polys) if polys else None
+        if self._outline is not None:
+            shapely.prepare(self._outline)
         if self._obs.union is not None:
             shapely.prepare(self._obs.union)
         region = airspace.region
@@ -436,14 +441,50 @@ class Router:
         if n == 0 or m == 0:
             return np.zeros((m, 1), dtype=np.intp), np.full((m, 1), np.inf)
         bad = self._invalid(pts)
-        return kernels.sight(
-            np.ascontiguousarray(pts, dtype=np.float64),
+        seen_from = self._off_outline(pts, bad)
+        idx, dist = kernels.sight(
+            np.ascontiguousarray(seen_from, dtype=np.float64),
             bad,
             self.vertices,
             self._prev,
             self._next,
             *self._obstacle_args(),
         )
+        return idx, dist + np.hypot(*(seen_from - pts).T)[:, None]
+
+    def _off_outline(self, pts: np.ndarray, bad: np.ndarray) -> np.ndarray:
+        """``pts`` with those on an obstacle's outline (within :data:`ON_OUTLINE`) moved
+        out to that distance from it.
+
+        A UAV flying a routed leg flies along a zone's outline (its via-points are the
+        outline's vertices): a point on an edge sees no vertex tangentially (both of the
+        edge's ends are on its line, on either side by rounding), so a route from there,
+        e.g. a replan in flight, would find none. A centimetre out it sees them again.
+        """
+        out = np.array(pts, dtype=np.float64)
+        if self._outline is None or len(out) == 0:
+            return out
+        rings = self._outline.boundary
+        far = shapely.distance(rings, shapely.points(out)) >= ON_OUTLINE
+        for i in np.flatnonzero(~far & ~bad):
+            p = out[i]
+            q = shapely.get_coordinates(shapely.shortest_line(rings, shapely.points(p)))[0]
+            inside = shapely.contains_xy(self._outline, p[0], p[1])
+            gap = float(np.hypot(*(p - q)))
+            if gap > ON_OUTLINE * 1e-3:  # off the line: away from the obstacle
+                away = (q - p if inside else p - q) / gap
+                candidates = [q + ON_OUTLINE * away]
+            else:  # on it: whichever side is free
+                angles = np.linspace(0.0, 2 * math.pi, 16, endpoint=False)
+                candidates = [q + ON_OUTLINE * np.array([math.cos(t), math.sin(t)]) for t in angles]
+            for c in candidates:
+                if (
+                    not shapely.contains_xy(self._outline, c[0], c[1])
+                    and not self._invalid(c[None, :])[0]
+                ):
+                    out[i] = c
+                    break
+        return out
 
     def _solve(
         self, pts: np.ndarray, ia: np.ndarray, ib: np.ndarray
