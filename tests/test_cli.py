@@ -387,8 +387,9 @@ def test_serve_postgresql_without_its_driver_says_what_to_install(capsys):
 
 
 # -- Ctrl-C -------------------------------------------------------------------------------------
-def _interrupt(argv, stream_name, marker, cwd):
-    """Start the CLI, wait until ``marker`` appears on its stdout/stderr, send SIGINT."""
+def _interrupt(argv, stream_name, marker, cwd, signum=None):
+    """Start the CLI, wait until ``marker`` appears on its stdout/stderr, send SIGINT
+    (or ``signum``)."""
     import signal
 
     proc = subprocess.Popen(
@@ -404,7 +405,7 @@ def _interrupt(argv, stream_name, marker, cwd):
         seen.append(line)
         if marker in line:
             break
-    proc.send_signal(signal.SIGINT)
+    proc.send_signal(signal.SIGINT if signum is None else signum)
     out, err = proc.communicate(timeout=120)
     return proc.returncode, "".join(seen), err if stream_name == "err" else out, err
 
@@ -456,6 +457,23 @@ def test_ctrl_c_stops_the_server_with_130_in_one_line(tmp_path):
     )
     assert "C2 on http://127.0.0.1" in seen
     assert code == 130 and err == "swarmsearch: interrupted\n"
+
+
+def test_sigterm_stops_the_server_cleanly(tmp_path):
+    # systemd's or docker's stop: the missions and the database are closed (the process
+    # pool too: no leaked semaphores), exit 0, one line
+    import signal
+
+    port = _free_tcp_port()
+    code, seen, rest, err = _interrupt(
+        ["serve", "--port", str(port), "--db", "c2.db", "--sim", "1"],
+        "out",
+        "C2 on",
+        tmp_path,
+        signal.SIGTERM,
+    )
+    assert code == 0 and err == "", err
+    assert rest == "swarmsearch C2: stopped (SIGTERM), missions and database closed\n"
 
 
 def test_plan_objective_and_options(tmp_path, capsys):

@@ -215,27 +215,33 @@ def _cmd_serve(args: argparse.Namespace) -> int:
             ssl_keyfile=None if args.keyfile is None else str(args.keyfile),
         )
     )
-    # A Ctrl-C from here on only asks the server to stop: raised as KeyboardInterrupt
-    # inside uvicorn's start-up (e.g. half-way through making its event loop) it would
-    # leave "Exception ignored" tracebacks on stderr. uvicorn takes SIGINT over while it
-    # serves and hands it back to this handler when it has shut down.
-    interrupted = False
+    # A Ctrl-C (or a SIGTERM: systemd, docker stop) from here on only asks the server to
+    # stop. Raised as KeyboardInterrupt inside uvicorn's start-up (e.g. half-way through
+    # making its event loop) a Ctrl-C would leave "Exception ignored" tracebacks on
+    # stderr, and SIGTERM's default action would end the process before the missions and
+    # the database are closed. uvicorn takes both over while it serves and hands them
+    # back to this handler when it has shut down.
+    caught: list[int] = []
 
     def stop(signum: int, frame: Any) -> None:
-        nonlocal interrupted
-        interrupted = server.should_exit = True
+        caught.append(signum)
+        server.should_exit = True
 
-    main_thread = threading.current_thread() is threading.main_thread()
-    previous = signal.signal(signal.SIGINT, stop) if main_thread else None
+    previous: dict[int, Any] = {}
+    if threading.current_thread() is threading.main_thread():
+        previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         server.run()
     finally:
-        if previous is not None:
-            signal.signal(signal.SIGINT, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
         service.close()
         service.store.close()
-    if interrupted:
+    if signal.SIGINT in caught:
         raise KeyboardInterrupt
+    if caught:
+        print("swarmsearch C2: stopped (SIGTERM), missions and database closed", flush=True)
+        return 0
     if not server.started:
         raise SwarmSearchError(f"the server did not start on {args.host}:{args.port}")
     return 0
