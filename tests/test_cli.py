@@ -465,7 +465,7 @@ def test_sigterm_stops_the_server_cleanly(tmp_path):
     import signal
 
     port = _free_tcp_port()
-    code, seen, rest, err = _interrupt(
+    code, _, rest, err = _interrupt(
         ["serve", "--port", str(port), "--db", "c2.db", "--sim", "1"],
         "out",
         "C2 on",
