@@ -21,6 +21,13 @@ It behaves like ArduPilot where the C2 server's MAVLink fleet has to cope with i
   speed, waypoints are flown straight at that speed (``WPNAV_SPEED``-like default
   ``speed``) and each is reported with ``MISSION_ITEM_REACHED`` within 2 m; the
   mission's RTL item and RTL mode fly home, land and disarm. LOITER/BRAKE hover.
+* in a ``wind`` (``(east, north)`` m/s the air moves towards, as an instance's wind)
+  the speed is its airspeed: legs are flown straight over the ground, crabbing into
+  the wind, so the ground speed along a leg is what the wind triangle says and the
+  nose points along the air velocity; it reports its ground velocity
+  (``GLOBAL_POSITION_INT`` ``vx``, ``vy``, ``hdg``), airspeed and heading (``VFR_HUD``)
+  and, with ``send_wind``, the wind it flies in (``WIND``, ardupilotmega), all exact
+  up to the messages' own resolution (cm/s, centidegrees, whole degrees in ``VFR_HUD``).
 
 Time runs at ``timescale`` simulated seconds per real second; tests wait on what the
 peer reports (its state is readable from the test thread), never on its speed.
@@ -35,7 +42,7 @@ import threading
 import time
 from typing import Any
 
-from pymavlink.dialects.v20 import common as mav
+from pymavlink.dialects.v20 import ardupilotmega as mav
 
 #: ArduCopter flight modes (``custom_mode`` of the heartbeat).
 STABILIZE, AUTO, GUIDED, LOITER, RTL, LAND, BRAKE = 0, 3, 4, 5, 6, 9, 17
@@ -44,7 +51,8 @@ MODE_NAMES = {0: "STABILIZE", 3: "AUTO", 4: "GUIDED", 5: "LOITER", 6: "RTL", 9: 
 STREAM_GROUPS = {
     mav.MAV_DATA_STREAM_EXTENDED_STATUS: (1, 24, 42),  # SYS_STATUS, GPS_RAW_INT, MISSION_CURRENT
     mav.MAV_DATA_STREAM_POSITION: (33,),  # GLOBAL_POSITION_INT
-    mav.MAV_DATA_STREAM_EXTRA3: (147, 245),  # BATTERY_STATUS, EXTENDED_SYS_STATE
+    mav.MAV_DATA_STREAM_EXTRA2: (74,),  # VFR_HUD
+    mav.MAV_DATA_STREAM_EXTRA3: (147, 245, 168),  # BATTERY_STATUS, EXTENDED_SYS_STATE, WIND
 }
 PREARM = mav.MAV_SYS_STATUS_PREARM_CHECK
 R_EARTH = 6378137.0
@@ -78,6 +86,8 @@ class ArduCopterPeer(threading.Thread):
         refuse_uploads: int = 0,
         battery_per_s: float = 0.002,
         sysid: int = 1,
+        wind: tuple[float, float] = (0.0, 0.0),
+        send_wind: bool = True,
     ) -> None:
         super().__init__(daemon=True, name=f"arducopter-peer-{port}")
         self.target = ("127.0.0.1", port)
@@ -93,6 +103,8 @@ class ArduCopterPeer(threading.Thread):
         self.refuse_auto = refuse_auto
         self.refuse_uploads = refuse_uploads
         self.battery_per_s = battery_per_s
+        self.wind = (float(wind[0]), float(wind[1]))  # east, north
+        self.send_wind = send_wind
         self.lock = threading.RLock()
         self.stop_event = threading.Event()
         # vehicle state (local metres north/east of home, altitude above home)
@@ -103,6 +115,7 @@ class ArduCopterPeer(threading.Thread):
         self.landed = True
         self.battery = 1.0
         self.speed = speed
+        self.velocity = (0.0, 0.0)  # ground velocity north, east over the last step
         self.items: list[Item] = [self._home_item()]
         self.current = 0
         self.streams: dict[int, float] = {}  # message id -> interval in s (real time)
@@ -173,17 +186,30 @@ class ArduCopterPeer(threading.Thread):
         """The message ``msgid`` as the vehicle would send it now (None: not one of ours)."""
         if msgid == 33:
             lat, lon = self.latlon(self.north, self.east) if self.gps_ok else (0.0, 0.0)
+            vn, ve = self.velocity if self.gps_ok else (0.0, 0.0)
             return self.mav.global_position_int_encode(
                 int(self.sim_time * 1000) & 0xFFFFFFFF,
                 round(lat * 1e7),
                 round(lon * 1e7),
                 round((500.0 + self.alt) * 1000),
                 round(self.alt * 1000),
+                round(vn * 100),
+                round(ve * 100),
                 0,
-                0,
-                0,
-                0,
+                round(self.heading * 100) % 36000,
             )
+        if msgid == 74:
+            airspeed = 0.0 if self.landed else self.airspeed
+            ground = math.hypot(*self.velocity)
+            return self.mav.vfr_hud_encode(
+                airspeed, ground, round(self.heading) % 360, 0, 500.0 + self.alt, 0.0
+            )
+        if msgid == 168:
+            if not self.send_wind:
+                return None
+            we, wn = self.wind
+            blows_from = math.degrees(math.atan2(-we, -wn)) % 360.0
+            return self.mav.wind_encode(blows_from, math.hypot(we, wn), 0.0)
         if msgid == 1:
             sensors = mav.MAV_SYS_STATUS_SENSOR_GPS | PREARM
             health = sensors if self.gps_ok else 0
@@ -389,14 +415,43 @@ class ArduCopterPeer(threading.Thread):
             self.ack(c, mav.MAV_RESULT_UNSUPPORTED)
 
     # -- flying --------------------------------------------------------------------------------
+    @property
+    def air_velocity(self) -> tuple[float, float]:
+        """Velocity through the air (north, east): the ground velocity less the wind."""
+        return self.velocity[0] - self.wind[1], self.velocity[1] - self.wind[0]
+
+    @property
+    def airspeed(self) -> float:
+        return math.hypot(*self.air_velocity)
+
+    @property
+    def heading(self) -> float:
+        """Degrees true the nose points: along the air velocity (north if none)."""
+        an, ae = self.air_velocity
+        return math.degrees(math.atan2(ae, an)) % 360.0 if (an or ae) else 0.0
+
+    def _ground_speed(self, un: float, ue: float) -> float:
+        """Speed over the ground along the unit direction ``(un, ue)`` at ``speed``
+        through the air in the wind (the wind triangle)."""
+        we, wn = self.wind
+        along, across = wn * un + we * ue, wn * ue - we * un
+        return along + math.sqrt(max(self.speed**2 - across**2, 0.0))
+
     def _landing_home(self) -> bool:
         return self.mode == RTL and math.hypot(self.north, self.east) < 1.0
 
     def _fly_to(self, north: float, east: float, alt: float, dt: float) -> bool:
         """Fly straight towards a point; True once within 2 m of it."""
         dn, de, da = north - self.north, east - self.east, alt - self.alt
-        dist = math.sqrt(dn * dn + de * de + da * da)
-        step = self.speed * dt
+        flat = math.hypot(dn, de)
+        dist = math.sqrt(flat * flat + da * da)
+        speed = self.speed
+        if self.wind != (0.0, 0.0) and flat > 1e-9:  # straight over the ground, crabbing
+            speed = self._ground_speed(dn / flat, de / flat)
+        step = speed * dt
+        if flat > 1e-9:  # the leg's velocity, also in the step that arrives
+            horizontal = speed * flat / dist
+            self.velocity = (horizontal * dn / flat, horizontal * de / flat)
         if dist <= max(step, 1e-9):
             self.north, self.east, self.alt = north, east, alt
         else:
@@ -425,6 +480,7 @@ class ArduCopterPeer(threading.Thread):
 
     def step(self, dt: float) -> None:
         self.sim_time += dt
+        self.velocity = (0.0, 0.0)  # unless it flies a leg this step (hover, climb, land)
         if self.armed:
             self.battery = max(self.battery - self.battery_per_s * dt, 0.0)
         if not self.armed:

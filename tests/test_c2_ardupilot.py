@@ -35,7 +35,7 @@ from swarmsearch.instance import Instance
 mavsdk = pytest.importorskip("mavsdk")
 try:
     from swarmsearch.c2.mavlink_fleet import MavlinkFleet
-    from swarmsearch.vehicles.mavsdk_link import _mavsdk
+    from swarmsearch.vehicles.mavsdk_link import STREAMS, _mavsdk
 
     _mavsdk()
 except Exception as err:  # the native library cannot load on this machine
@@ -145,13 +145,16 @@ def test_streams_are_asked_for_and_telemetry_is_the_vehicles(peers):
             "a position and a battery",
         )[0]
         assert peer.streams  # it was asked (SET_MESSAGE_INTERVAL and REQUEST_DATA_STREAM)
-        assert {33, 1, 42, 245} <= set(peer.streams)
+        assert {33, 1, 42, 245, 74, 168} <= set(peer.streams)
         assert "REQUEST_DATA_STREAM" in peer.received
+        # on the ground: no air data (they say nothing of the wind there), never a default
+        assert (tel.velocity, tel.airspeed, tel.heading, tel.wind) == (None,) * 4
         assert tel.battery == pytest.approx(0.55)
         sx, sy = inst.coords[inst.source]
         assert math.hypot(tel.x - sx, tel.y - sy) < 1.0  # on the ground at the launch point
         # a reboot (or a new link): the vehicle forgets the rates; they are asked for again
-        asked = {33, 1, 24, 42, 147, 245, 242}
+        asked = set(STREAMS.values())  # air data too: VFR_HUD, WIND, WIND_COV
+        assert {33, 1, 24, 42, 147, 245, 242, 74, 168, 231} == asked
 
         def settled() -> bool:  # fresh, and every request sent so far answered
             n = sum(c == 511 for c, _ in peer.commands)
@@ -163,8 +166,13 @@ def test_streams_are_asked_for_and_telemetry_is_the_vehicles(peers):
             peer.streams.clear()
         wait_for(lambda: [t for t in fleet.advance(0.1) if t.x is None], GUARD, "stale telemetry")
         wait_for(lambda: [t for t in fleet.advance(0.1) if t.x is not None], GUARD, "fresh again")
-        assert sum(c == 511 for c, _ in peer.commands) >= before + len(asked)
-        assert {33, 1, 42, 245} <= set(peer.streams)
+        # MAVSDK sends commands one at a time: the first answers make it fresh again
+        wait_for(
+            lambda: sum(c == 511 for c, _ in peer.commands) >= before + len(asked),
+            GUARD,
+            "every rate asked for again",
+        )
+        assert {33, 1, 42, 245, 74, 168} <= set(peer.streams)
     finally:
         fleet.close()
 
@@ -233,6 +241,40 @@ def test_a_mission_flown_on_the_peer(peers):
         for node in engine.visited:
             assert distance_to_track(inst.coords[node], track) <= 5.0
         assert not peer.armed and peer.landed
+    finally:
+        fleet.close()
+
+
+# -- 2b. the wind, from the vehicle's air data or its own estimate ----------------------------
+@pytest.mark.parametrize("send_wind", [True, False], ids=["WIND", "VFR_HUD"])
+def test_the_wind_flown_in_is_estimated_and_replanned_with(peers, monkeypatch, send_wind):
+    from swarmsearch.c2 import mission
+
+    monkeypatch.setattr(mission, "WIND_CHECK_EVERY", 1.0)  # mission (wall) seconds
+    inst = geo_instance()
+    wind = (3.0, -2.0)  # east, north: 3.6 m/s from about 304 deg, airspeed 10 m/s
+    peer = peers(timescale=10.0, battery_per_s=1e-4, boot_busy=0.0, wind=wind, send_wind=send_wind)
+    fleet = fleet_for(inst, [peer], rate=10)
+    seen: list[dict[str, Any]] = []
+    try:
+        engine = MissionEngine("m", inst, fleet, planner="gb")
+        engine.initial_plan()
+        engine.start()
+        step_until(engine, lambda: engine.instance.wind != (0.0, 0.0), "a wind estimate")
+        estimate = engine.instance.wind
+        plans: list[dict[str, Any]] = []
+        kinds = [e["kind"] for e in events(engine, seen, plans)]
+        assert "wind" in kinds, seen
+        assert any("wind changed" in p["reason"] for p in plans), [p["reason"] for p in plans]
+        error = math.hypot(estimate[0] - wind[0], estimate[1] - wind[1])
+        # WIND is the wind itself (float32); air data are exact in the peer up to VFR_HUD's
+        # whole-degree heading (0.5 deg at 10 m/s airspeed: 0.09 m/s) and samples of
+        # velocity and heading taken either side of a turn (the median drops them)
+        assert error <= (0.01 if send_wind else 0.25), (estimate, error)
+        print(f"wind estimate {estimate}, error {error:.3f} m/s")
+        step_until(engine, lambda: engine.state == "completed", "the mission to complete")
+        kinds = [e["kind"] for e in events(engine, seen)]
+        assert "refused" not in kinds and "return_early" not in kinds, seen
     finally:
         fleet.close()
 

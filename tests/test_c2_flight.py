@@ -191,6 +191,19 @@ def test_estimator_forgets_old_observations():
     assert est.estimate() == pytest.approx((4.0, 0.0))
 
 
+def test_the_autopilots_own_wind_is_preferred_to_air_data_and_tracks():
+    est = WindEstimator(min_air=2, min_tracks=2)
+    for clock in range(3):
+        est.add_air(float(clock), (14.0, 0.0), 10.0, 90.0)  # 4 m/s tail wind
+        est.add_track(float(clock), (0.0, 1.0), 10.0, 10.0)
+    assert est.estimate() == pytest.approx((4.0, 0.0))
+    est.add_wind(3.0, (3.0, -1.0))
+    assert est.estimate() == pytest.approx((4.0, 0.0))  # one is not yet min_air
+    est.add_wind(4.0, (3.0, -1.0))
+    est.add_wind(5.0, (float("inf"), 0.0))  # ignored
+    assert est.estimate() == pytest.approx((3.0, -1.0))
+
+
 @pytest.mark.parametrize("air_data", [True, False])
 def test_engine_replans_when_the_wind_differs_from_the_plan(air_data):
     planned = windy_instance(wind=(0.0, 0.0))

@@ -54,6 +54,10 @@ class Autopilot:
         self.lock = threading.Lock()
         self.state: tuple[float, float, float] = (LAUNCH[0], LAUNCH[1], 1.0)
         self.landed_state = tls.LandedState.ON_GROUND
+        # air data: ground velocity (north, east) m/s, heading deg, airspeed (None: no VFR_HUD)
+        self.velocity: tuple[float, float] = (0.0, 0.0)
+        self.heading = 0.0
+        self.airspeed: float | None = None
         self.port = free_udp_port() if port is None else port
         self.url = f"udpin://127.0.0.1:{self.port}"
         self.sdk = mavsdk.Mavsdk(
@@ -113,8 +117,15 @@ class Autopilot:
     def _send(self) -> None:
         lat, lon, battery = self.state
         self.telemetry.publish_position(
-            tls.Position(lat, lon, 500.0, 35.0), tls.VelocityNed(0.0, 0.0, 0.0), tls.Heading(0.0)
+            tls.Position(lat, lon, 500.0, 35.0),
+            tls.VelocityNed(*self.velocity, 0.0),
+            tls.Heading(self.heading),
         )
+        if self.airspeed is not None:  # VFR_HUD
+            speed = float(np.hypot(*self.velocity))
+            self.telemetry.publish_visual_flight_rules_hud(
+                tls.FixedwingMetrics(self.airspeed, 50.0, 0.0, speed, self.heading, 535.0)
+            )
         # MAVSDK's server side takes the remaining charge as a fraction (sent as an int8
         # percent, truncated: a hair above 0.7 arrives as 70 %); the client reports percent.
         self.telemetry.publish_battery(tls.Battery(12.0, battery + 1e-4))
@@ -124,6 +135,12 @@ class Autopilot:
         """Be at ``lat, lon`` with ``battery`` from now on (sent now and streamed)."""
         with self.lock:
             self.state = (lat, lon, battery)
+            self._send()
+
+    def air(self, velocity: tuple[float, float], heading: float, airspeed: float) -> None:
+        """Fly with this ground velocity (north, east), heading and airspeed from now on."""
+        with self.lock:
+            self.velocity, self.heading, self.airspeed = velocity, heading, airspeed
             self._send()
 
     def landed(self, state: Any) -> None:
@@ -360,6 +377,32 @@ def test_engine_flies_a_plan_on_two_vehicles(autopilots):
 
 
 # -- errors ---------------------------------------------------------------------------------
+def test_air_data_are_reported_in_the_instances_frame_and_checked(autopilots):
+    inst = geo_instance()
+    ap = autopilots()
+    fleet = make_fleet("mavlink", inst, {"connections": [ap.url], "timeout": 5})
+    assert isinstance(fleet, MavlinkFleet)
+    try:
+        # at the launch point the frame's axes are east and north (x, y)
+        lat, lon = LAUNCH
+        assert fleet.axes(lat, lon) == pytest.approx(np.array([[0, 1], [1, 0]]), abs=1e-6)
+        ap.air((3.0, 4.0), 30.0, 7.5)  # north, east; whole degrees as VFR_HUD has them
+        # on the ground air data say nothing of the wind: not reported
+        tel = collect(fleet, lambda t, _: t.x is not None)
+        assert (tel.velocity, tel.airspeed, tel.heading, tel.wind) == (None,) * 4
+        ap.landed(tls.LandedState.IN_AIR)
+        tel = collect(fleet, lambda t, _: t.airspeed is not None and t.velocity is not None)
+        assert tel.velocity == pytest.approx((4.0, 3.0), abs=0.01)  # x east, y north
+        assert tel.heading == pytest.approx(30.0, abs=0.01)
+        assert tel.airspeed == pytest.approx(7.5)
+        assert tel.wind is None  # not sent by this autopilot
+        ap.air((3.0, 4.0), 30.0, 250.0)  # an airspeed out of bounds: dropped, then stale
+        tel = collect(fleet, lambda t, _: t.airspeed is None and t.x is not None)
+        assert tel.velocity == pytest.approx((4.0, 3.0), abs=0.01)  # each its own freshness
+    finally:
+        fleet.close()
+
+
 def test_needs_a_geographic_instance():
     inst = Instance(coords=[[0, 0], [100, 0]], source=0, speed=10.0, budgets=[100.0])
     with pytest.raises(UnsupportedError, match="geographic instance"):

@@ -30,6 +30,15 @@ vehicle sent recently, and what it did not send is unknown (``None``), never a d
 * **Mission semantics.** The mission's own final RTL item is reported as ``rtl``
   (the engine takes it as the planned end); a route equal to what the vehicle is still
   flying is not uploaded again (ArduPilot restarts its current leg on every upload).
+* **Air data where the vehicle sends it**: ground velocity (``GLOBAL_POSITION_INT``),
+  heading and airspeed (``VFR_HUD``) and the autopilot's own wind estimate (ArduPilot
+  ``WIND``, PX4 ``WIND_COV``) feed the mission's wind estimate
+  (:mod:`swarmsearch.c2.wind`); they are reported in the air only (on the ground they
+  say nothing of the wind). Each has its own freshness (older than
+  ``stale_after``: ``None``); values not finite or out of bounds (speeds above
+  :data:`MAX_SPEED`) are dropped and logged; vectors and headings are turned from
+  north/east at the vehicle into the instance's frame as positions are
+  (:meth:`MavlinkFleet.axes`).
 * The autopilot's ``STATUSTEXT`` of severity warning or worse becomes a notice (the
   engine's event log), at most once per text every :data:`TEXT_REPEAT` seconds.
 * From a command until the vehicle's flight mode shows it (or :data:`INTENT_GRACE`
@@ -108,6 +117,10 @@ class VehicleState:
     current: tuple[int, int] | None = None
     gps_fix: int | None = None
     prearm: bool | None = None
+    velocity: tuple[float, float] | None = None  # ground velocity (north, east) m/s
+    heading: float | None = None  # degrees true
+    airspeed: float | None = None  # m/s
+    wind: tuple[float, float] | None = None  # the autopilot's estimate (north, east) m/s
     at: dict[str, float] = dataclasses.field(default_factory=dict)  # kind -> monotonic time
     flown_landed: bool = False  # a landed state in the air was reported
     flown_armed: bool = False  # armed was reported (what counts without landed states)
@@ -260,6 +273,34 @@ def route_mission(
 _PLAIN_TELEMETRY = frozenset(
     {"battery", "flight_mode", "landed_state", "armed", "gps_fix", "prearm"}
 )
+#: Largest speed (m/s) a ground velocity, an airspeed or a wind may have to be believed.
+MAX_SPEED = 100.0
+
+
+def air_value(kind: str, value: Any) -> Any:
+    """``value`` of an air-data kind if finite and within bounds, else ``None``.
+
+    ``velocity`` and ``wind`` are ``(north, east)`` m/s of at most :data:`MAX_SPEED`,
+    ``airspeed`` is in ``[0, MAX_SPEED]`` m/s, ``heading`` in ``[0, 360]`` degrees
+    (returned in ``[0, 360)``).
+    """
+    try:
+        if kind in ("velocity", "wind"):
+            north, east = (float(v) for v in value)
+            ok = math.isfinite(north) and math.isfinite(east)
+            return (north, east) if ok and math.hypot(north, east) <= MAX_SPEED else None
+        number = float(value)
+    except (TypeError, ValueError):
+        return None
+    if kind == "airspeed":
+        return number if 0.0 <= number <= MAX_SPEED else None
+    if kind == "heading":
+        return number % 360.0 if 0.0 <= number <= 360.0 else None
+    raise ValueError(f"not an air-data kind: {kind!r}")
+
+
+#: Telemetry kinds checked by :func:`air_value` before they are kept.
+_AIR_TELEMETRY = frozenset({"velocity", "heading", "airspeed", "wind"})
 
 
 class _NoFreshTelemetry(SwarmSearchError):
@@ -296,6 +337,7 @@ class _Link:
         self.notices: list[Notice] = []  # not reported yet
         self.texts: collections.deque[tuple[float, int, str]] = collections.deque(maxlen=20)
         self.text_sent: dict[str, float] = {}
+        self.refused_kinds: set[str] = set()  # air-data kinds once out of bounds (logged)
         self.asked = -math.inf  # when telemetry was last asked for
         self.connected_at = math.inf
         self.quiet_since: float | None = None  # no fresh position/battery since then
@@ -625,6 +667,14 @@ class _Link:
     def _on_telemetry(self, kind: str, value: Any) -> None:
         """Keep the latest value; note visits from evidence; pass the autopilot's texts on."""
         now = time.monotonic()
+        if kind in _AIR_TELEMETRY:
+            checked = air_value(kind, value)
+            if checked is None:  # out of bounds: not kept, so it goes stale (unknown)
+                if kind not in self.refused_kinds:
+                    self.refused_kinds.add(kind)
+                    logger.warning("%s: %s %r out of bounds, ignored", self.name, kind, value)
+                return
+            value = checked
         with self.lock:
             st = self.state
             st.at[kind] = now
@@ -632,7 +682,7 @@ class _Link:
                 st.lat, st.lon, st.alt = value
                 if self.flown is not None:
                     self.fixes.append((st.lat, st.lon))
-            elif kind in _PLAIN_TELEMETRY:
+            elif kind in _PLAIN_TELEMETRY or kind in _AIR_TELEMETRY:
                 setattr(st, kind, value)
             elif kind == "current":
                 st.current = value
@@ -864,6 +914,19 @@ class MavlinkFleet:
         x, y = self.frame.from_lonlat(np.array([[lon, lat]]))[0]
         return float(x), float(y)
 
+    def axes(self, lat: float, lon: float) -> np.ndarray:
+        """Unit vectors of true north and east at a position, in the instance's frame.
+
+        Rows ``(north, east)``: a vector given north/east there (a velocity, a wind, a
+        heading) is ``(n, e) @ axes`` in the instance's metres, converted as positions
+        are (the projection's directions at that point, from 10 m steps).
+        """
+        step = math.degrees(10.0 / 6378137.0)
+        lonlat = [[lon, lat], [lon, lat + step], [lon + step / math.cos(math.radians(lat)), lat]]
+        p, north, east = self.frame.from_lonlat(np.array(lonlat))
+        rows = np.array([north - p, east - p])
+        return rows / np.linalg.norm(rows, axis=1, keepdims=True)
+
     # -- commands ------------------------------------------------------------------------------
     def _link(self, uav: int) -> _Link:
         if not 0 <= uav < len(self.links):
@@ -925,12 +988,37 @@ class MavlinkFleet:
                 if mode == intent:
                     link.shown(mode)
                 mode = intent
-            out.append(
-                Telemetry(
-                    link.uav, x, y, battery, self.capacities[link.uav], mode, reached, notices
-                )
+            tel = Telemetry(
+                link.uav, x, y, battery, self.capacities[link.uav], mode, reached, notices
             )
+            if st.lat is not None and st.lon is not None and st.airborne:
+                self._air_data(tel, st, now)  # on the ground they say nothing of the wind
+            out.append(tel)
         return out
+
+    def _air_data(self, tel: Telemetry, st: VehicleState, now: float) -> None:
+        """Fill ``tel``'s velocity, airspeed, heading and wind (each if fresh), converted
+        from north/east at the vehicle into the instance's frame (in the air only)."""
+        assert st.lat is not None and st.lon is not None
+        fresh = {k for k in _AIR_TELEMETRY if st.fresh(k, now, self.stale_after)}
+        if not fresh:
+            return
+        axes = self.axes(st.lat, st.lon)
+
+        def frame(vector: tuple[float, float]) -> tuple[float, float]:
+            x, y = np.asarray(vector) @ axes
+            return float(x), float(y)
+
+        if "velocity" in fresh and st.velocity is not None:
+            tel.velocity = frame(st.velocity)
+        if "wind" in fresh and st.wind is not None:
+            tel.wind = frame(st.wind)
+        if "airspeed" in fresh:
+            tel.airspeed = st.airspeed
+        if "heading" in fresh and st.heading is not None:
+            h = math.radians(st.heading)
+            ux, uy = frame((math.cos(h), math.sin(h)))
+            tel.heading = math.degrees(math.atan2(ux, uy)) % 360.0
 
     def status(self) -> list[dict[str, Any]]:
         """Per vehicle: URL, whether connected, command in progress, last error."""

@@ -19,11 +19,11 @@ Battery is modelled per UAV as a consumption rate (battery seconds per second of
 flight), estimated from telemetry with a prior of 1 (the model); a UAV's remaining
 flight time per the model is its battery divided by that rate.
 
-The wind is estimated from telemetry too (:mod:`swarmsearch.c2.wind`: air data where
-the vehicle reports it, else ground speeds along straight legs). When the estimate
-moves more than :data:`WIND_CHANGE` m/s away from the mission instance's wind, the
-instance takes the estimate (so margins and home times use it) and the mission
-replans with it: a wind change is a replanning event.
+The wind is estimated from telemetry too (:mod:`swarmsearch.c2.wind`: the autopilot's
+own estimate or air data where the vehicle reports them, else ground speeds along
+straight legs). When the estimate moves more than :data:`WIND_CHANGE` m/s away from
+the mission instance's wind, the instance takes the estimate (so margins and home
+times use it) and the mission replans with it: a wind change is a replanning event.
 
 With a fleet flying in real time (:meth:`~swarmsearch.vehicles.protocol.Fleet.now` is
 not ``None``) the mission clock follows the fleet's wall clock, across a restart too.
@@ -601,7 +601,12 @@ class MissionEngine:
         return reasons
 
     def _observe_wind(self, t: Track, tel: Telemetry, dt: float) -> None:
-        """Feed the wind estimator: air data if reported, else steady flight along a leg."""
+        """Feed the wind estimator: the autopilot's own wind estimate if reported, else air
+        data if reported, else steady flight along a leg."""
+        if tel.wind is not None:
+            if _MODE_STATUS.get(tel.mode) in AIRBORNE:
+                self.winds.add_wind(self.clock, tel.wind)
+            return
         if tel.velocity is not None and tel.airspeed is not None and tel.heading is not None:
             if _MODE_STATUS.get(tel.mode) in AIRBORNE:
                 self.winds.add_air(self.clock, tel.velocity, tel.airspeed, tel.heading)

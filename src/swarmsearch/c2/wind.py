@@ -1,7 +1,12 @@
 """Estimating the wind from telemetry, for replanning with the wind the fleet meets.
 
-Two kinds of observation, both in the instance's east/north metres frame:
+Three kinds of observation, all in the instance's east/north metres frame, used in
+this order of preference:
 
+- **the autopilot's own estimate** (ArduPilot ``WIND``, PX4 ``WIND_COV``): its
+  filter fuses more than the C2 sees (attitude, drag, an airspeed sensor), and on a
+  multicopter the heading is where the nose points, not the air velocity, so its air
+  data do not give the wind; the estimate is the mean over the window.
 - **air data**: a vehicle that reports its ground velocity ``g``, airspeed ``v`` and
   heading ``h`` (MAVLink ``GLOBAL_POSITION_INT`` + ``VFR_HUD``) gives the wind
   directly: ``w = g - v (sin h, cos h)``. The estimate is the mean over the window.
@@ -34,12 +39,13 @@ MIN_SPREAD = 0.2
 
 @dataclasses.dataclass(frozen=True)
 class Observation:
-    """One observation: air data (``kind == "air"``) or a track (``kind == "track"``)."""
+    """One observation: the autopilot's wind (``kind == "autopilot"``), air data
+    (``"air"``) or a track (``"track"``)."""
 
     clock: float
     kind: str
-    ux: float  # air: wind x; track: unit leg direction x
-    uy: float  # air: wind y; track: unit leg direction y
+    ux: float  # autopilot, air: wind x; track: unit leg direction x
+    uy: float  # autopilot, air: wind y; track: unit leg direction y
     ground_speed: float = 0.0
     airspeed: float = 0.0
 
@@ -112,6 +118,11 @@ class WindEstimator:
         self.min_tracks = int(min_tracks)
         self.observations: collections.deque[Observation] = collections.deque()
 
+    def add_wind(self, clock: float, wind: tuple[float, float]) -> None:
+        """The autopilot's own wind estimate ``(wx, wy)`` m/s."""
+        if all(math.isfinite(float(x)) for x in wind):
+            self._add(Observation(clock, "autopilot", float(wind[0]), float(wind[1])))
+
     def add_air(
         self, clock: float, velocity: tuple[float, float], airspeed: float, heading_deg: float
     ) -> None:
@@ -138,13 +149,18 @@ class WindEstimator:
             self.observations.popleft()
 
     def estimate(self) -> tuple[float, float] | None:
-        """The wind ``(wx, wy)`` in m/s, or ``None`` while the observations cannot tell."""
-        air = [o for o in self.observations if o.kind == "air"]
-        if len(air) >= self.min_air:
-            return (
-                float(np.mean([o.ux for o in air])),
-                float(np.mean([o.uy for o in air])),
-            )
+        """The wind ``(wx, wy)`` in m/s, or ``None`` while the observations cannot tell.
+
+        The autopilot's estimates if there are ``min_air`` of them, else the air data
+        if there are ``min_air``, else the tracks.
+        """
+        for kind in ("autopilot", "air"):
+            direct = [o for o in self.observations if o.kind == kind]
+            if len(direct) >= self.min_air:
+                return (
+                    float(np.mean([o.ux for o in direct])),
+                    float(np.mean([o.uy for o in direct])),
+                )
         tracks = [o for o in self.observations if o.kind == "track"]
         if len(tracks) < self.min_tracks:
             return None

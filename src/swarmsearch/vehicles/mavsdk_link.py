@@ -45,14 +45,20 @@ STREAMS = {
     "BATTERY_STATUS": 147,
     "EXTENDED_SYS_STATE": 245,  # landed state
     "HOME_POSITION": 242,
+    "VFR_HUD": 74,  # airspeed, heading
+    "WIND": 168,  # ArduPilot's own wind estimate (ardupilotmega dialect)
+    "WIND_COV": 231,  # PX4's
 }
 #: ArduPilot's ``REQUEST_DATA_STREAM`` groups holding them (older firmware ignores
-#: ``MAV_CMD_SET_MESSAGE_INTERVAL`` for some): EXTENDED_STATUS, POSITION, EXTRA3.
-ARDUPILOT_STREAMS = (2, 6, 12)
+#: ``MAV_CMD_SET_MESSAGE_INTERVAL`` for some): EXTENDED_STATUS, POSITION, EXTRA2
+#: (``VFR_HUD``), EXTRA3 (``WIND``).
+ARDUPILOT_STREAMS = (2, 6, 11, 12)
 MAV_CMD_SET_MESSAGE_INTERVAL = 511
 MAV_SYS_STATUS_PREARM_CHECK = 0x10000000
 #: EXTENDED_SYS_STATE landed states, by value.
 LANDED_STATES = ("UNKNOWN", "ON_GROUND", "IN_AIR", "TAKING_OFF", "LANDING")
+#: ``GLOBAL_POSITION_INT.hdg`` when the vehicle does not know its heading.
+HEADING_UNKNOWN = 65535
 
 _log_forwarding = False
 
@@ -66,6 +72,12 @@ def _mavsdk() -> Any:
         ) from None
     _forward_logs(mavsdk)
     return mavsdk
+
+
+def _number(fields: dict[str, Any], key: str) -> float:
+    """A float field of a message's JSON (NaN when the vehicle sent NaN or null)."""
+    value = fields.get(key)
+    return math.nan if value is None else float(value)
 
 
 def _forward_logs(mavsdk: Any) -> None:
@@ -237,7 +249,18 @@ class MavsdkVehicle:
         * ``status_text`` ``(severity, text)`` (``STATUSTEXT``: the autopilot's reasons);
         * ``gps_fix`` the ``GPS_RAW_INT`` fix type (3: 3D fix);
         * ``prearm`` whether the pre-arm checks pass (``SYS_STATUS``, if the vehicle
-          reports them: ArduPilot does).
+          reports them: ArduPilot does);
+        * ``velocity`` ``(north, east)`` ground velocity in m/s (``GLOBAL_POSITION_INT``
+          ``vx``, ``vy``; not delivered with a zero position, i.e. before a fix);
+        * ``heading`` degrees true, 0..360 (``GLOBAL_POSITION_INT.hdg`` unless unknown,
+          and ``VFR_HUD.heading``);
+        * ``airspeed`` m/s (``VFR_HUD``);
+        * ``wind`` ``(north, east)`` m/s the air moves towards: the autopilot's own
+          estimate (ArduPilot ``WIND``, given as the direction it blows from, and
+          ``WIND_COV``, PX4's, unless its components are NaN: unknown).
+
+        Values are converted, not judged: the fleet checks that they are finite and
+        within bounds (:mod:`swarmsearch.c2.mavlink_fleet`).
         """
         telemetry = self._telemetry_plugin()
         direct = self._direct_plugin()
@@ -268,11 +291,19 @@ class MavsdkVehicle:
         telemetry.subscribe_flight_mode(guarded("flight_mode", lambda m: str(m.name)))
         telemetry.subscribe_armed(guarded("armed", bool))
 
-        def raw(name: str, kind: str, convert: Callable[[dict[str, Any]], Any]) -> None:
+        def raw(name: str, *kinds: tuple[str, Callable[[dict[str, Any]], Any]]) -> None:
+            """One subscription to ``name``, each ``(kind, convert)`` delivered from it."""
+
             def deliver(message: Any, _user_data: Any) -> None:
                 if message.component_id not in (0, 1):  # MAV_COMP_ID_AUTOPILOT1 only
                     return
-                guarded(kind, lambda m: convert(json.loads(m.fields_json)))(message, None)
+                try:
+                    fields = json.loads(message.fields_json)
+                except ValueError:  # never let an error escape into MAVSDK's thread
+                    logger.warning("system %d: unreadable %s", self.system_id, name)
+                    return
+                for kind, convert in kinds:
+                    guarded(kind, convert)(fields, None)
 
             direct.subscribe_message(name, deliver)
 
@@ -285,12 +316,39 @@ class MavsdkVehicle:
                 return None
             return bool(int(f["onboard_control_sensors_health"]) & MAV_SYS_STATUS_PREARM_CHECK)
 
-        raw("EXTENDED_SYS_STATE", "landed_state", landed)
-        raw("MISSION_CURRENT", "current", lambda f: (int(f["seq"]), int(f.get("total", 0))))
-        raw("MISSION_ITEM_REACHED", "reached", lambda f: int(f["seq"]))
-        raw("STATUSTEXT", "status_text", lambda f: (int(f["severity"]), str(f["text"]).strip()))
-        raw("GPS_RAW_INT", "gps_fix", lambda f: int(f["fix_type"]))
-        raw("SYS_STATUS", "prearm", prearm)
+        raw("EXTENDED_SYS_STATE", ("landed_state", landed))
+        raw("MISSION_CURRENT", ("current", lambda f: (int(f["seq"]), int(f.get("total", 0)))))
+        raw("MISSION_ITEM_REACHED", ("reached", lambda f: int(f["seq"])))
+        raw("STATUSTEXT", ("status_text", lambda f: (int(f["severity"]), str(f["text"]).strip())))
+        raw("GPS_RAW_INT", ("gps_fix", lambda f: int(f["fix_type"])))
+        raw("SYS_STATUS", ("prearm", prearm))
+
+        def velocity(f: dict[str, Any]) -> tuple[float, float] | None:
+            if int(f["lat"]) == 0 and int(f["lon"]) == 0:
+                return None  # no fix: its velocity is no measurement either
+            return float(f["vx"]) / 100.0, float(f["vy"]) / 100.0  # cm/s north, east
+
+        def position_heading(f: dict[str, Any]) -> float | None:
+            hdg = int(f["hdg"])
+            return None if hdg == HEADING_UNKNOWN else hdg / 100.0  # centidegrees
+
+        def wind_from(f: dict[str, Any]) -> tuple[float, float]:
+            # ``direction``: where the wind comes from, degrees; it blows the other way
+            speed, bearing = _number(f, "speed"), math.radians(_number(f, "direction"))
+            return -speed * math.cos(bearing), -speed * math.sin(bearing)
+
+        def wind_cov(f: dict[str, Any]) -> tuple[float, float] | None:
+            north, east = _number(f, "wind_x"), _number(f, "wind_y")
+            return None if math.isnan(north) or math.isnan(east) else (north, east)
+
+        def airspeed(f: dict[str, Any]) -> float | None:
+            value = _number(f, "airspeed")
+            return None if math.isnan(value) else value
+
+        raw("GLOBAL_POSITION_INT", ("velocity", velocity), ("heading", position_heading))
+        raw("VFR_HUD", ("heading", lambda f: _number(f, "heading")), ("airspeed", airspeed))
+        raw("WIND", ("wind", wind_from))
+        raw("WIND_COV", ("wind", wind_cov))
 
     def request_telemetry(self, rate_hz: float) -> None:
         """Ask for every message :meth:`watch` reports, ``rate_hz`` times a second.

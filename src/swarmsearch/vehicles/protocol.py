@@ -69,9 +69,14 @@ class Telemetry:
     velocity
         Ground velocity ``(vx, vy)`` in m/s in the instance's frame, if reported.
     airspeed, heading
-        Airspeed in m/s and heading in degrees true (where the nose points, i.e. the
-        direction of the air velocity), if reported; with ``velocity`` they give the
-        wind directly (:mod:`swarmsearch.c2.wind`).
+        Airspeed in m/s and heading in degrees clockwise from the instance frame's
+        ``y`` axis (north; a vehicle's true heading is turned into the frame as its
+        positions are), where the nose points, i.e. the direction of the air velocity,
+        if reported; with ``velocity`` they give the wind directly
+        (:mod:`swarmsearch.c2.wind`).
+    wind
+        The autopilot's own wind estimate ``(wx, wy)``, m/s the air moves towards in
+        the instance's frame, if reported (preferred by the estimator).
     """
 
     uav: int
@@ -85,6 +90,7 @@ class Telemetry:
     velocity: tuple[float, float] | None = None
     airspeed: float | None = None
     heading: float | None = None
+    wind: tuple[float, float] | None = None
 
     @property
     def stale(self) -> bool:
