@@ -125,6 +125,7 @@ class ArduCopterPeer(threading.Thread):
         self.commands: list[tuple[int, int]] = []  # (command, MAV_RESULT answered)
         self.texts: list[str] = []
         self.reached: list[int] = []
+        self.waypoints_reached: list[int] = []  # seqs of the NAV_WAYPOINT items reached
         self.uploads = 0
         self.uploaded_raw: list[Any] = []  # the MISSION_ITEM_INT messages of the last upload
         self.refused_uploads = 0
@@ -474,6 +475,8 @@ class ArduCopterPeer(threading.Thread):
 
     def _next_item(self) -> None:
         self.reached.append(self.current)
+        if self.items[self.current].command == 16:
+            self.waypoints_reached.append(self.items[self.current].seq)
         self.send(self.mav.mission_item_reached_encode(self.current))
         self.current += 1
         self.send(self.mav.mission_current_encode(self.current, len(self.items)))

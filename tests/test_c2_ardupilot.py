@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+import swarmsearch
 from ardupilot_peer import AUTO, ArduCopterPeer
 from c2support import CSRF, free_port, free_udp_port, wait_for
 from c2support import MAVLINK_AREA as AREA
@@ -475,3 +476,40 @@ def test_server_sigkill_mid_flight_with_two_vehicles(peers, tmp_path):
     for ap in aps:  # one take-off and one landing each, both home
         assert ap.texts.count("Disarming motors") == 1 and ap.landed
         assert math.hypot(ap.north, ap.east) < 2.0
+
+
+# -- 6. the flight test (paper Fig. 9) on two vehicles ----------------------------------------
+def test_experiment_flights_on_two_vehicles(peers, tmp_path, capsys):
+    import csv
+
+    from swarmsearch.cli import main
+
+    inst = geo_instance(2)
+    inst.save(tmp_path / "inst.json")
+    aps = [peers(timescale=10.0, battery_per_s=1e-3, boot_busy=0.0) for _ in range(2)]
+    out = tmp_path / "out"
+    argv = ["experiment", "flights", "--instance", str(tmp_path / "inst.json")]
+    argv += ["--fleet", "mavlink", "--connect", url(aps[0]), "--connect", url(aps[1])]
+    code = main([*argv, "--repetitions", "1", "--dt", "0.2", "-o", str(out)])
+    text, err = capsys.readouterr()
+    assert code == 0, err
+    assert "flight 1/2 (gb 1/1): flying" in err and "flight 2/2 (dp 1/1)" in err
+    names = sorted(p.name for p in out.iterdir())
+    assert names == ["fig9a-waypoints.png", "fig9b-battery.png", "report.md", "series.csv"]
+    report = (out / "report.md").read_text()
+    assert "| gb | 1 |" in report and "| dp | 1 |" in report and "MAVLink vehicles" in report
+    with open(out / "series.csv") as fh:
+        rows = [r for r in csv.DictReader(fh) if r["kind"] == "flown"]
+    last = {(r["planner"], int(r["uav"])): r for r in rows}  # the last sample of each curve
+    # every waypoint flown is one the vehicles reached (their MISSION_ITEM_REACHED)
+    flown = sum(int(r["visited"]) for r in last.values())
+    assert flown == sum(len(ap.waypoints_reached) for ap in aps) > 0
+    for name in ("gb", "dp"):
+        plan = swarmsearch.plan(inst, name, reserve=0.15)
+        assert sum(int(last[name, k]["visited"]) for k in (1, 2)) == len(plan.visited) - 1
+    # the battery used is the vehicles' own: their drop over both flights (1 % steps)
+    for k, ap in enumerate(aps, start=1):
+        used = sum(float(last[name, k]["battery_used"]) for name in ("gb", "dp"))
+        assert used == pytest.approx(1.0 - ap.battery, abs=0.03)
+        assert ap.landed and not ap.armed and ap.texts.count("Disarming motors") == 2
+    assert "ran out: 0" in text

@@ -94,13 +94,38 @@ def test_command_writes_figures_series_and_report(tmp_path, capsys):
 @pytest.mark.parametrize(
     ("options", "message"),
     [
-        (["--fleet", "mavlink", "--connections", "udpin://0.0.0.0:14540"], "not supported yet"),
+        (["--fleet", "mavlink", "--connect", "udpin://0.0.0.0:14540"], "no geographic frame"),
+        (["--fleet", "mavlink"], "--fleet mavlink needs one --connect URL per UAV"),
+        (["--fleet", "mavlink", "--connect", "udp://x", "--gust", "1"], "shape the simulator"),
         (["--planners", "nope"], "unknown planner 'nope'"),
         (["--reserve", "1.5"], "--reserve 1.5: must be in [0, 1)"),
-        (["--connections", "udp://x"], "--connections needs --fleet mavlink"),
+        (["--connect", "udp://x"], "--connect needs --fleet mavlink"),
     ],
 )
 def test_command_refuses_bad_input(tmp_path, capsys, options, message):
     code, _, err = run(["experiment", "flights", *options, "-o", str(tmp_path / "o")], capsys)
+    assert code == 2 and err.count("\n") == 1 and message in err, err
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize(
+    ("urls", "message"),
+    [
+        (["udpin://0.0.0.0:14541"], "1 --connect URL(s) for 2 UAVs (one per UAV"),
+        (["udpin://0.0.0.0:14541"] * 2, "every UAV needs its own --connect URL"),
+    ],
+)
+def test_vehicles_are_checked_against_the_instance_before_anything_flies(
+    tmp_path, capsys, urls, message
+):
+    from c2support import MAVLINK_AREA, MAVLINK_LAUNCH
+    from swarmsearch import geo
+
+    area = geo.parse_area(MAVLINK_AREA)
+    inst = geo.area_instance(area, MAVLINK_LAUNCH, [900.0] * 2, spacing=60.0)
+    inst.save(tmp_path / "i.json")
+    argv = ["experiment", "flights", "--instance", str(tmp_path / "i.json"), "--fleet", "mavlink"]
+    argv += [a for u in urls for a in ("--connect", u)]
+    code, _, err = run([*argv, "-o", str(tmp_path / "o")], capsys)
     assert code == 2 and err.count("\n") == 1 and message in err, err
     assert not (tmp_path / "o").exists()

@@ -44,8 +44,9 @@ vehicle sent recently, and what it did not send is unknown (``None``), never a d
 * From a command until the vehicle's flight mode shows it (or :data:`INTENT_GRACE`
   seconds after the vehicle accepted it) the mode the command leads to is reported:
   the engine must not take a vehicle it just started for idle (and end the mission),
-  nor one it just sent home for flying (and give it a route again). A refused command
-  ends this at once.
+  nor one it just sent home for flying (and give it a route again), nor one that sits
+  disarmed in a mission mode after an earlier flight not seen by this link for landed
+  (a new mission on it would end at once). A refused command ends this at once.
 """
 
 from __future__ import annotations
@@ -984,7 +985,11 @@ class MavlinkFleet:
             mode = fleet_mode(st, near)
             if mode == "mission" and link.final_leg(st):
                 mode = "rtl"  # the route's own return: the planned end
-            if intent is not None and mode not in ("landed", "depleted"):
+            # down only because it sits disarmed in a mission or return mode (a flight
+            # before this link's time, e.g. the last mission): a command just given to it
+            # (a new mission's start) is what counts, not that old flight's end
+            before_us = mode in ("landed", "depleted") and not st.flown
+            if intent is not None and (mode not in ("landed", "depleted") or before_us):
                 if mode == intent:
                     link.shown(mode)
                 mode = intent

@@ -46,6 +46,7 @@ from swarmsearch.c2.wind import WindEstimator
 from swarmsearch.errors import SwarmSearchError
 from swarmsearch.flight import wind_report
 from swarmsearch.instance import Instance
+from swarmsearch.plan import Plan
 from swarmsearch.replan import Residual, residual_instance
 
 logger = logging.getLogger("swarmsearch")
@@ -325,9 +326,15 @@ class MissionEngine:
         self.restored = False  # loaded from a checkpoint, not stepped since
 
     # -- first plan and commands ---------------------------------------------------------------
-    def initial_plan(self) -> None:
-        """Plan the whole instance (raises a :class:`SwarmSearchError` if it cannot)."""
-        plan = swarmsearch.plan(self.instance, self.planner, rng=self.seed, reserve=self.reserve)
+    def initial_plan(self, plan: Plan | None = None) -> None:
+        """Plan the whole instance (raises a :class:`SwarmSearchError` if it cannot), or
+        fly ``plan``, made for the mission's instance (an experiment's plan)."""
+        if plan is None:
+            plan = swarmsearch.plan(
+                self.instance, self.planner, rng=self.seed, reserve=self.reserve
+            )
+        elif plan.instance is not self.instance:
+            raise SwarmSearchError(f"mission {self.id}: the plan is for another instance")
         routes = {k: list(t[1:]) for k, t in enumerate(plan.tours)}
         for k, route in routes.items():
             self._set_route(self.tracks[k], route)

@@ -5,7 +5,15 @@ Plans of each planner (default GB and DP) for an instance (default: 2 UAVs over 
 backend, ``--repetitions`` times each: the C2 simulator by default (it flies the
 instance's flight model, with a seeded consumption bias, noise and gusts on top).
 Every plan is flown as planned, without replanning, and sampled every ``--dt``
-seconds: waypoints visited and battery used over time per UAV. The figures put the
+seconds: waypoints visited and battery used over time per UAV.
+
+On real vehicles (``--fleet mavlink``, one MAVLink connection per UAV,
+:func:`fly_on_vehicles`) the mission engine (:class:`swarmsearch.c2.mission.MissionEngine`
+over :class:`swarmsearch.c2.mavlink_fleet.MavlinkFleet`) flies each plan in real time:
+visits come from the vehicles' evidence, battery from their telemetry, no periodic or
+wind replans (the engine still replans on an event: a UAV lost, returning early, a
+battery below the model, and each flight says how often). Between flights every
+vehicle must be on the ground again. The figures put the
 planned curves (from the instance's flight model) beside the flown ones, as the
 paper's Fig. 9a (waypoints visited) and 9b (battery used); ``report.md`` tabulates
 planned against flown coverage, flight time and battery.
@@ -18,7 +26,8 @@ import dataclasses
 import io
 import math
 import statistics
-from collections.abc import Sequence
+import time
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -31,6 +40,7 @@ from swarmsearch.errors import SwarmSearchError
 from swarmsearch.experiments.metrics import elapsed_times
 from swarmsearch.instance import Instance
 from swarmsearch.plan import Plan
+from swarmsearch.vehicles.protocol import Fleet
 
 #: The paper's flight test: 50 nodes over 100 m x 100 m, 2 UAVs.
 NODES, SIDE, UAVS = 50, 100.0, 2
@@ -50,6 +60,7 @@ class Flight:
     battery_used: np.ndarray  # (m, K) fraction of a full battery used
     landed: list[float | None]  # per UAV the time it landed (None: it did not)
     depleted: list[int]
+    replans: int = 0  # plans the mission engine made after the first (vehicles only)
 
 
 def default_instance(seed: int = 0) -> Instance:
@@ -113,6 +124,125 @@ def fly_plan(
     )
 
 
+#: Seconds between two looks at the vehicles while waiting for them (real time).
+POLL = 0.1
+
+
+def fly_on_vehicles(
+    plan: Plan,
+    repetition: int,
+    fleet: Fleet,
+    *,
+    planner: str,
+    dt: float = 0.5,
+    reserve: float = 0.15,
+    progress: Callable[[str], None] | None = None,
+) -> Flight:
+    """Fly ``plan`` once on real vehicles (``fleet`` flies in real time) with the mission
+    engine, sampling every ``dt`` wall seconds until it ends (every UAV down).
+
+    Waypoints visited are the engine's visits (each from the vehicle's evidence), the
+    battery used is the drop of each UAV's fresh battery reading since the start (NaN
+    while it reports none). A flight that outlasts three budgets is aborted (every UAV
+    returns to launch) and flown to its end.
+
+    Raises
+    ------
+    SwarmSearchError
+        If the mission could not start (no UAV took off: the refusals are quoted).
+    """
+    from swarmsearch.c2.mission import MissionEngine
+
+    inst = plan.instance
+    say = progress or (lambda _text: None)
+    engine = MissionEngine(
+        f"{planner}-{repetition}",
+        inst,
+        fleet,
+        planner=planner,
+        reserve=reserve,
+        replan_every=math.inf,
+        estimate_wind=False,
+    )
+    engine.initial_plan(plan)
+    engine.start()
+    flying = [k for k, tour in enumerate(plan.tours) if inst.flies(tour)]
+    began = engine.clock
+    start: list[float | None] = [None] * inst.n_uavs
+    times, visited, used = [], [], []
+    landed: list[float | None] = [None if k in flying else 0.0 for k in range(inst.n_uavs)]
+    horizon = 3.0 * max(max(inst.budgets), 1.0)
+    while True:
+        tick = time.monotonic()
+        engine.step(dt)
+        clock = engine.clock - began
+        count = np.zeros(inst.n_uavs)
+        for node, (_, k) in engine.visited.items():
+            if node != inst.source:
+                count[k] += 1
+        battery = np.full(inst.n_uavs, np.nan)
+        for t in engine.tracks:
+            if not t.stale:
+                start[t.uav] = t.battery if start[t.uav] is None else start[t.uav]
+                battery[t.uav] = float(start[t.uav] or 0.0) - t.battery
+            if t.status == "home" and landed[t.uav] is None:
+                landed[t.uav] = clock
+        times.append(clock)
+        visited.append(count)
+        used.append(battery)
+        if engine.state == "paused" or not engine.active:
+            break  # down everywhere (completed, or aborted and landed), or no take-off
+        if clock > horizon and engine.state == "running":
+            say(f"{planner} repetition {repetition}: still flying after {clock:.0f} s: RTL")
+            engine.abort()
+        time.sleep(max(dt - (time.monotonic() - tick), 0.0))
+    if engine.state == "paused":  # nobody could take off
+        refusals = [e["message"] for e in engine.outbox.events if e["kind"] == "refused"]
+        engine.abort()
+        raise SwarmSearchError(
+            f"{planner} repetition {repetition}: no UAV took off: "
+            + ("; ".join(refusals) or "see the vehicles")
+        )
+    depleted = [t.uav for t in engine.tracks if t.status == "depleted"]
+    return Flight(
+        planner,
+        repetition,
+        plan,
+        np.array(times),
+        np.array(visited),
+        np.array(used),
+        landed,
+        depleted,
+        replans=engine.version - 1,
+    )
+
+
+def wait_on_the_ground(fleet: Fleet, n_uavs: int, timeout: float) -> None:
+    """Wait (up to ``timeout`` s) until every vehicle reports, fresh, that it is down
+    (``landed`` or ``idle``); reports taken meanwhile are dropped (a visit or a text
+    from the flight before is no part of the next one).
+
+    Raises
+    ------
+    SwarmSearchError
+        Naming the vehicles still in the air or silent.
+    """
+    deadline = time.monotonic() + timeout
+    down: dict[int, str] = {}
+    while True:
+        for tel in fleet.advance(POLL):
+            down[tel.uav] = tel.mode if not tel.stale else "stale"
+        waiting = [k for k in range(n_uavs) if down.get(k) not in ("landed", "idle")]
+        if not waiting:
+            return
+        if time.monotonic() > deadline:
+            raise SwarmSearchError(
+                "flights: not every vehicle is on the ground: "
+                + ", ".join(f"UAV {k + 1} {down.get(k, 'silent')}" for k in waiting)
+            )
+        time.sleep(POLL)
+
+
 def planned_curves(plan: Plan, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Waypoints visited and battery used per UAV at ``times``, per the flight model."""
     inst = plan.instance
@@ -145,16 +275,53 @@ def run_flights(
     variability: float = 0.1,
     gust: float = 0.0,
     reserve: float = 0.15,
+    connections: Sequence[str] | None = None,
+    fleet_options: dict[str, Any] | None = None,
+    progress: Callable[[str], None] | None = None,
 ) -> list[Flight]:
     """Plan with each planner (through the front door, keeping ``reserve`` of each budget
-    back) and fly each plan ``repetitions`` times."""
-    flights = []
-    for name in planners:
+    back) and fly each plan ``repetitions`` times: on the simulator, or with
+    ``connections`` (one MAVLink connection URL per UAV) on those vehicles
+    (:func:`fly_on_vehicles`; ``fleet_options`` as a ``mavlink`` fleet takes them),
+    waiting for every vehicle to be on the ground before each flight."""
+    plans = []
+    for name in planners:  # every plan first: a planner failing flies nothing
         plan = swarmsearch.plan(inst, name, rng=seed, reserve=reserve)
         if not plan.is_feasible():
             raise SwarmSearchError(f"{name}: the plan is not feasible: {plan.violations()[0]}")
-        for r in range(repetitions):
-            flights.append(fly_plan(plan, seed + r, dt=dt, variability=variability, gust=gust))
+        plans.append((name, plan))
+    if connections is None:
+        return [
+            fly_plan(plan, seed + r, dt=dt, variability=variability, gust=gust)
+            for _, plan in plans
+            for r in range(repetitions)
+        ]
+    from swarmsearch.c2.mavlink_fleet import MavlinkFleet
+
+    say = progress or (lambda _text: None)
+    options: dict[str, Any] = {**(fleet_options or {}), "connections": list(connections)}
+    flights = []
+    total = len(plans) * repetitions
+    for i, (name, plan) in enumerate(p for p in plans for _ in range(repetitions)):
+        r = i % repetitions
+        what = f"flight {i + 1}/{total} ({name} {r + 1}/{repetitions})"
+        # a fleet (its links) per flight, as the C2 makes one per mission: what a link
+        # learnt in one flight (it has flown, its mission) is no part of the next
+        fleet = MavlinkFleet(inst, options)
+        try:
+            say(f"{what}: waiting for every vehicle on the ground")
+            wait_on_the_ground(fleet, inst.n_uavs, fleet.timeout + fleet.ready_timeout)
+            say(f"{what}: flying")
+            flight = fly_on_vehicles(
+                plan, seed + r, fleet, planner=name, dt=dt, reserve=reserve, progress=say
+            )
+        finally:
+            fleet.close()
+        flights.append(flight)
+        say(
+            f"{what}: {int(flight.visited[-1].sum())} waypoints in {flight.times[-1]:.0f} s, "
+            f"{flight.replans} replan(s), ran out: {len(flight.depleted)}"
+        )
     return flights
 
 
@@ -198,7 +365,7 @@ def summary_rows(flights: Sequence[Flight]) -> list[dict[str, Any]]:
             if all(f.landed[k] is not None for k in flying)
         ]
         planned_used = max((plan.tour_times[k] / inst.budgets[k] for k in flying), default=0.0)
-        flown_used = [float(f.battery_used[-1].max()) for f in mine]
+        flown_used = [float(_last_known(f.battery_used).max()) for f in mine]
         rows.append(
             {
                 "planner": name,
@@ -215,12 +382,41 @@ def summary_rows(flights: Sequence[Flight]) -> list[dict[str, Any]]:
     return rows
 
 
+def _last_known(series: np.ndarray) -> np.ndarray:
+    """Per column of ``(m, K)`` samples the last finite one (0 if none)."""
+    out = np.zeros(series.shape[1])
+    for k in range(series.shape[1]):
+        known = series[np.isfinite(series[:, k]), k]
+        out[k] = known[-1] if len(known) else 0.0
+    return out
+
+
 def _seconds(value: float) -> str:
     return "-" if math.isnan(value) else f"{value:.1f}"
 
 
-def report(inst: Instance, flights: Sequence[Flight], argv: str, figures: Sequence[str]) -> str:
+def report(
+    inst: Instance,
+    flights: Sequence[Flight],
+    argv: str,
+    figures: Sequence[str],
+    fleet: str | None = None,
+) -> str:
+    """The experiment's ``report.md``; ``fleet`` names real vehicles (``None``: the
+    simulator)."""
     rows = summary_rows(flights)
+    if fleet is None:
+        flown = (
+            "Fleet: the C2 simulator (the instance's flight model, per-UAV consumption "
+            "bias and noise on top), each plan flown as planned without replanning; "
+        )
+    else:
+        replans = sum(f.replans for f in flights)
+        flown = (
+            f"Fleet: {fleet}, each plan flown in real time by the mission engine without "
+            f"periodic or wind replans ({replans} replan(s) on events in all); visits are "
+            "the vehicles' evidence, battery their own readings (used since take-off); "
+        )
     lines = [
         "# Flight test (paper Fig. 9)",
         "",
@@ -230,9 +426,9 @@ def report(inst: Instance, flights: Sequence[Flight], argv: str, figures: Sequen
         + ", ".join(f"{b:.0f}" for b in inst.budgets)
         + " s"
         + ("" if inst.calm else f", wind ({inst.wind[0]:.1f}, {inst.wind[1]:.1f}) m/s")
-        + ". Fleet: the C2 simulator (the instance's flight model, per-UAV consumption "
-        "bias and noise on top), each plan flown as planned without replanning; plans keep "
-        "a reserve of each budget back (`--reserve`).",
+        + ". "
+        + flown
+        + "plans keep a reserve of each budget back (`--reserve`).",
         "",
         f"Produced by `swarmsearch experiment flights {argv}`.",
         "",
@@ -247,12 +443,22 @@ def report(inst: Instance, flights: Sequence[Flight], argv: str, figures: Sequen
             f" {_seconds(r['time_flown_mean_s'])} | {r['battery_planned_max']:.1%} |"
             f" {r['battery_flown_max_mean']:.1%} | {r['depleted']} |"
         )
+    lines += [""]
+    if fleet is None:
+        lines += [
+            "The simulator flies the planner's own flight model: without gusts (`--gust 0`)",
+            "the flown times are the planned ones to the sampling step, and the battery",
+            "differs by each UAV's consumption bias and noise only.",
+            "",
+        ]
+    else:
+        lines += [
+            "Flown times are wall-clock seconds from the start of each flight; waypoints",
+            "count what the vehicles reported reaching (MISSION_ITEM_REACHED, mission",
+            "progress, positions within the reach radius).",
+            "",
+        ]
     lines += [
-        "",
-        "The simulator flies the planner's own flight model: without gusts (`--gust 0`) the",
-        "flown times are the planned ones to the sampling step, and the battery differs by",
-        "each UAV's consumption bias and noise only.",
-        "",
         *(f"![{Path(f).stem}]({Path(f).name})" for f in figures),
         "",
         "Data: `series.csv` (one row per sample, UAV and planned/flown curve).",
@@ -261,14 +467,21 @@ def report(inst: Instance, flights: Sequence[Flight], argv: str, figures: Sequen
     return "\n".join(lines)
 
 
-def write_flights(outdir: Path, inst: Instance, flights: Sequence[Flight], argv: str) -> list[Path]:
-    """Write ``series.csv``, the two figures and ``report.md`` into ``outdir``."""
+def write_flights(
+    outdir: Path,
+    inst: Instance,
+    flights: Sequence[Flight],
+    argv: str,
+    fleet: str | None = None,
+) -> list[Path]:
+    """Write ``series.csv``, the two figures and ``report.md`` into ``outdir`` (``fleet``
+    as :func:`report` takes it)."""
     from swarmsearch.export._common import write_files
     from swarmsearch.plotting.flights import figure_bytes
 
     figures = figure_bytes(flights)
     files = {"series.csv": series_csv(flights).encode(), **figures}
-    files["report.md"] = report(inst, flights, argv, list(figures)).encode()
+    files["report.md"] = report(inst, flights, argv, list(figures), fleet).encode()
     return write_files(outdir, files)
 
 
