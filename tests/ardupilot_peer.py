@@ -209,7 +209,7 @@ class ArduCopterPeer(threading.Thread):
             if not self.send_wind:
                 return None
             we, wn = self.wind
-            blows_from = math.degrees(math.atan2(-we, -wn)) % 360.0
+            blows_from = math.degrees(math.atan2(-we, -wn))  # -180..180, as ArduPilot
             return self.mav.wind_encode(blows_from, math.hypot(we, wn), 0.0)
         if msgid == 1:
             sensors = mav.MAV_SYS_STATUS_SENSOR_GPS | PREARM

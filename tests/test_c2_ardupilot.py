@@ -242,6 +242,10 @@ def test_a_mission_flown_on_the_peer(peers):
         for node in engine.visited:
             assert distance_to_track(inst.coords[node], track) <= 5.0
         assert not peer.armed and peer.landed
+        # in calm air its WIND says exactly 0 (ArduPilot not estimating): no estimate;
+        # the wind comes from its air data, and it is calm
+        assert {o.kind for o in engine.winds.observations} == {"air"}
+        assert math.hypot(*engine.winds.estimate()) < 0.1 and engine.instance.calm
     finally:
         fleet.close()
 

@@ -256,8 +256,9 @@ class MavsdkVehicle:
           and ``VFR_HUD.heading``);
         * ``airspeed`` m/s (``VFR_HUD``);
         * ``wind`` ``(north, east)`` m/s the air moves towards: the autopilot's own
-          estimate (ArduPilot ``WIND``, given as the direction it blows from, and
-          ``WIND_COV``, PX4's, unless its components are NaN: unknown).
+          estimate (ArduPilot ``WIND``, given as the direction it blows from, unless
+          exactly calm: ArduPilot not estimating; and ``WIND_COV``, PX4's, unless its
+          components are NaN: unknown).
 
         Values are converted, not judged: the fleet checks that they are finite and
         within bounds (:mod:`swarmsearch.c2.mavlink_fleet`).
@@ -332,9 +333,13 @@ class MavsdkVehicle:
             hdg = int(f["hdg"])
             return None if hdg == HEADING_UNKNOWN else hdg / 100.0  # centidegrees
 
-        def wind_from(f: dict[str, Any]) -> tuple[float, float]:
-            # ``direction``: where the wind comes from, degrees; it blows the other way
+        def wind_from(f: dict[str, Any]) -> tuple[float, float] | None:
+            # ``direction``: where the wind comes from, degrees (ArduPilot: -180..180);
+            # it blows the other way. Exactly calm is ArduPilot not estimating (a copter
+            # without drag fusion sends its zero wind states): no estimate, not calm.
             speed, bearing = _number(f, "speed"), math.radians(_number(f, "direction"))
+            if speed == 0.0:
+                return None
             return -speed * math.cos(bearing), -speed * math.sin(bearing)
 
         def wind_cov(f: dict[str, Any]) -> tuple[float, float] | None:
