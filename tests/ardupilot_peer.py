@@ -26,8 +26,12 @@ It behaves like ArduPilot where the C2 server's MAVLink fleet has to cope with i
   the wind, so the ground speed along a leg is what the wind triangle says and the
   nose points along the air velocity; it reports its ground velocity
   (``GLOBAL_POSITION_INT`` ``vx``, ``vy``, ``hdg``), airspeed and heading (``VFR_HUD``)
-  and, with ``send_wind``, the wind it flies in (``WIND``, ardupilotmega), all exact
-  up to the messages' own resolution (cm/s, centidegrees, whole degrees in ``VFR_HUD``).
+  and, with ``send_wind``, the wind it flies in (``WIND``, ardupilotmega; exactly 0 in
+  calm air, as ArduPilot not estimating), all exact up to the messages' own resolution
+  (cm/s, centidegrees, whole degrees in ``VFR_HUD``). As a copter (the default) its
+  ``VFR_HUD`` is ArduCopter's without an airspeed sensor: the ground speed as airspeed,
+  and its yaw (facing the next waypoint) as heading; with ``plane`` it heartbeats as a
+  fixed wing with ArduPlane's mode numbers and its heading is the air velocity's.
 
 Time runs at ``timescale`` simulated seconds per real second; tests wait on what the
 peer reports (its state is readable from the test thread), never on its speed.
@@ -48,6 +52,8 @@ from pymavlink.dialects.v20 import ardupilotmega as mav
 STABILIZE, AUTO, GUIDED, LOITER, RTL, LAND, BRAKE = 0, 3, 4, 5, 6, 9, 17
 MODE_NAMES = {0: "STABILIZE", 3: "AUTO", 4: "GUIDED", 5: "LOITER", 6: "RTL", 9: "LAND", 17: "BRAKE"}
 #: ``REQUEST_DATA_STREAM`` groups and the messages ArduPilot sends for them.
+#: ArduPlane's numbers of the modes it flies (``plane``): STABILIZE, AUTO, GUIDED, LOITER, RTL.
+PLANE_MODES = {0: 2, 3: 10, 4: 15, 5: 12, 6: 11}
 STREAM_GROUPS = {
     mav.MAV_DATA_STREAM_EXTENDED_STATUS: (1, 24, 42),  # SYS_STATUS, GPS_RAW_INT, MISSION_CURRENT
     mav.MAV_DATA_STREAM_POSITION: (33,),  # GLOBAL_POSITION_INT
@@ -88,6 +94,7 @@ class ArduCopterPeer(threading.Thread):
         sysid: int = 1,
         wind: tuple[float, float] = (0.0, 0.0),
         send_wind: bool = True,
+        plane: bool = False,
     ) -> None:
         super().__init__(daemon=True, name=f"arducopter-peer-{port}")
         self.target = ("127.0.0.1", port)
@@ -105,6 +112,8 @@ class ArduCopterPeer(threading.Thread):
         self.battery_per_s = battery_per_s
         self.wind = (float(wind[0]), float(wind[1]))  # east, north
         self.send_wind = send_wind
+        self.plane = plane
+        self.yaw = 0.0  # degrees true the nose points (a copter faces its next waypoint)
         self.lock = threading.RLock()
         self.stop_event = threading.Event()
         # vehicle state (local metres north/east of home, altitude above home)
@@ -177,11 +186,18 @@ class ArduCopterPeer(threading.Thread):
         if self.armed:
             base |= mav.MAV_MODE_FLAG_SAFETY_ARMED
         state = mav.MAV_STATE_ACTIVE if self.armed else mav.MAV_STATE_STANDBY
+        kind = mav.MAV_TYPE_FIXED_WING if self.plane else mav.MAV_TYPE_QUADROTOR
+        mode = PLANE_MODES.get(self.mode, 0) if self.plane else self.mode
         self.send(
-            self.mav.heartbeat_encode(
-                mav.MAV_TYPE_QUADROTOR, mav.MAV_AUTOPILOT_ARDUPILOTMEGA, base, self.mode, state
-            )
+            self.mav.heartbeat_encode(kind, mav.MAV_AUTOPILOT_ARDUPILOTMEGA, base, mode, state)
         )
+
+    def _mode_in(self, custom_mode: int) -> int:
+        """The mode (copter numbers) a ground station's ``custom_mode`` asks for."""
+        if not self.plane:
+            return custom_mode
+        copter = {plane: copter for copter, plane in PLANE_MODES.items()}
+        return copter.get(custom_mode, -1)
 
     def message(self, msgid: int) -> Any:
         """The message ``msgid`` as the vehicle would send it now (None: not one of ours)."""
@@ -200,14 +216,15 @@ class ArduCopterPeer(threading.Thread):
                 round(self.heading * 100) % 36000,
             )
         if msgid == 74:
-            airspeed = 0.0 if self.landed else self.airspeed
             ground = math.hypot(*self.velocity)
+            # a copter without an airspeed sensor: ArduPilot sends the ground speed
+            airspeed = 0.0 if self.landed else self.airspeed if self.plane else ground
             return self.mav.vfr_hud_encode(
                 airspeed, ground, round(self.heading) % 360, 0, 500.0 + self.alt, 0.0
             )
         if msgid == 168:
             if not self.send_wind:
-                return None
+                return None  # not streamed: SET_MESSAGE_INTERVAL is denied
             we, wn = self.wind
             blows_from = math.degrees(math.atan2(-we, -wn))  # -180..180, as ArduPilot
             return self.mav.wind_encode(blows_from, math.hypot(we, wn), 0.0)
@@ -287,7 +304,7 @@ class ArduCopterPeer(threading.Thread):
                 else:
                     self.streams.pop(msgid, None)
         elif kind == "SET_MODE":
-            self.set_mode(msg.custom_mode, None)
+            self.set_mode(self._mode_in(msg.custom_mode), None)
         elif kind == "MISSION_COUNT" and msg.mission_type == 0:
             self._peer = src
             if time.monotonic() - self._booted < self.boot_busy or self.refuse_uploads > 0:
@@ -384,7 +401,7 @@ class ArduCopterPeer(threading.Thread):
                 return
             self.ack(c, mav.MAV_RESULT_ACCEPTED)
         elif c == mav.MAV_CMD_DO_SET_MODE:
-            self.set_mode(int(msg.param2), c)
+            self.set_mode(self._mode_in(int(msg.param2)), c)
         elif c == mav.MAV_CMD_MISSION_START:
             if self.mode != AUTO or not self.armed:
                 self.ack(c, mav.MAV_RESULT_FAILED)
@@ -427,7 +444,10 @@ class ArduCopterPeer(threading.Thread):
 
     @property
     def heading(self) -> float:
-        """Degrees true the nose points: along the air velocity (north if none)."""
+        """Degrees true the nose points: a plane's along the air velocity (north if none),
+        a copter's where it was turned (its last leg)."""
+        if not self.plane:
+            return self.yaw
         an, ae = self.air_velocity
         return math.degrees(math.atan2(ae, an)) % 360.0 if (an or ae) else 0.0
 
@@ -453,6 +473,7 @@ class ArduCopterPeer(threading.Thread):
         if flat > 1e-9:  # the leg's velocity, also in the step that arrives
             horizontal = speed * flat / dist
             self.velocity = (horizontal * dn / flat, horizontal * de / flat)
+            self.yaw = math.degrees(math.atan2(de, dn)) % 360.0  # facing where it goes
         if dist <= max(step, 1e-9):
             self.north, self.east, self.alt = north, east, alt
         else:

@@ -243,22 +243,32 @@ def test_a_mission_flown_on_the_peer(peers):
             assert distance_to_track(inst.coords[node], track) <= 5.0
         assert not peer.armed and peer.landed
         # in calm air its WIND says exactly 0 (ArduPilot not estimating): no estimate;
-        # the wind comes from its air data, and it is calm
-        assert {o.kind for o in engine.winds.observations} == {"air"}
-        assert math.hypot(*engine.winds.estimate()) < 0.1 and engine.instance.calm
+        # a copter's VFR_HUD (ground speed, yaw) is no air data: the wind, if any, from
+        # tracks
+        assert not {"air", "autopilot"} & {o.kind for o in engine.winds.observations}
+        assert engine.instance.calm
     finally:
         fleet.close()
 
 
 # -- 2b. the wind, from the vehicle's air data or its own estimate ----------------------------
-@pytest.mark.parametrize("send_wind", [True, False], ids=["WIND", "VFR_HUD"])
-def test_the_wind_flown_in_is_estimated_and_replanned_with(peers, monkeypatch, send_wind):
+@pytest.mark.parametrize(
+    ("plane", "send_wind"), [(False, True), (True, False)], ids=["copter-WIND", "plane-VFR_HUD"]
+)
+def test_the_wind_flown_in_is_estimated_and_replanned_with(peers, monkeypatch, plane, send_wind):
     from swarmsearch.c2 import mission
 
     monkeypatch.setattr(mission, "WIND_CHECK_EVERY", 1.0)  # mission (wall) seconds
     inst = geo_instance()
     wind = (3.0, -2.0)  # east, north: 3.6 m/s from about 304 deg, airspeed 10 m/s
-    peer = peers(timescale=10.0, battery_per_s=1e-4, boot_busy=0.0, wind=wind, send_wind=send_wind)
+    peer = peers(
+        timescale=10.0,
+        battery_per_s=1e-4,
+        boot_busy=0.0,
+        wind=wind,
+        send_wind=send_wind,
+        plane=plane,
+    )
     fleet = fleet_for(inst, [peer], rate=10)
     seen: list[dict[str, Any]] = []
     try:
@@ -272,6 +282,8 @@ def test_the_wind_flown_in_is_estimated_and_replanned_with(peers, monkeypatch, s
         assert "wind" in kinds, seen
         assert any("wind changed" in p["reason"] for p in plans), [p["reason"] for p in plans]
         error = math.hypot(estimate[0] - wind[0], estimate[1] - wind[1])
+        kinds_seen = {o.kind for o in engine.winds.observations}
+        assert kinds_seen == ({"autopilot"} if send_wind else {"air"}), kinds_seen
         # WIND is the wind itself (float32); air data are exact in the peer up to VFR_HUD's
         # whole-degree heading (0.5 deg at 10 m/s airspeed: 0.09 m/s) and samples of
         # velocity and heading taken either side of a turn (the median drops them)

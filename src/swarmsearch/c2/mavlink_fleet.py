@@ -34,7 +34,9 @@ vehicle sent recently, and what it did not send is unknown (``None``), never a d
   heading and airspeed (``VFR_HUD``) and the autopilot's own wind estimate (ArduPilot
   ``WIND``, PX4 ``WIND_COV``) feed the mission's wind estimate
   (:mod:`swarmsearch.c2.wind`); they are reported in the air only (on the ground they
-  say nothing of the wind). Each has its own freshness (older than
+  say nothing of the wind), heading and airspeed not from a vehicle that hovers
+  (:data:`HOVERING_TYPES`: its nose need not follow the air velocity). Each has its
+  own freshness (older than
   ``stale_after``: ``None``); values not finite or out of bounds (speeds above
   :data:`MAX_SPEED`) are dropped and logged; vectors and headings are turned from
   north/east at the vehicle into the instance's frame as positions are
@@ -122,6 +124,7 @@ class VehicleState:
     heading: float | None = None  # degrees true
     airspeed: float | None = None  # m/s
     wind: tuple[float, float] | None = None  # the autopilot's estimate (north, east) m/s
+    vehicle_type: int | None = None  # MAV_TYPE of its heartbeat
     at: dict[str, float] = dataclasses.field(default_factory=dict)  # kind -> monotonic time
     flown_landed: bool = False  # a landed state in the air was reported
     flown_armed: bool = False  # armed was reported (what counts without landed states)
@@ -272,10 +275,15 @@ def route_mission(
 
 #: Telemetry kinds kept as they come, each in the vehicle state's field of that name.
 _PLAIN_TELEMETRY = frozenset(
-    {"battery", "flight_mode", "landed_state", "armed", "gps_fix", "prearm"}
+    {"battery", "flight_mode", "landed_state", "armed", "gps_fix", "prearm", "vehicle_type"}
 )
 #: Largest speed (m/s) a ground velocity, an airspeed or a wind may have to be believed.
 MAX_SPEED = 100.0
+#: ``MAV_TYPE`` of vehicles that hover (multirotors, helicopters, VTOLs): their heading is
+#: where the nose is turned, not the direction of the air velocity, and ArduPilot puts
+#: the ground speed in ``VFR_HUD.airspeed`` without an airspeed sensor; so their heading
+#: and airspeed are no air data (the wind then comes from their own estimate or tracks).
+HOVERING_TYPES = frozenset({2, 3, 4, 13, 14, 15, *range(19, 26), 29, 35, 43, 47})
 
 
 def air_value(kind: str, value: Any) -> Any:
@@ -1018,6 +1026,8 @@ class MavlinkFleet:
             tel.velocity = frame(st.velocity)
         if "wind" in fresh and st.wind is not None:
             tel.wind = frame(st.wind)
+        if st.vehicle_type is None or st.vehicle_type in HOVERING_TYPES:
+            return  # its heading and airspeed are no air data (see HOVERING_TYPES)
         if "airspeed" in fresh:
             tel.airspeed = st.airspeed
         if "heading" in fresh and st.heading is not None:

@@ -255,6 +255,7 @@ class MavsdkVehicle:
         * ``heading`` degrees true, 0..360 (``GLOBAL_POSITION_INT.hdg`` unless unknown,
           and ``VFR_HUD.heading``);
         * ``airspeed`` m/s (``VFR_HUD``);
+        * ``vehicle_type`` the heartbeat's ``MAV_TYPE`` (1 fixed wing, 2 quadrotor, ...);
         * ``wind`` ``(north, east)`` m/s the air moves towards: the autopilot's own
           estimate (ArduPilot ``WIND``, given as the direction it blows from, unless
           exactly calm: ArduPilot not estimating; and ``WIND_COV``, PX4's, unless its
@@ -352,6 +353,7 @@ class MavsdkVehicle:
 
         raw("GLOBAL_POSITION_INT", ("velocity", velocity), ("heading", position_heading))
         raw("VFR_HUD", ("heading", lambda f: _number(f, "heading")), ("airspeed", airspeed))
+        raw("HEARTBEAT", ("vehicle_type", lambda f: int(f["type"])))
         raw("WIND", ("wind", wind_from))
         raw("WIND_COV", ("wind", wind_cov))
 

@@ -72,8 +72,8 @@ class Telemetry:
         Airspeed in m/s and heading in degrees clockwise from the instance frame's
         ``y`` axis (north; a vehicle's true heading is turned into the frame as its
         positions are), where the nose points, i.e. the direction of the air velocity,
-        if reported; with ``velocity`` they give the wind directly
-        (:mod:`swarmsearch.c2.wind`).
+        if reported (so not by a multirotor, whose nose need not follow it); with
+        ``velocity`` they give the wind directly (:mod:`swarmsearch.c2.wind`).
     wind
         The autopilot's own wind estimate ``(wx, wy)``, m/s the air moves towards in
         the instance's frame, if reported (preferred by the estimator).
