@@ -60,7 +60,8 @@ class Flight:
     battery_used: np.ndarray  # (m, K) fraction of a full battery used
     landed: list[float | None]  # per UAV the time it landed (None: it did not)
     depleted: list[int]
-    replans: int = 0  # plans the mission engine made after the first (vehicles only)
+    #: The reasons of the plans the mission engine made after the first (vehicles only).
+    replans: list[str] = dataclasses.field(default_factory=list)
 
 
 def default_instance(seed: int = 0) -> Instance:
@@ -126,6 +127,8 @@ def fly_plan(
 
 #: Seconds between two looks at the vehicles while waiting for them (real time).
 POLL = 0.1
+#: Longest real-time step of the mission engine flying the vehicles (whatever ``dt``).
+STEP = 0.25
 
 
 def fly_on_vehicles(
@@ -139,7 +142,8 @@ def fly_on_vehicles(
     progress: Callable[[str], None] | None = None,
 ) -> Flight:
     """Fly ``plan`` once on real vehicles (``fleet`` flies in real time) with the mission
-    engine, sampling every ``dt`` wall seconds until it ends (every UAV down).
+    engine (stepped at least every :data:`STEP` s), sampling every ``dt`` wall seconds
+    until it ends (every UAV down).
 
     Waypoints visited are the engine's visits (each from the vehicle's evidence), the
     battery used is the drop of each UAV's fresh battery reading since the start (NaN
@@ -172,17 +176,24 @@ def fly_on_vehicles(
     times, visited, used = [], [], []
     landed: list[float | None] = [None if k in flying else 0.0 for k in range(inst.n_uavs)]
     horizon = 3.0 * max(max(inst.budgets), 1.0)
+    period = min(dt, STEP)  # the engine supervises at least every STEP s
+    next_sample = 0.0
     while True:
         tick = time.monotonic()
-        engine.step(dt)
+        engine.step(period)
         clock = engine.clock - began
+        down = engine.state == "paused" or not engine.active
+        if clock + 1e-9 < next_sample and not down:
+            time.sleep(max(period - (time.monotonic() - tick), 0.0))
+            continue
+        next_sample += dt
         count = np.zeros(inst.n_uavs)
         for node, (_, k) in engine.visited.items():
             if node != inst.source:
                 count[k] += 1
         battery = np.full(inst.n_uavs, np.nan)
         for t in engine.tracks:
-            if not t.stale:
+            if not t.stale and t.last_seen == engine.clock:  # reported now, not the prior
                 start[t.uav] = t.battery if start[t.uav] is None else start[t.uav]
                 battery[t.uav] = float(start[t.uav] or 0.0) - t.battery
             if t.status == "home" and landed[t.uav] is None:
@@ -190,12 +201,12 @@ def fly_on_vehicles(
         times.append(clock)
         visited.append(count)
         used.append(battery)
-        if engine.state == "paused" or not engine.active:
+        if down:
             break  # down everywhere (completed, or aborted and landed), or no take-off
         if clock > horizon and engine.state == "running":
             say(f"{planner} repetition {repetition}: still flying after {clock:.0f} s: RTL")
             engine.abort()
-        time.sleep(max(dt - (time.monotonic() - tick), 0.0))
+        time.sleep(max(period - (time.monotonic() - tick), 0.0))
     if engine.state == "paused":  # nobody could take off
         refusals = [e["message"] for e in engine.outbox.events if e["kind"] == "refused"]
         engine.abort()
@@ -213,7 +224,7 @@ def fly_on_vehicles(
         np.array(used),
         landed,
         depleted,
-        replans=engine.version - 1,
+        replans=[p["reason"] for p in engine.outbox.plans[1:]],
     )
 
 
@@ -320,7 +331,7 @@ def run_flights(
         flights.append(flight)
         say(
             f"{what}: {int(flight.visited[-1].sum())} waypoints in {flight.times[-1]:.0f} s, "
-            f"{flight.replans} replan(s), ran out: {len(flight.depleted)}"
+            f"{len(flight.replans)} replan(s), ran out: {len(flight.depleted)}"
         )
     return flights
 
@@ -411,10 +422,13 @@ def report(
             "bias and noise on top), each plan flown as planned without replanning; "
         )
     else:
-        replans = sum(f.replans for f in flights)
+        reasons = [r for f in flights for r in f.replans]
+        why = "; ".join(dict.fromkeys(reasons))
         flown = (
             f"Fleet: {fleet}, each plan flown in real time by the mission engine without "
-            f"periodic or wind replans ({replans} replan(s) on events in all); visits are "
+            f"periodic or wind replans ({len(reasons)} replan(s) on events in all"
+            + (f": {why}" if why else "")
+            + "); visits are "
             "the vehicles' evidence, battery their own readings (used since take-off); "
         )
     lines = [
