@@ -403,6 +403,56 @@ def test_air_data_are_reported_in_the_instances_frame_and_checked(autopilots):
         fleet.close()
 
 
+def test_vectors_turn_into_the_frame_as_positions_do():
+    """Away from the launch point the frame's north is not true north (meridians
+    converge): a velocity is converted as the positions it moves between are."""
+    from pyproj import Geod
+
+    from swarmsearch.c2.mavlink_fleet import frame_axes
+
+    frame = geo.frame_of(geo_instance())
+    geod = Geod(ellps="WGS84")
+    for bearing, distance in [(90.0, 20_000.0), (45.0, 8_000.0), (200.0, 15_000.0)]:
+        lon, lat, _ = geod.fwd(frame.lon, frame.lat, bearing, distance)
+        axes = frame_axes(frame, lat, lon)
+        # unit rows, orthogonal up to the projection's shear (azimuthal equidistant is
+        # not conformal: under 1e-6 at 20 km)
+        assert axes @ axes.T == pytest.approx(np.eye(2), abs=1e-5)
+        for course in (0.0, 90.0, 233.0):  # 10 m/s for 1 s along a true course
+            end_lon, end_lat, _ = geod.fwd(lon, lat, course, 10.0)
+            moved = np.diff(frame.from_lonlat(np.array([[lon, lat], [end_lon, end_lat]])), axis=0)
+            c = np.radians(course)
+            velocity = np.array([np.cos(c), np.sin(c)]) * 10.0 @ axes
+            assert velocity == pytest.approx(moved[0], abs=2e-3)  # 0.2 mm/s per m/s
+    # 20 km east at 47 deg north, true north is about 0.16 deg off the frame's y axis
+    lon, lat, _ = geod.fwd(frame.lon, frame.lat, 90.0, 20_000.0)
+    north = frame_axes(frame, lat, lon)[0]
+    assert 0.1 < abs(np.degrees(np.arctan2(north[0], north[1]))) < 0.3
+
+
+@pytest.mark.parametrize(
+    ("kind", "value", "kept"),
+    [
+        ("airspeed", 12.5, 12.5),
+        ("airspeed", -1.0, None),
+        ("airspeed", 101.0, None),
+        ("airspeed", float("nan"), None),
+        ("heading", 360.0, 0.0),
+        ("heading", 361.0, None),
+        ("heading", float("inf"), None),
+        ("velocity", (3.0, -4.0), (3.0, -4.0)),
+        ("velocity", (80.0, 80.0), None),
+        ("wind", (float("nan"), 1.0), None),
+        ("wind", ("1", 2), (1.0, 2.0)),
+        ("wind", (1.0,), None),
+    ],
+)
+def test_air_data_outside_bounds_are_dropped(kind, value, kept):
+    from swarmsearch.c2.mavlink_fleet import air_value
+
+    assert air_value(kind, value) == kept
+
+
 def test_needs_a_geographic_instance():
     inst = Instance(coords=[[0, 0], [100, 0]], source=0, speed=10.0, budgets=[100.0])
     with pytest.raises(UnsupportedError, match="geographic instance"):

@@ -924,17 +924,8 @@ class MavlinkFleet:
         return float(x), float(y)
 
     def axes(self, lat: float, lon: float) -> np.ndarray:
-        """Unit vectors of true north and east at a position, in the instance's frame.
-
-        Rows ``(north, east)``: a vector given north/east there (a velocity, a wind, a
-        heading) is ``(n, e) @ axes`` in the instance's metres, converted as positions
-        are (the projection's directions at that point, from 10 m steps).
-        """
-        step = math.degrees(10.0 / 6378137.0)
-        lonlat = [[lon, lat], [lon, lat + step], [lon + step / math.cos(math.radians(lat)), lat]]
-        p, north, east = self.frame.from_lonlat(np.array(lonlat))
-        rows = np.array([north - p, east - p])
-        return rows / np.linalg.norm(rows, axis=1, keepdims=True)
+        """:func:`frame_axes` of the instance's frame at a position."""
+        return frame_axes(self.frame, lat, lon)
 
     # -- commands ------------------------------------------------------------------------------
     def _link(self, uav: int) -> _Link:
@@ -1071,6 +1062,21 @@ class MavlinkFleet:
         """Stop the workers and release every connection (idempotent)."""
         for link in self.links:
             link.close()
+
+
+def frame_axes(frame: Any, lat: float, lon: float) -> np.ndarray:
+    """Unit vectors of true north and east at a position, in a geographic frame's metres.
+
+    Rows ``(north, east)``: a vector given north/east there (a velocity, a wind, a
+    heading) is ``(n, e) @ axes`` in the frame's metres, converted as positions are (the
+    projection's directions at that point, from 10 m steps; ``frame`` is a
+    :class:`swarmsearch.geo.GeoFrame`).
+    """
+    step = math.degrees(10.0 / 6378137.0)
+    lonlat = [[lon, lat], [lon, lat + step], [lon + step / math.cos(math.radians(lat)), lat]]
+    p, north, east = frame.from_lonlat(np.array(lonlat))
+    rows = np.array([north - p, east - p])
+    return np.asarray(rows / np.linalg.norm(rows, axis=1, keepdims=True))
 
 
 def _connections(value: Any, n_uavs: int) -> list[str]:
