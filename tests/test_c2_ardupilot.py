@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+import swarmsearch
 from ardupilot_peer import AUTO, ArduCopterPeer
 from c2support import CSRF, free_port, free_udp_port, wait_for
 from c2support import MAVLINK_AREA as AREA
@@ -35,7 +36,7 @@ from swarmsearch.instance import Instance
 mavsdk = pytest.importorskip("mavsdk")
 try:
     from swarmsearch.c2.mavlink_fleet import MavlinkFleet
-    from swarmsearch.vehicles.mavsdk_link import _mavsdk
+    from swarmsearch.vehicles.mavsdk_link import STREAMS, _mavsdk
 
     _mavsdk()
 except Exception as err:  # the native library cannot load on this machine
@@ -145,13 +146,16 @@ def test_streams_are_asked_for_and_telemetry_is_the_vehicles(peers):
             "a position and a battery",
         )[0]
         assert peer.streams  # it was asked (SET_MESSAGE_INTERVAL and REQUEST_DATA_STREAM)
-        assert {33, 1, 42, 245} <= set(peer.streams)
+        assert {33, 1, 42, 245, 74, 168} <= set(peer.streams)
         assert "REQUEST_DATA_STREAM" in peer.received
+        # on the ground: no air data (they say nothing of the wind there), never a default
+        assert (tel.velocity, tel.airspeed, tel.heading, tel.wind) == (None,) * 4
         assert tel.battery == pytest.approx(0.55)
         sx, sy = inst.coords[inst.source]
         assert math.hypot(tel.x - sx, tel.y - sy) < 1.0  # on the ground at the launch point
         # a reboot (or a new link): the vehicle forgets the rates; they are asked for again
-        asked = {33, 1, 24, 42, 147, 245, 242}
+        asked = set(STREAMS.values())  # air data too: VFR_HUD, WIND, WIND_COV
+        assert {33, 1, 24, 42, 147, 245, 242, 74, 168, 231} == asked
 
         def settled() -> bool:  # fresh, and every request sent so far answered
             n = sum(c == 511 for c, _ in peer.commands)
@@ -163,8 +167,13 @@ def test_streams_are_asked_for_and_telemetry_is_the_vehicles(peers):
             peer.streams.clear()
         wait_for(lambda: [t for t in fleet.advance(0.1) if t.x is None], GUARD, "stale telemetry")
         wait_for(lambda: [t for t in fleet.advance(0.1) if t.x is not None], GUARD, "fresh again")
-        assert sum(c == 511 for c, _ in peer.commands) >= before + len(asked)
-        assert {33, 1, 42, 245} <= set(peer.streams)
+        # MAVSDK sends commands one at a time: the first answers make it fresh again
+        wait_for(
+            lambda: sum(c == 511 for c, _ in peer.commands) >= before + len(asked),
+            GUARD,
+            "every rate asked for again",
+        )
+        assert {33, 1, 42, 245, 74, 168} <= set(peer.streams)
     finally:
         fleet.close()
 
@@ -233,6 +242,56 @@ def test_a_mission_flown_on_the_peer(peers):
         for node in engine.visited:
             assert distance_to_track(inst.coords[node], track) <= 5.0
         assert not peer.armed and peer.landed
+        # in calm air its WIND says exactly 0 (ArduPilot not estimating): no estimate;
+        # a copter's VFR_HUD (ground speed, yaw) is no air data: the wind, if any, from
+        # tracks
+        assert not {"air", "autopilot"} & {o.kind for o in engine.winds.observations}
+        assert engine.instance.calm
+    finally:
+        fleet.close()
+
+
+# -- 2b. the wind, from the vehicle's air data or its own estimate ----------------------------
+@pytest.mark.parametrize(
+    ("plane", "send_wind"), [(False, True), (True, False)], ids=["copter-WIND", "plane-VFR_HUD"]
+)
+def test_the_wind_flown_in_is_estimated_and_replanned_with(peers, monkeypatch, plane, send_wind):
+    from swarmsearch.c2 import mission
+
+    monkeypatch.setattr(mission, "WIND_CHECK_EVERY", 1.0)  # mission (wall) seconds
+    inst = geo_instance()
+    wind = (3.0, -2.0)  # east, north: 3.6 m/s from about 304 deg, airspeed 10 m/s
+    peer = peers(
+        timescale=10.0,
+        battery_per_s=1e-4,
+        boot_busy=0.0,
+        wind=wind,
+        send_wind=send_wind,
+        plane=plane,
+    )
+    fleet = fleet_for(inst, [peer], rate=10)
+    seen: list[dict[str, Any]] = []
+    try:
+        engine = MissionEngine("m", inst, fleet, planner="gb")
+        engine.initial_plan()
+        engine.start()
+        step_until(engine, lambda: engine.instance.wind != (0.0, 0.0), "a wind estimate")
+        estimate = engine.instance.wind
+        plans: list[dict[str, Any]] = []
+        kinds = [e["kind"] for e in events(engine, seen, plans)]
+        assert "wind" in kinds, seen
+        assert any("wind changed" in p["reason"] for p in plans), [p["reason"] for p in plans]
+        error = math.hypot(estimate[0] - wind[0], estimate[1] - wind[1])
+        kinds_seen = {o.kind for o in engine.winds.observations}
+        assert kinds_seen == ({"autopilot"} if send_wind else {"air"}), kinds_seen
+        # WIND is the wind itself (float32); air data are exact in the peer up to VFR_HUD's
+        # whole-degree heading (0.5 deg at 10 m/s airspeed: 0.09 m/s) and samples of
+        # velocity and heading taken either side of a turn (the median drops them)
+        assert error <= (0.01 if send_wind else 0.25), (estimate, error)
+        print(f"wind estimate {estimate}, error {error:.3f} m/s")
+        step_until(engine, lambda: engine.state == "completed", "the mission to complete")
+        kinds = [e["kind"] for e in events(engine, seen)]
+        assert "refused" not in kinds and "return_early" not in kinds, seen
     finally:
         fleet.close()
 
@@ -433,3 +492,40 @@ def test_server_sigkill_mid_flight_with_two_vehicles(peers, tmp_path):
     for ap in aps:  # one take-off and one landing each, both home
         assert ap.texts.count("Disarming motors") == 1 and ap.landed
         assert math.hypot(ap.north, ap.east) < 2.0
+
+
+# -- 6. the flight test (paper Fig. 9) on two vehicles ----------------------------------------
+def test_experiment_flights_on_two_vehicles(peers, tmp_path, capsys):
+    import csv
+
+    from swarmsearch.cli import main
+
+    inst = geo_instance(2)
+    inst.save(tmp_path / "inst.json")
+    aps = [peers(timescale=10.0, battery_per_s=1e-3, boot_busy=0.0) for _ in range(2)]
+    out = tmp_path / "out"
+    argv = ["experiment", "flights", "--instance", str(tmp_path / "inst.json")]
+    argv += ["--fleet", "mavlink", "--connect", url(aps[0]), "--connect", url(aps[1])]
+    code = main([*argv, "--repetitions", "1", "--dt", "0.2", "-o", str(out)])
+    text, err = capsys.readouterr()
+    assert code == 0, err
+    assert "flight 1/2 (gb 1/1): flying" in err and "flight 2/2 (dp 1/1)" in err
+    names = sorted(p.name for p in out.iterdir())
+    assert names == ["fig9a-waypoints.png", "fig9b-battery.png", "report.md", "series.csv"]
+    report = (out / "report.md").read_text()
+    assert "| gb | 1 |" in report and "| dp | 1 |" in report and "MAVLink vehicles" in report
+    with open(out / "series.csv") as fh:
+        rows = [r for r in csv.DictReader(fh) if r["kind"] == "flown"]
+    last = {(r["planner"], int(r["uav"])): r for r in rows}  # the last sample of each curve
+    # every waypoint flown is one the vehicles reached (their MISSION_ITEM_REACHED)
+    flown = sum(int(r["visited"]) for r in last.values())
+    assert flown == sum(len(ap.waypoints_reached) for ap in aps) > 0
+    for name in ("gb", "dp"):
+        plan = swarmsearch.plan(inst, name, reserve=0.15)
+        assert sum(int(last[name, k]["visited"]) for k in (1, 2)) == len(plan.visited) - 1
+    # the battery used is the vehicles' own: their drop over both flights (1 % steps)
+    for k, ap in enumerate(aps, start=1):
+        used = sum(float(last[name, k]["battery_used"]) for name in ("gb", "dp"))
+        assert used == pytest.approx(1.0 - ap.battery, abs=0.03)
+        assert ap.landed and not ap.armed and ap.texts.count("Disarming motors") == 2
+    assert "ran out: 0" in text

@@ -54,6 +54,10 @@ class Autopilot:
         self.lock = threading.Lock()
         self.state: tuple[float, float, float] = (LAUNCH[0], LAUNCH[1], 1.0)
         self.landed_state = tls.LandedState.ON_GROUND
+        # air data: ground velocity (north, east) m/s, heading deg, airspeed (None: no VFR_HUD)
+        self.velocity: tuple[float, float] = (0.0, 0.0)
+        self.heading = 0.0
+        self.airspeed: float | None = None
         self.port = free_udp_port() if port is None else port
         self.url = f"udpin://127.0.0.1:{self.port}"
         self.sdk = mavsdk.Mavsdk(
@@ -113,8 +117,15 @@ class Autopilot:
     def _send(self) -> None:
         lat, lon, battery = self.state
         self.telemetry.publish_position(
-            tls.Position(lat, lon, 500.0, 35.0), tls.VelocityNed(0.0, 0.0, 0.0), tls.Heading(0.0)
+            tls.Position(lat, lon, 500.0, 35.0),
+            tls.VelocityNed(*self.velocity, 0.0),
+            tls.Heading(self.heading),
         )
+        if self.airspeed is not None:  # VFR_HUD
+            speed = float(np.hypot(*self.velocity))
+            self.telemetry.publish_visual_flight_rules_hud(
+                tls.FixedwingMetrics(self.airspeed, 50.0, 0.0, speed, self.heading, 535.0)
+            )
         # MAVSDK's server side takes the remaining charge as a fraction (sent as an int8
         # percent, truncated: a hair above 0.7 arrives as 70 %); the client reports percent.
         self.telemetry.publish_battery(tls.Battery(12.0, battery + 1e-4))
@@ -124,6 +135,12 @@ class Autopilot:
         """Be at ``lat, lon`` with ``battery`` from now on (sent now and streamed)."""
         with self.lock:
             self.state = (lat, lon, battery)
+            self._send()
+
+    def air(self, velocity: tuple[float, float], heading: float, airspeed: float) -> None:
+        """Fly with this ground velocity (north, east), heading and airspeed from now on."""
+        with self.lock:
+            self.velocity, self.heading, self.airspeed = velocity, heading, airspeed
             self._send()
 
     def landed(self, state: Any) -> None:
@@ -364,6 +381,82 @@ def test_engine_flies_a_plan_on_two_vehicles(autopilots):
 
 
 # -- errors ---------------------------------------------------------------------------------
+def test_air_data_are_reported_in_the_instances_frame_and_checked(autopilots):
+    inst = geo_instance()
+    ap = autopilots()
+    fleet = make_fleet("mavlink", inst, {"connections": [ap.url], "timeout": 5})
+    assert isinstance(fleet, MavlinkFleet)
+    try:
+        # at the launch point the frame's axes are east and north (x, y)
+        lat, lon = LAUNCH
+        assert fleet.axes(lat, lon) == pytest.approx(np.array([[0, 1], [1, 0]]), abs=1e-6)
+        ap.air((3.0, 4.0), 30.0, 7.5)  # north, east; whole degrees as VFR_HUD has them
+        # on the ground air data say nothing of the wind: not reported
+        tel = collect(fleet, lambda t, _: t.x is not None)
+        assert (tel.velocity, tel.airspeed, tel.heading, tel.wind) == (None,) * 4
+        ap.landed(tls.LandedState.IN_AIR)
+        tel = collect(fleet, lambda t, _: t.airspeed is not None and t.velocity is not None)
+        assert tel.velocity == pytest.approx((4.0, 3.0), abs=0.01)  # x east, y north
+        assert tel.heading == pytest.approx(30.0, abs=0.01)
+        assert tel.airspeed == pytest.approx(7.5)
+        assert tel.wind is None  # not sent by this autopilot
+        ap.air((3.0, 4.0), 30.0, 250.0)  # an airspeed out of bounds: dropped, then stale
+        tel = collect(fleet, lambda t, _: t.airspeed is None and t.x is not None)
+        assert tel.velocity == pytest.approx((4.0, 3.0), abs=0.01)  # each its own freshness
+    finally:
+        fleet.close()
+
+
+def test_vectors_turn_into_the_frame_as_positions_do():
+    """Away from the launch point the frame's north is not true north (meridians
+    converge): a velocity is converted as the positions it moves between are."""
+    from pyproj import Geod
+
+    from swarmsearch.c2.mavlink_fleet import frame_axes
+
+    frame = geo.frame_of(geo_instance())
+    geod = Geod(ellps="WGS84")
+    for bearing, distance in [(90.0, 20_000.0), (45.0, 8_000.0), (200.0, 15_000.0)]:
+        lon, lat, _ = geod.fwd(frame.lon, frame.lat, bearing, distance)
+        axes = frame_axes(frame, lat, lon)
+        # unit rows, orthogonal up to the projection's shear (azimuthal equidistant is
+        # not conformal: under 1e-6 at 20 km)
+        assert axes @ axes.T == pytest.approx(np.eye(2), abs=1e-5)
+        for course in (0.0, 90.0, 233.0):  # 10 m/s for 1 s along a true course
+            end_lon, end_lat, _ = geod.fwd(lon, lat, course, 10.0)
+            moved = np.diff(frame.from_lonlat(np.array([[lon, lat], [end_lon, end_lat]])), axis=0)
+            c = np.radians(course)
+            velocity = np.array([np.cos(c), np.sin(c)]) * 10.0 @ axes
+            assert velocity == pytest.approx(moved[0], abs=2e-3)  # 0.2 mm/s per m/s
+    # 20 km east at 47 deg north, true north is about 0.16 deg off the frame's y axis
+    lon, lat, _ = geod.fwd(frame.lon, frame.lat, 90.0, 20_000.0)
+    north = frame_axes(frame, lat, lon)[0]
+    assert 0.1 < abs(np.degrees(np.arctan2(north[0], north[1]))) < 0.3
+
+
+@pytest.mark.parametrize(
+    ("kind", "value", "kept"),
+    [
+        ("airspeed", 12.5, 12.5),
+        ("airspeed", -1.0, None),
+        ("airspeed", 101.0, None),
+        ("airspeed", float("nan"), None),
+        ("heading", 360.0, 0.0),
+        ("heading", 361.0, None),
+        ("heading", float("inf"), None),
+        ("velocity", (3.0, -4.0), (3.0, -4.0)),
+        ("velocity", (80.0, 80.0), None),
+        ("wind", (float("nan"), 1.0), None),
+        ("wind", ("1", 2), (1.0, 2.0)),
+        ("wind", (1.0,), None),
+    ],
+)
+def test_air_data_outside_bounds_are_dropped(kind, value, kept):
+    from swarmsearch.c2.mavlink_fleet import air_value
+
+    assert air_value(kind, value) == kept
+
+
 def test_needs_a_geographic_instance():
     inst = Instance(coords=[[0, 0], [100, 0]], source=0, speed=10.0, budgets=[100.0])
     with pytest.raises(UnsupportedError, match="geographic instance"):

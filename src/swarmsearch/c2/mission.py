@@ -19,11 +19,11 @@ Battery is modelled per UAV as a consumption rate (battery seconds per second of
 flight), estimated from telemetry with a prior of 1 (the model); a UAV's remaining
 flight time per the model is its battery divided by that rate.
 
-The wind is estimated from telemetry too (:mod:`swarmsearch.c2.wind`: air data where
-the vehicle reports it, else ground speeds along straight legs). When the estimate
-moves more than :data:`WIND_CHANGE` m/s away from the mission instance's wind, the
-instance takes the estimate (so margins and home times use it) and the mission
-replans with it: a wind change is a replanning event.
+The wind is estimated from telemetry too (:mod:`swarmsearch.c2.wind`: the autopilot's
+own estimate or air data where the vehicle reports them, else ground speeds along
+straight legs). When the estimate moves more than :data:`WIND_CHANGE` m/s away from
+the mission instance's wind, the instance takes the estimate (so margins and home
+times use it) and the mission replans with it: a wind change is a replanning event.
 
 With a fleet flying in real time (:meth:`~swarmsearch.vehicles.protocol.Fleet.now` is
 not ``None``) the mission clock follows the fleet's wall clock, across a restart too.
@@ -46,6 +46,7 @@ from swarmsearch.c2.wind import WindEstimator
 from swarmsearch.errors import SwarmSearchError
 from swarmsearch.flight import wind_report
 from swarmsearch.instance import Instance
+from swarmsearch.plan import Plan
 from swarmsearch.replan import Residual, residual_instance
 
 logger = logging.getLogger("swarmsearch")
@@ -331,9 +332,15 @@ class MissionEngine:
         self.restored = False  # loaded from a checkpoint, not stepped since
 
     # -- first plan and commands ---------------------------------------------------------------
-    def initial_plan(self) -> None:
-        """Plan the whole instance (raises a :class:`SwarmSearchError` if it cannot)."""
-        plan = swarmsearch.plan(self.instance, self.planner, rng=self.seed, reserve=self.reserve)
+    def initial_plan(self, plan: Plan | None = None) -> None:
+        """Plan the whole instance (raises a :class:`SwarmSearchError` if it cannot), or
+        fly ``plan``, made for the mission's instance (an experiment's plan)."""
+        if plan is None:
+            plan = swarmsearch.plan(
+                self.instance, self.planner, rng=self.seed, reserve=self.reserve
+            )
+        elif plan.instance is not self.instance:
+            raise SwarmSearchError(f"mission {self.id}: the plan is for another instance")
         routes = {k: list(t[1:]) for k, t in enumerate(plan.tours)}
         for k, route in routes.items():
             self._set_route(self.tracks[k], route)
@@ -608,7 +615,12 @@ class MissionEngine:
         return reasons
 
     def _observe_wind(self, t: Track, tel: Telemetry, dt: float) -> None:
-        """Feed the wind estimator: air data if reported, else steady flight along a leg."""
+        """Feed the wind estimator: the autopilot's own wind estimate if reported, else air
+        data if reported, else steady flight along a leg."""
+        if tel.wind is not None:
+            if _MODE_STATUS.get(tel.mode) in AIRBORNE:
+                self.winds.add_wind(self.clock, tel.wind)
+            return
         if tel.velocity is not None and tel.airspeed is not None and tel.heading is not None:
             if _MODE_STATUS.get(tel.mode) in AIRBORNE:
                 self.winds.add_air(self.clock, tel.velocity, tel.airspeed, tel.heading)
