@@ -250,6 +250,28 @@ def test_engine_is_deterministic():
     assert runs[0] == runs[1]
 
 
+def test_each_uav_reports_the_age_of_its_last_fresh_telemetry(monkeypatch):
+    """The state says how long ago each vehicle last reported (wall seconds), so the page
+    shows that age rather than guessing from values that have not changed."""
+    import swarmsearch.c2.mission as mission
+
+    wall = [1000.0]
+    monkeypatch.setattr(mission.time, "time", lambda: wall[0])
+    engine, _ = _mission(n_uavs=2, budget=10.0, seed=1)
+    assert [u["telemetry_age"] for u in engine.state_message()["uavs"]] == [None, None]
+    engine.start()
+    engine.step(1.0)
+    assert [u["telemetry_age"] for u in engine.state_message()["uavs"]] == [0.0, 0.0]
+    engine.inject({"kind": "lost", "uav": 1})  # it goes silent
+    for _ in range(5):
+        wall[0] += 2.0
+        engine.step(1.0)
+    ages = [u["telemetry_age"] for u in engine.state_message()["uavs"]]
+    assert ages[0] == 0.0 and ages[1] >= 8.0, ages
+    wall[0] += 1.5  # no step: the age still grows
+    assert engine.state_message()["uavs"][1]["telemetry_age"] == ages[1] + 1.5
+
+
 def test_lost_uav_nodes_are_reassigned():
     engine, fleet = _mission(n_uavs=3, budget=10.0, seed=1)
     engine.start()

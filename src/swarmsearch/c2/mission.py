@@ -34,6 +34,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
+import time
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -149,6 +150,8 @@ class Track:
     #: Waypoint it holds over (sent to a sighting): out of every replan until sent home.
     loiter: int | None = None
     stale: bool = False  # no fresh position/battery: x, y, battery are the last known
+    #: Wall-clock time (epoch s) of the last fresh position/battery report, if any.
+    fresh_wall: float | None = None
 
     @property
     def battery_s(self) -> float:
@@ -558,6 +561,8 @@ class MissionEngine:
         if self.estimate_wind and not tel.stale and not was_stale:
             self._observe_wind(t, tel, dt)  # before the track moves: it compares positions
         t.last_seen, t.stale = self.clock, tel.stale
+        if not tel.stale:
+            t.fresh_wall = time.time()
         if tel.x is not None and tel.y is not None:
             t.x, t.y = tel.x, tel.y
         if tel.battery is not None:
@@ -965,6 +970,11 @@ class MissionEngine:
             "next": t.route[0] if t.route else None,
             "route_left": len(t.route),
             "stale": t.stale,
+            # wall seconds since the vehicle last reported a fresh position/battery (None:
+            # never): the page shows this age, not how long its values have not changed
+            "telemetry_age": (
+                None if t.fresh_wall is None else round(max(0.0, time.time() - t.fresh_wall), 1)
+            ),
         }
         home = self.home_time(t)  # per the flight model: wind, zones, landing (inf: no way)
         out["home_time"] = round(home, 1) if math.isfinite(home) else None

@@ -570,9 +570,14 @@ function onState(st) {
   if (st.plan_version > S.planVersion) refreshPlans(st.plan_version);
   if (st.visited > S.visits.size + 1) refreshVisits();
   st.uavs.forEach((u) => {
-    const key = `${u.x},${u.y},${u.battery},${u.status}`;
-    const seen = S.seen.get(u.uav);
-    if (!seen || seen.key !== key) S.seen.set(u.uav, { key, at: now });
+    // the server's age of the vehicle's last fresh report; a server without it: the
+    // last time the values changed
+    if (typeof u.telemetry_age === "number") S.seen.set(u.uav, { at: now - u.telemetry_age * 1000 });
+    else if (u.telemetry_age === undefined) {
+      const key = `${u.x},${u.y},${u.battery},${u.status}`;
+      const seen = S.seen.get(u.uav);
+      if (!seen || seen.key !== key) S.seen.set(u.uav, { key, at: now });
+    }
     if (!S.trails.has(u.uav)) S.trails.set(u.uav, []);
     const trail = S.trails.get(u.uav);
     const last = trail[trail.length - 1];
