@@ -524,6 +524,9 @@ class ArduCopterPeer(threading.Thread):
                 north, east = self.local(it.lat, it.lon)
                 if self._fly_to(north, east, it.alt, dt):
                     self._next_item()
+            elif it.command == 17 and not self.landed:  # LOITER_UNLIM: there, and stay
+                north, east = self.local(it.lat, it.lon)
+                self._fly_to(north, east, it.alt, dt)
             elif it.command == 20 and not self.landed:
                 if math.hypot(self.north, self.east) > 1.0:
                     self._fly_to(0.0, 0.0, self.alt, dt)

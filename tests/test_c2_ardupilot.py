@@ -296,6 +296,40 @@ def test_the_wind_flown_in_is_estimated_and_replanned_with(peers, monkeypatch, p
         fleet.close()
 
 
+def test_a_uav_sent_to_a_sighting_holds_over_it(peers):
+    """A route that ends away from home (the engine's loiter) ends in LOITER_UNLIM over
+    its last node: the vehicle stays there, as the simulator does, until sent home (the
+    mission's usual RTL item would have flown it home from the survivor)."""
+    inst = geo_instance()
+    peer = peers(timescale=10.0, battery_per_s=1e-4)
+    fleet = fleet_for(inst, [peer])
+    try:
+        engine = MissionEngine("m", inst, fleet, planner="gb")
+        engine.initial_plan()
+        engine.start()
+        step_until(engine, lambda: len(engine.visited) >= 2, "two visits")
+        route = [v for v in engine.tracks[0].route if v != inst.source]
+        node = engine.loiter(0, *inst.coords[route[-1]])
+        assert node == route[-1]
+
+        def over_it() -> bool:
+            here = track_xy(inst, peer)[-1]
+            return engine.tracks[0].status == "holding" and math.dist(here, inst.coords[node]) < 3
+
+        step_until(engine, over_it, "holding over the sighting")
+        loiter = peer.items[-1]
+        assert loiter.command == 17 and 20 not in [it.command for it in peer.items]
+        with peer.lock:
+            since = peer.sim_time
+        step_until(engine, lambda: peer.sim_time > since + 60.0, "a minute over it")
+        assert over_it() and not peer.landed and peer.mode == AUTO
+        engine.rtl(0)
+        step_until(engine, lambda: engine.state == "completed", "home again")
+        assert peer.landed and engine.tracks[0].status == "home"
+    finally:
+        fleet.close()
+
+
 # -- 3. pre-flight readiness and refusals ---------------------------------------------------------
 def test_not_ready_is_reported_and_nothing_is_armed(peers):
     inst = geo_instance()

@@ -177,6 +177,12 @@ def fleet_mode(state: VehicleState, near_home: bool | None) -> str:
     return "hold" if airborne else "idle"
 
 
+def holds_at_end(route: Sequence[int], source: int) -> bool:
+    """Whether a route ends away from the source: the vehicle is to hold over its last
+    node (a UAV sent to a sighting), as the simulator does, not to return home."""
+    return bool(route_nodes(route, source)) and int(route[-1]) != source
+
+
 def route_nodes(route: Sequence[int], source: int) -> list[int]:
     """The waypoint nodes of a route: without the source at either end."""
     nodes = [int(v) for v in route]
@@ -198,6 +204,7 @@ class Flown:
     rtl: int  # seq of the final RTL item
     coords: np.ndarray  # (len(nodes), 2) instance metres of each node
     reached: set[int] = dataclasses.field(default_factory=set)  # indices into nodes
+    hold: bool = False  # the last item loiters over the last node (a route away from home)
     set_ok: bool = False  # the vehicle accepted ``first`` as its current item
     confirmed: bool = False  # since then MISSION_CURRENT showed our start: its index is ours
 
@@ -214,6 +221,7 @@ def route_mission(
     takeoff: bool,
     ardupilot: bool,
     origin: tuple[float, float] | None = None,
+    hold: bool = False,
 ) -> tuple[list[Any], list[int]]:
     """The mission items flying ``nodes`` and the item ``seq`` of each node.
 
@@ -224,11 +232,14 @@ def route_mission(
     ``seq``); without ``takeoff`` the takeoff item is dropped (the vehicle is airborne),
     and the leg to the first node is routed from ``origin`` (the UAV's position, local
     metres) instead of from the launch point; with ``ardupilot`` the home item comes
-    first (ArduPilot's item 0 is home).
+    first (ArduPilot's item 0 is home). With ``hold`` the mission ends loitering over
+    the last node (``MAV_CMD_NAV_LOITER_UNLIM``, until told otherwise) instead of its
+    return to launch.
     """
     from swarmsearch.geo import frame_of
     from swarmsearch.plan import Plan
     from swarmsearch.vehicles.mission import (
+        MAV_CMD_NAV_LOITER_UNLIM,
         MAV_CMD_NAV_WAYPOINT,
         mission_points,
         uav_mission,
@@ -260,6 +271,11 @@ def route_mission(
                 else []
             )
             points, visit = lead + points[first:], [False] * len(lead) + visit[first:]
+    if hold:  # the last node's waypoint, then loiter there (the route's way home cut off)
+        last = len(visit) - 1 - visit[::-1].index(True)
+        points, visit = points[: last + 1], visit[: last + 1]
+        at = points[last]
+        tail = [dataclasses.replace(at, command=MAV_CMD_NAV_LOITER_UNLIM, param1=0.0, param2=0.0)]
     items = [
         dataclasses.replace(it, seq=i, current=int(i == 0))
         for i, it in enumerate([*head, *points, *tail])
@@ -332,7 +348,7 @@ class _Link:
         self.vehicle: Autopilot | None = None
         # the command waiting: kind, route and (uploads) its items by (takeoff, ardupilot)
         self.pending: tuple[str, list[int], Missions] | None = None
-        self.last_command: tuple[str, list[int]] | None = None
+        self.last_command: tuple[str, list[int], bool] | None = None
         self.fixes: collections.deque[tuple[float, float]] = collections.deque(maxlen=200)
         self.busy: str | None = None
         self.closed = False
@@ -365,11 +381,15 @@ class _Link:
             if self.closed:
                 return
             nodes = route_nodes(route, source)
+            hold = kind == "upload" and holds_at_end(route, source)
             under_way = self.pending is not None or self.busy is not None
             if (
                 kind == "upload"
                 and nodes
-                and (self._flying(nodes) or (under_way and self.last_command == (kind, nodes)))
+                and (
+                    self._flying(nodes, hold)
+                    or (under_way and self.last_command == (kind, nodes, hold))
+                )
             ):
                 logger.debug("%s: route unchanged, not uploaded again", self.name)
                 return
@@ -381,13 +401,13 @@ class _Link:
             for takeoff in (True, False):
                 for ardupilot in (True, False):
                     missions[takeoff, ardupilot] = route_mission(
-                        inst, self.uav, nodes, takeoff, ardupilot, self.last_xy
+                        inst, self.uav, nodes, takeoff, ardupilot, self.last_xy, hold
                     )
         with self.lock:
             if self.closed:
                 return
             replaced = self.pending
-            self.last_command = (kind, nodes)
+            self.last_command = (kind, nodes, hold)
             self.pending = (kind, [int(v) for v in route], missions)
             going_home = kind == "rtl" or not nodes
             self.intent = "hold" if kind == "hold" else "rtl" if going_home else "mission"
@@ -411,11 +431,13 @@ class _Link:
             start += 1
         return nodes[start:]
 
-    def _flying(self, nodes: list[int]) -> bool:
-        """Whether the vehicle is flying our mission and has exactly ``nodes`` left."""
+    def _flying(self, nodes: list[int], hold: bool) -> bool:
+        """Whether the vehicle is flying our mission and has exactly ``nodes`` left, to
+        end the same way (home, or holding over the last node)."""
         st = self.state
         return (
             self.flown is not None
+            and self.flown.hold == hold
             and self.pending is None
             and self.busy is None
             and (FLIGHT_MODES.get(st.flight_mode or "") == "mission" or self.intent == "mission")
@@ -619,9 +641,10 @@ class _Link:
         elif kind == "hold":
             vehicle.hold()
         elif kind == "upload":
-            self._fly(vehicle, nodes, missions)
+            hold = holds_at_end(route, self.fleet.instance.source)
+            self._fly(vehicle, nodes, missions, hold)
 
-    def _fly(self, vehicle: Autopilot, nodes: list[int], missions: Missions) -> None:
+    def _fly(self, vehicle: Autopilot, nodes: list[int], missions: Missions, hold: bool) -> None:
         with self.lock:
             airborne = bool(self.state.airborne)
         if not airborne:
@@ -640,7 +663,7 @@ class _Link:
         items, seqs = missions[not airborne, vehicle.is_ardupilot]
         rtl = len(items) - 1
         first = 1 if vehicle.is_ardupilot else 0  # the first item after home: takeoff or speed
-        flown = Flown(seqs, nodes, len(items), first, rtl, inst.coords[nodes])
+        flown = Flown(seqs, nodes, len(items), first, rtl, inst.coords[nodes], hold=hold)
         with self.lock:  # the old mission's progress no longer counts
             previous, self.flown = self.flown, None
             self.fixes.clear()
@@ -783,12 +806,17 @@ class _Link:
             return dataclasses.replace(st, at=dict(st.at)), reached, notices, self.intent
 
     def final_leg(self, st: VehicleState) -> bool:
-        """Whether the vehicle is flying the route's own final RTL item."""
+        """Whether the vehicle is flying the route's own last item (its RTL, or the
+        loiter over the last node of a route that holds at its end)."""
         f = self.flown
         if f is None or FLIGHT_MODES.get(st.flight_mode or "") != "mission":
             return False
         on_rtl = f.confirmed and st.current is not None and st.current[0] >= f.rtl
         return on_rtl or (bool(f.nodes) and len(f.reached) == len(f.nodes))
+
+    def holding_at_end(self) -> bool:
+        """Whether the mission flown ends holding over its last node (not at home)."""
+        return self.flown is not None and self.flown.hold
 
     def shown(self, mode: str) -> None:
         """The vehicle reports ``mode``: a command leading to it has taken effect."""
@@ -983,7 +1011,8 @@ class MavlinkFleet:
             battery = st.battery if st.fresh("battery", now, self.stale_after) else None
             mode = fleet_mode(st, near)
             if mode == "mission" and link.final_leg(st):
-                mode = "rtl"  # the route's own return: the planned end
+                # the route's own end: its return home, or holding over the last node
+                mode = "hold" if link.holding_at_end() else "rtl"
             # down only because it sits disarmed in a mission or return mode (a flight
             # before this link's time, e.g. the last mission): a command just given to it
             # (a new mission's start) is what counts, not that old flight's end
