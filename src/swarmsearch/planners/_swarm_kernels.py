@@ -16,14 +16,16 @@ The search state is a tuple ``st = (tours, lens, times, cum, tour_of, pos, rcum,
   class: a tail exchanged between UAVs of different speeds is priced in the new owner's
   costs).
 
-The problem is a tuple ``pb = (cost, budgets, nb, score, starts, source, dirty, mark, cls)``:
+The problem is a tuple
+``pb = (cost, budgets, nb, score, starts, source, dirty, mark, cls, label)``:
 the stack of dense arc-cost matrices, one per UAV class (``cost[cls[k], i, j]`` is UAV
 ``k``'s cost of arc ``(i, j)``, asymmetric in wind), the budgets, the ``k`` nearest
 neighbours of every node (sorted), the score that is maximised (0 for nodes that do not
 count), the start node of each UAV, the source, two scratch flag arrays for the don't-look
 bits (a local-search round only examines the ``dirty`` nodes, and every applied move
 ``mark``s the nodes whose tour neighbours changed, which become the dirty nodes of the
-next round) and each UAV's class.
+next round), each UAV's class and each node's cluster label (:func:`ruin_cluster`,
+:func:`seed_insert`).
 
 Every move is evaluated in O(1) from ``cost``, ``cum`` and ``rcum``; candidate moves come
 from the neighbour lists, so a pass over all nodes costs O(n k). A move is applied by
@@ -675,15 +677,20 @@ def mark_all(pb):
 
 # -- ruin and recreate ------------------------------------------------------------------------
 @njit(cache=True)
-def _ruin_size(st, max_remove, frac):
-    """Random number of nodes to remove: 1 .. min(max_remove, max(8, frac * visited), visited)."""
+def _ruin_size(st, max_remove, frac, scale):
+    """Random number of nodes to remove: 1 .. the cap, sized to the tours.
+
+    The cap is ``max(max_remove, scale * longest tour)`` (a long tour is ruined in
+    proportion to its length), at most ``max(8, frac * visited)`` and the visited count.
+    """
     visited = 0
     for v in range(len(st[4])):
         if st[4][v] >= 0:
             visited += 1
     if visited == 0:
         return 0
-    cap = min(max_remove, max(8, int(frac * visited)), visited)
+    longest = st[1].max() - 2
+    cap = min(max(max_remove, int(scale * longest)), max(8, int(frac * visited)), visited)
     return np.random.randint(1, cap + 1)
 
 
@@ -756,28 +763,104 @@ def ruin_tour(st, pb, max_remove):
 
 
 @njit(cache=True)
-def seed_insert(st, pb, tries):
-    """Insert one random unvisited node wherever it fits cheapest (up to ``tries`` picks).
+def cheapest_anywhere(st, pb, u):
+    """Cheapest feasible insertion of ``u`` at any position of any tour: (cost, tour, pos).
 
-    Recreate then grows the tours around it: a way into regions the greedy ratio avoids.
+    O(total tour length): the way into a cluster none of whose nodes is on a tour (every
+    neighbour of its nodes may lie in the same cluster, so :func:`best_insertion` finds
+    no place for them).
     """
-    tour_of = st[4]
-    score = pb[3]
-    free = np.flatnonzero((tour_of == -1) & (score > 0.0))
-    if len(free) == 0:
-        return
-    for _ in range(tries):
-        u = free[np.random.randint(0, len(free))]
-        _, k, p = best_insertion(st, pb, u)
-        if k >= 0:
-            _insert_node(st, pb, k, p, u)
-            return
+    tours, lens, times = st[0], st[1], st[2]
+    cost, budgets, cls = pb[0], pb[1], pb[8]
+    bd, bk, bp = np.inf, -1, -1
+    for k in range(len(lens)):
+        g = cls[k]
+        for p in range(1, lens[k]):
+            a, b = tours[k, p - 1], tours[k, p]
+            d = cost[g, a, u] + cost[g, u, b] - cost[g, a, b]
+            if d < bd and times[k] + d <= budgets[k]:
+                bd, bk, bp = d, k, p
+    return bd, bk, bp
 
 
 @njit(cache=True)
-def ruin(st, pb, max_remove, max_string, frac, p_random, p_worst, p_tour, max_tour):
+def seed_insert(st, pb, tries, ratio_eps, valued):
+    """Open a region: insert a random unvisited node where it fits cheapest.
+
+    Up to ``tries`` random picks, each placed at its cheapest detour from any tour
+    position (:func:`cheapest_anywhere`). Without ``valued`` the first pick that fits is
+    inserted; with it, the best of them by the unvisited score of its cluster (``pb[9]``;
+    its own score when its cluster is already on a tour) per second of detour, with
+    noise. Recreate then grows the tours around it: a way into clusters, and regions the
+    greedy ratio avoids. Returns whether a node was inserted.
+    """
+    tour_of = st[4]
+    score, label = pb[3], pb[9]
+    free = np.flatnonzero((tour_of == -1) & (score > 0.0))
+    if len(free) == 0:
+        return False
+    gain = np.zeros(label.max() + 1)
+    touched = np.zeros(label.max() + 1, dtype=np.bool_)
+    for v in range(len(tour_of)):
+        if tour_of[v] >= 0:
+            touched[label[v]] = True
+        elif tour_of[v] == -1:
+            gain[label[v]] += score[v]
+    best_r, best_u, best_k, best_p = -1.0, -1, -1, -1
+    for _ in range(tries):
+        u = free[np.random.randint(0, len(free))]
+        d, k, p = cheapest_anywhere(st, pb, u)
+        if k < 0:
+            continue
+        if not valued:
+            best_u, best_k, best_p = u, k, p
+            break
+        value = score[u] if touched[label[u]] else gain[label[u]]
+        r = value / (max(d, 0.0) + ratio_eps) * (1.0 - 0.5 * np.random.random())
+        if r > best_r:
+            best_r, best_u, best_k, best_p = r, u, k, p
+    if best_u < 0:
+        return False
+    _insert_node(st, pb, best_k, best_p, best_u)
+    return True
+
+
+@njit(cache=True)
+def ruin_cluster(st, pb, max_nodes):
+    """Drop a whole cluster (``pb[9]``) of at most ``max_nodes`` visited nodes; False if none.
+
+    Half the time a random such cluster, else the poorest (least visited score, noisy).
+    """
+    tour_of, pos = st[4], st[5]
+    score, label = pb[3], pb[9]
+    n_lab = label.max() + 1
+    count = np.zeros(n_lab, dtype=np.int64)
+    total = np.zeros(n_lab)
+    for v in range(len(tour_of)):
+        if tour_of[v] >= 0:
+            count[label[v]] += 1
+            total[label[v]] += score[v]
+    fits = np.flatnonzero((count > 0) & (count <= max_nodes))
+    if len(fits) == 0:
+        return False
+    if np.random.random() < 0.5:
+        c = fits[np.random.randint(0, len(fits))]
+    else:
+        c, least = -1, np.inf
+        for q in fits:
+            key = total[q] * (1.0 - 0.5 * np.random.random())
+            if key < least:
+                c, least = q, key
+    for v in range(len(tour_of)):
+        if tour_of[v] >= 0 and label[v] == c:
+            _remove_span(st, pb, tour_of[v], pos[v], pos[v])
+    return True
+
+
+@njit(cache=True)
+def ruin(st, pb, max_remove, max_string, frac, p_random, p_worst, p_tour, max_tour, scale):
     """Remove some visited nodes: strings near a node, random or worst nodes, or a tour."""
-    target = _ruin_size(st, max_remove, frac)
+    target = _ruin_size(st, max_remove, frac, scale)
     if target == 0:
         return
     r = np.random.random()
@@ -822,7 +905,7 @@ def ils_batch(cur, best, cand, pb, buf, n_iter, seed, temp0, weight, need, param
 
     ``params`` = (max_remove, max_string, noise, ratio_eps, max_rounds, ruin fraction,
     p_random, p_worst, restart, alpha_lo, alpha_hi, p_tour, max_tour, p_seed, cycle, mode,
-    waypoint overhead, latency insertion scale): recreate ranks insertions by
+    waypoint overhead, latency insertion scale, ruin scale, p_cluster): recreate ranks insertions by
     ``score ** alpha / added cost``, ``alpha`` uniform in [alpha_lo, alpha_hi], the cost
     being added time, or in mode 1 added score-weighted arrival times times the scale.
     ``stats[0]`` counts the iterations since the last new best or restart (it carries over
@@ -848,9 +931,19 @@ def ils_batch(cur, best, cand, pb, buf, n_iter, seed, temp0, weight, need, param
         stats[1] += 1
         copy_state(cur, cand)
         mark[:] = 0
-        ruin(cand, pb, max_remove, max_string, frac, p_random, p_worst, params[11], params[12])
-        if np.random.random() < params[13]:
-            seed_insert(cand, pb, 10)
+        # (no random draw without clusters: elsewhere the search is the one it was)
+        if (
+            params[19] > 0.0
+            and np.random.random() < params[19]
+            and ruin_cluster(cand, pb, params[12])
+        ):
+            # cluster move: drop a whole cluster, open another with a detour
+            seed_insert(cand, pb, 10, ratio_eps, True)
+        else:
+            ruin(cand, pb, max_remove, max_string, frac, p_random, p_worst, params[11],
+                 params[12], params[18])  # fmt: skip
+            if np.random.random() < params[13]:
+                seed_insert(cand, pb, 10, ratio_eps, False)
         alpha = params[9] + (params[10] - params[9]) * np.random.random()
         insert_all(cand, pb, noise, ratio_eps, alpha, lat)
         local_search(cand, pb, buf, ratio_eps, max_rounds)

@@ -91,6 +91,8 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import connected_components
 
 from swarmsearch.errors import InfeasibleError, UnsupportedError
 from swarmsearch.instance import DENSE_LIMIT, Instance
@@ -115,6 +117,15 @@ P_RANDOM, P_WORST = 0.25, 0.15
 #: Probability that a ruin step empties a whole tour instead (equal scores, unequal
 #: scores), and the longest tour so emptied (in multiples of the largest ruin size).
 P_TOUR, TOUR_RUIN = (0.0, 0.3), 3.0
+#: Ruins grow with the tours: up to this share of the longest tour (if above MAX_REMOVE).
+RUIN_SCALE = 0.1
+#: Probability of the cluster move (drop a whole cluster, open another with a detour) in
+#: an iteration, for equal and for unequal scores (only with a cluster larger than the
+#: neighbour lists, :func:`_confined`).
+P_CLUSTER = (0.05, 0.15)
+#: Clusters: arcs to this many nearest neighbours, cut when longer than this many times
+#: the local spacing (:func:`_clusters`).
+CLUSTER_LINKS, CLUSTER_GAP = 10, 2.5
 #: Iterations without a new best after which the search restarts from the best.
 RESTART = 300
 #: Probability that recreate starts by inserting a random unvisited node (equal scores,
@@ -227,6 +238,37 @@ def _neighbours(cost: np.ndarray, k: int) -> np.ndarray:
     return np.ascontiguousarray(cand[rows, order], dtype=np.int64)
 
 
+def _clusters(near: np.ndarray, nb: np.ndarray) -> np.ndarray:
+    """Each node's cluster: the components of the neighbour graph cut at its long arcs.
+
+    Node ``i`` keeps the arcs to its ``CLUSTER_LINKS`` nearest neighbours that are at most
+    ``CLUSTER_GAP`` times the shorter of the two ends' local scales (the round-trip cost
+    to their 3rd nearest neighbour): a gap much wider than both ends' spacing separates
+    two clusters, whatever the density on either side. A uniform field is one cluster.
+    """
+    n = len(near)
+    links = nb[:, : min(CLUSTER_LINKS, nb.shape[1])]
+    if links.shape[1] == 0:
+        return np.zeros(n, dtype=np.int64)
+    rows = np.repeat(np.arange(n), links.shape[1])
+    cols = links.ravel()
+    local = near[np.arange(n), nb[:, min(2, nb.shape[1] - 1)]]
+    keep = near[rows, cols] <= CLUSTER_GAP * np.minimum(local[rows], local[cols])
+    graph = csr_matrix((np.ones(int(keep.sum())), (rows[keep], cols[keep])), shape=(n, n))
+    _, label = connected_components(graph, directed=False)
+    return np.asarray(label, dtype=np.int64)
+
+
+def _confined(label: np.ndarray, k: int) -> bool:
+    """Whether some cluster is larger than the neighbour lists (and is not the only one).
+
+    Then moves along the neighbour lists may never leave (or enter) it, and the cluster
+    move is needed; elsewhere it would only take iterations from the others.
+    """
+    sizes = np.bincount(label)
+    return len(sizes) > 1 and int(sizes.max()) > k
+
+
 def _cost_stack(instance: Instance) -> tuple[np.ndarray, np.ndarray]:
     """The arc-cost matrices of the UAV classes, stacked, and each UAV's class index."""
     firsts = instance.uav_classes()
@@ -255,7 +297,11 @@ def _context(
     nb = _neighbours(near, min(k, instance.n - 1))
     starts = np.array(instance.starts, dtype=np.int64)
     flags = np.ones(instance.n, dtype=np.uint8)
-    pb = (cost, budgets, nb, weights, starts, np.int64(instance.source), flags, flags.copy(), cls)
+    label = _clusters(near, nb)
+    pb = (
+        cost, budgets, nb, weights, starts, np.int64(instance.source), flags, flags.copy(), cls,
+        label,
+    )  # fmt: skip
     first = cost[0]
     nearest = first[np.arange(instance.n), nb[:, 0]] if nb.shape[1] else np.zeros(1)
     sample = first[: min(instance.n, 64)]  # a scale for the degenerate case, from a few rows
@@ -268,7 +314,8 @@ def _context(
     params = np.array(
         [max_remove, MAX_STRING, NOISE, 1e-3 * nn, MAX_ROUNDS, RUIN_FRACTION, P_RANDOM, P_WORST,
          RESTART, ALPHA[0], ALPHA[1], P_TOUR[weighted], TOUR_RUIN * max_remove,
-         P_SEED[weighted], CYCLE, 0, instance.waypoint_time, 1.0 / mean_weight],
+         P_SEED[weighted], CYCLE, 0, instance.waypoint_time, 1.0 / mean_weight, RUIN_SCALE,
+         P_CLUSTER[weighted] if _confined(label, nb.shape[1]) else 0.0],
         dtype=np.float64,
     )  # fmt: skip
     m = instance.n + 2
