@@ -935,7 +935,7 @@ def ils_batch(cur, best, cand, pb, buf, n_iter, seed, temp0, weight, need, param
         if (
             params[19] > 0.0
             and np.random.random() < params[19]
-            and ruin_cluster(cand, pb, params[12])
+            and ruin_cluster(cand, pb, max(params[12], 0.5 * (cand[1].max() - 2)))
         ):
             # cluster move: drop a whole cluster, open another with a detour
             seed_insert(cand, pb, 10, ratio_eps, True)

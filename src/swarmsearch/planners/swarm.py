@@ -123,6 +123,9 @@ RUIN_SCALE = 0.1
 #: an iteration, for equal and for unequal scores (only with a cluster larger than the
 #: neighbour lists, :func:`_confined`).
 P_CLUSTER = (0.05, 0.15)
+#: Where clusters confine the neighbour lists, each node also neighbours its nearest node
+#: in this many nearest other clusters (:func:`_bridges`).
+BRIDGES = 6
 #: Clusters: arcs to this many nearest neighbours, cut when longer than this many times
 #: the local spacing (:func:`_clusters`).
 CLUSTER_LINKS, CLUSTER_GAP = 10, 2.5
@@ -259,6 +262,36 @@ def _clusters(near: np.ndarray, nb: np.ndarray) -> np.ndarray:
     return np.asarray(label, dtype=np.int64)
 
 
+def _bridges(near: np.ndarray, label: np.ndarray, count: int) -> np.ndarray:
+    """For every node, its nearest node in each of its ``count`` nearest other clusters.
+
+    Appended to the neighbour lists where clusters confine them (:func:`_confined`): the
+    arcs between clusters then join neighbours too, so 2-opt, or-opt and 2-opt* can
+    reorder the clusters of a long tour, and insertion can reach into the next cluster.
+    (Nearest first, repeated where there are fewer other clusters.) Chunks of rows keep
+    the memory at O(n) rows of cluster minima.
+    """
+    n = len(near)
+    order = np.argsort(label, kind="stable")
+    sizes = np.bincount(label)
+    firsts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    n_lab = len(sizes)
+    take = min(count, n_lab - 1)
+    out = np.empty((n, count), dtype=np.int64)
+    for lo in range(0, n, 256):
+        rows = np.arange(lo, min(n, lo + 256))
+        block = near[rows][:, order]
+        mins = np.minimum.reduceat(block, firsts, axis=1)
+        mins[np.arange(len(rows)), label[rows]] = np.inf
+        clusters = np.argsort(mins, axis=1, kind="stable")[:, :take]
+        for r, i in enumerate(rows):
+            for q, c in enumerate(clusters[r]):
+                part = block[r, firsts[c] : firsts[c] + sizes[c]]
+                out[i, q] = order[firsts[c] + int(np.argmin(part))]
+            out[i, take:] = out[i, take - 1]
+    return out
+
+
 def _confined(label: np.ndarray, k: int) -> bool:
     """Whether some cluster is larger than the neighbour lists (and is not the only one).
 
@@ -298,6 +331,9 @@ def _context(
     starts = np.array(instance.starts, dtype=np.int64)
     flags = np.ones(instance.n, dtype=np.uint8)
     label = _clusters(near, nb)
+    confined = _confined(label, nb.shape[1])
+    if confined:
+        nb = np.hstack([nb, _bridges(near, label, BRIDGES)])
     pb = (
         cost, budgets, nb, weights, starts, np.int64(instance.source), flags, flags.copy(), cls,
         label,
@@ -315,7 +351,7 @@ def _context(
         [max_remove, MAX_STRING, NOISE, 1e-3 * nn, MAX_ROUNDS, RUIN_FRACTION, P_RANDOM, P_WORST,
          RESTART, ALPHA[0], ALPHA[1], P_TOUR[weighted], TOUR_RUIN * max_remove,
          P_SEED[weighted], CYCLE, 0, instance.waypoint_time, 1.0 / mean_weight, RUIN_SCALE,
-         P_CLUSTER[weighted] if _confined(label, nb.shape[1]) else 0.0],
+         P_CLUSTER[weighted] if confined else 0.0],
         dtype=np.float64,
     )  # fmt: skip
     m = instance.n + 2
