@@ -178,7 +178,7 @@ def table(rows: list[dict], limits: tuple[float, ...], pyvrp_limit: float) -> st
         "|---" * (7 + len(heads)) + "|",
     ]
     for r in rows:
-        cells = [f"{r[h]:.0f} ({r[h] / r[ref]:.3f})" for h in heads]
+        cells = [f"{r[h]:.0f} ({r[h] / r[ref]:.3f})" if r[ref] else f"{r[h]:.0f}" for h in heads]
         curve = " / ".join(f"{r[k]:.0f}" for k in ("curve@1", "curve@2") if k in r)
         lines.append(
             f"| {r['instance']} | {r['nodes']} | {r['uavs']} | {r['fraction']:.0%} | "

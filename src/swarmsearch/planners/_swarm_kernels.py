@@ -827,17 +827,24 @@ def seed_insert(st, pb, tries, ratio_eps, valued):
 
 @njit(cache=True)
 def ruin_cluster(st, pb, max_nodes):
-    """Drop a whole cluster (``pb[9]``) of at most ``max_nodes`` visited nodes; False if none.
+    """Drop a whole cluster (``pb[9]``) of at most ``max_nodes`` visits from one tour.
 
-    Half the time a random such cluster, else the poorest (least visited score, noisy).
+    The tour is a random non-empty one: where tours share clusters, that one's work is
+    what moves elsewhere (the other tours keep theirs). Half the time the cluster is a
+    random one of the tour's, else its poorest (least visited score, noisy). Returns
+    False if the tour has no such cluster.
     """
-    tour_of, pos = st[4], st[5]
+    lens, tour_of, pos = st[1], st[4], st[5]
     score, label = pb[3], pb[9]
+    busy = np.flatnonzero(lens > 2)
+    if len(busy) == 0:
+        return False
+    k = busy[np.random.randint(0, len(busy))]
     n_lab = label.max() + 1
     count = np.zeros(n_lab, dtype=np.int64)
     total = np.zeros(n_lab)
     for v in range(len(tour_of)):
-        if tour_of[v] >= 0:
+        if tour_of[v] == k:
             count[label[v]] += 1
             total[label[v]] += score[v]
     fits = np.flatnonzero((count > 0) & (count <= max_nodes))
@@ -852,8 +859,8 @@ def ruin_cluster(st, pb, max_nodes):
             if key < least:
                 c, least = q, key
     for v in range(len(tour_of)):
-        if tour_of[v] >= 0 and label[v] == c:
-            _remove_span(st, pb, tour_of[v], pos[v], pos[v])
+        if tour_of[v] == k and label[v] == c:
+            _remove_span(st, pb, k, pos[v], pos[v])
     return True
 
 
@@ -896,7 +903,8 @@ def ils_batch(cur, best, cand, pb, buf, n_iter, seed, temp0, weight, need, param
     simulated-annealing test on ``weight * score - secondary``; candidates scoring less
     than ``need`` are rejected (``need`` = the full score for the cover-all objectives and
     the latency phase). After ``params[8]`` iterations without a new best, ``cur``
-    restarts from ``best``.
+    restarts from ``best``; on clustered fields (``params[19] > 0``, and no ``need``)
+    with one of its tours emptied and rebuilt (a kick).
 
     The temperature follows the iteration count only, never the clock: it falls linearly
     from ``temp0`` to 0 over ``params[14]`` iterations, then reheats (``stats[1]`` counts
@@ -905,7 +913,8 @@ def ils_batch(cur, best, cand, pb, buf, n_iter, seed, temp0, weight, need, param
 
     ``params`` = (max_remove, max_string, noise, ratio_eps, max_rounds, ruin fraction,
     p_random, p_worst, restart, alpha_lo, alpha_hi, p_tour, max_tour, p_seed, cycle, mode,
-    waypoint overhead, latency insertion scale, ruin scale, p_cluster): recreate ranks insertions by
+    waypoint overhead, latency insertion scale, ruin scale, p_cluster, largest cluster
+    dropped in multiples of the longest tour): recreate ranks insertions by
     ``score ** alpha / added cost``, ``alpha`` uniform in [alpha_lo, alpha_hi], the cost
     being added time, or in mode 1 added score-weighted arrival times times the scale.
     ``stats[0]`` counts the iterations since the last new best or restart (it carries over
@@ -924,8 +933,18 @@ def ils_batch(cur, best, cand, pb, buf, n_iter, seed, temp0, weight, need, param
     for _ in range(n_iter):
         if stats[0] >= restart:
             copy_state(best, cur)
-            cur_score, cur_sec = best_score, best_sec
             stats[0] = 0
+            if params[19] > 0.0 and need == -np.inf:
+                # on clustered fields the restart is a kick: one tour of the best is
+                # emptied whatever its length and rebuilt around the others (where tours
+                # crowd the same clusters, it goes elsewhere)
+                mark[:] = 0
+                ruin_tour(cur, pb, len(cur[4]))
+                insert_all(cur, pb, noise, ratio_eps, 1.0, lat)
+                local_search(cur, pb, buf, ratio_eps, max_rounds)
+                cur_score, cur_sec = score_of(cur, pb), secondary_of(cur, pb, mode, overhead)
+            else:
+                cur_score, cur_sec = best_score, best_sec
         temp = temp0 * (1.0 - (stats[1] % cycle) / cycle)
         stats[0] += 1
         stats[1] += 1
@@ -935,7 +954,7 @@ def ils_batch(cur, best, cand, pb, buf, n_iter, seed, temp0, weight, need, param
         if (
             params[19] > 0.0
             and np.random.random() < params[19]
-            and ruin_cluster(cand, pb, max(params[12], 0.5 * (cand[1].max() - 2)))
+            and ruin_cluster(cand, pb, max(params[12], params[20] * (cand[1].max() - 2)))
         ):
             # cluster move: drop a whole cluster, open another with a detour
             seed_insert(cand, pb, 10, ratio_eps, True)

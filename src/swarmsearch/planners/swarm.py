@@ -23,12 +23,19 @@ Design
    UAV that flies the result, with reversed segments flown backwards (prefix sums of the
    forward and of the backward arc costs keep that O(1) in wind).
 3. **Iterated local search.** Each iteration ruins the current solution and recreates
-   it, then runs the local search. Ruin (1 to ``min(30, max(8, n/4))`` nodes, at most
-   40 % of the visited ones, at least 8): strings of consecutive nodes near a random node
+   it, then runs the local search. Ruin (1 to ``min(max(30, longest tour / 10),
+   max(8, n/4))`` nodes, at most 40 % of the visited ones, at least 8: a long tour is
+   ruined in proportion to its length): strings of consecutive nodes near a random node
    (SISR-style), random nodes, the worst nodes (least score per second saved, noisy), or
    a whole tour. Recreate: on weighted instances often first one random unvisited node
-   (which leads tours into regions the greedy ratio avoids), then greedy insertion by
-   ``score ** a`` per added second with ``a`` uniform in [1, 2] and multiplicative noise.
+   at its cheapest position on any tour (which leads tours into regions the greedy
+   ratio avoids), then greedy insertion by ``score ** a`` per added second with ``a``
+   uniform in [1, 2] and multiplicative noise. On clustered fields (6. below) an
+   iteration is sometimes a *cluster move* instead: drop a whole visited cluster from
+   one tour (a random one of its clusters or its poorest, of up to half the longest
+   tour; where tours share clusters the others keep theirs), open another by
+   inserting one of its nodes at its cheapest detour from any tour position (picked by
+   its cluster's unvisited score per second of detour), then recreate as above.
    A candidate that beats the best solution (more score, or as much in less time)
    becomes the best and the current solution, whatever its extra flight time. Any other
    replaces the current solution under a simulated-annealing test on
@@ -50,6 +57,19 @@ Design
    them (tens of seconds, once); ``swarmsearch warmup`` does it ahead of use. A call that
    has to compile logs a warning and reports ``info["compile_time"]``; that time counts
    against its ``time_limit`` like any other set-up.
+6. **Clusters.** The nodes' clusters are the components of the neighbour graph (10
+   nearest) cut at arcs longer than 2.5 times the shorter local spacing of their two
+   ends (the cost to the 3rd nearest neighbour). Where some cluster is larger than the
+   neighbour lists, they confine the moves to it: a cluster with no visited node could
+   never be entered, and the clusters of a long tour never reordered (issue 19). There
+   every node also neighbours its nearest node in each of its 6 nearest other clusters
+   (so the arcs between clusters join neighbours too), and the cluster move is on (15 %
+   of the iterations with unequal scores, 5 % with equal ones). The restart after
+   ``RESTART`` iterations without a new best is then a kick: one tour of the best is
+   emptied whatever its length and rebuilt around the others (two UAVs crowding the
+   same clusters was a trap: 2,000 Gaussian nodes @20 s, seeds 1 and 3: 36,689 and
+   35,804 without, 42,180 and 44,328 with). Elsewhere (a uniform field is one cluster)
+   none of this applies and the search is the one it was.
 
 Objectives: ``latency`` (default) maximises score, then minimises the score-weighted mean
 arrival time (with scores as the probability that the person is there, the expected time
@@ -123,6 +143,9 @@ RUIN_SCALE = 0.1
 #: an iteration, for equal and for unequal scores (only with a cluster larger than the
 #: neighbour lists, :func:`_confined`).
 P_CLUSTER = (0.05, 0.15)
+#: The cluster move drops clusters of up to max(TOUR_RUIN * max_remove, this share of
+#: the longest tour) visited nodes.
+CLUSTER_RUIN = 0.5
 #: Where clusters confine the neighbour lists, each node also neighbours its nearest node
 #: in this many nearest other clusters (:func:`_bridges`).
 BRIDGES = 6
@@ -351,7 +374,7 @@ def _context(
         [max_remove, MAX_STRING, NOISE, 1e-3 * nn, MAX_ROUNDS, RUIN_FRACTION, P_RANDOM, P_WORST,
          RESTART, ALPHA[0], ALPHA[1], P_TOUR[weighted], TOUR_RUIN * max_remove,
          P_SEED[weighted], CYCLE, 0, instance.waypoint_time, 1.0 / mean_weight, RUIN_SCALE,
-         P_CLUSTER[weighted] if confined else 0.0],
+         P_CLUSTER[weighted] if confined else 0.0, CLUSTER_RUIN],
         dtype=np.float64,
     )  # fmt: skip
     m = instance.n + 2
