@@ -903,8 +903,8 @@ def ils_batch(cur, best, cand, pb, buf, n_iter, seed, temp0, weight, need, param
     simulated-annealing test on ``weight * score - secondary``; candidates scoring less
     than ``need`` are rejected (``need`` = the full score for the cover-all objectives and
     the latency phase). After ``params[8]`` iterations without a new best, ``cur``
-    restarts from ``best``; on clustered fields (``params[19] > 0``, and no ``need``)
-    with one of its tours emptied and rebuilt (a kick).
+    restarts from ``best``; on clustered fields (``params[19] > 0``), with more than one
+    tour and no ``need``, with one of its tours emptied and rebuilt (a kick).
 
     The temperature follows the iteration count only, never the clock: it falls linearly
     from ``temp0`` to 0 over ``params[14]`` iterations, then reheats (``stats[1]`` counts
@@ -934,7 +934,7 @@ def ils_batch(cur, best, cand, pb, buf, n_iter, seed, temp0, weight, need, param
         if stats[0] >= restart:
             copy_state(best, cur)
             stats[0] = 0
-            if params[19] > 0.0 and need == -np.inf:
+            if params[19] > 0.0 and need == -np.inf and len(cur[1]) > 1:
                 # on clustered fields the restart is a kick: one tour of the best is
                 # emptied whatever its length and rebuilt around the others (where tours
                 # crowd the same clusters, it goes elsewhere)

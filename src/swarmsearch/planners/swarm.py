@@ -64,8 +64,10 @@ Design
    never be entered, and the clusters of a long tour never reordered (issue 19). There
    every node also neighbours its nearest node in each of its 6 nearest other clusters
    (so the arcs between clusters join neighbours too), and the cluster move is on (15 %
-   of the iterations with unequal scores, 5 % with equal ones). The restart after
-   ``RESTART`` iterations without a new best is then a kick: one tour of the best is
+   of the iterations with unequal scores, 5 % with equal ones). With more than one UAV
+   the restart after ``RESTART`` iterations without a new best is then a kick (a single
+   tour rebuilt from nothing would be a restart from scratch, and a long iteration that
+   the clock's estimate does not expect): one tour of the best is
    emptied whatever its length and rebuilt around the others (two UAVs crowding the
    same clusters was a trap: 2,000 Gaussian nodes @20 s, seeds 1 and 3: 36,689 and
    35,804 without, 42,180 and 44,328 with). Elsewhere (a uniform field is one cluster)
