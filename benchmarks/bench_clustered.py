@@ -67,7 +67,6 @@ def board_field(n: int, rng: np.random.Generator) -> np.ndarray:
     per = int(rng.integers(40, 120))
     n_clusters = max(2, n // per)
     cols = max(1, int(np.sqrt(n_clusters * 1.5)))
-    rows = -(-n_clusters // cols)
     pts = []
     left = n
     for c in range(n_clusters):
@@ -84,7 +83,6 @@ def board_field(n: int, rng: np.random.Generator) -> np.ndarray:
             w = max(1, int(np.sqrt(m)))
             xy = np.column_stack([(np.arange(m) % w) * 8.0, (np.arange(m) // w) * 8.0])
         pts.append(centre + xy + rng.normal(0, 0.5, size=xy.shape))
-    del rows
     return np.concatenate(pts)[:n]
 
 
@@ -168,18 +166,20 @@ def table(rows: list[dict], limits: tuple[float, ...], pyvrp_limit: float) -> st
     lines = [
         "# swarm on clustered fields (issue 19)",
         "",
-        "Coverage = score collected (objective `coverage`); ratios to PyVRP at "
-        f"{pyvrp_limit:g} s on the same instance in the same run; load = 1-minute load "
-        "average at the end of the instance (2 shared cores).",
+        "Score collected (objective `coverage`), seed 0; ratios to PyVRP at "
+        f"{pyvrp_limit:g} s on the same instance in the same run (none where PyVRP found "
+        "no feasible plan: 0); each swarm column is its own call; curve = the best-so-far "
+        f"of the {max(limits):g} s call at 1 / 2 / 5 / 20 s (its trace); load = 1-minute "
+        "load average at the end of the instance (2 shared cores).",
         "",
         f"| instance | nodes | UAVs | budget | {ref} | "
         + " | ".join(f"{h} (ratio)" for h in heads)
-        + " | curve 1/2 s | load |",
+        + " | curve | load |",
         "|---" * (7 + len(heads)) + "|",
     ]
     for r in rows:
         cells = [f"{r[h]:.0f} ({r[h] / r[ref]:.3f})" if r[ref] else f"{r[h]:.0f}" for h in heads]
-        curve = " / ".join(f"{r[k]:.0f}" for k in ("curve@1", "curve@2") if k in r)
+        curve = " / ".join(f"{r[k]:.0f}" for k in r if str(k).startswith("curve@"))
         lines.append(
             f"| {r['instance']} | {r['nodes']} | {r['uavs']} | {r['fraction']:.0%} | "
             f"{r[ref]:.0f} | " + " | ".join(cells) + f" | {curve} | {r['load']} |"
