@@ -23,12 +23,19 @@ Design
    UAV that flies the result, with reversed segments flown backwards (prefix sums of the
    forward and of the backward arc costs keep that O(1) in wind).
 3. **Iterated local search.** Each iteration ruins the current solution and recreates
-   it, then runs the local search. Ruin (1 to ``min(30, max(8, n/4))`` nodes, at most
-   40 % of the visited ones, at least 8): strings of consecutive nodes near a random node
+   it, then runs the local search. Ruin (1 to ``min(max(30, longest tour / 10),
+   max(8, n/4))`` nodes, at most 40 % of the visited ones, at least 8: a long tour is
+   ruined in proportion to its length): strings of consecutive nodes near a random node
    (SISR-style), random nodes, the worst nodes (least score per second saved, noisy), or
    a whole tour. Recreate: on weighted instances often first one random unvisited node
-   (which leads tours into regions the greedy ratio avoids), then greedy insertion by
-   ``score ** a`` per added second with ``a`` uniform in [1, 2] and multiplicative noise.
+   at its cheapest position on any tour (which leads tours into regions the greedy
+   ratio avoids), then greedy insertion by ``score ** a`` per added second with ``a``
+   uniform in [1, 2] and multiplicative noise. On clustered fields (6. below) an
+   iteration is sometimes a *cluster move* instead: drop a whole visited cluster from
+   one tour (a random one of its clusters or its poorest, of up to half the longest
+   tour; where tours share clusters the others keep theirs), open another by
+   inserting one of its nodes at its cheapest detour from any tour position (picked by
+   its cluster's unvisited score per second of detour), then recreate as above.
    A candidate that beats the best solution (more score, or as much in less time)
    becomes the best and the current solution, whatever its extra flight time. Any other
    replaces the current solution under a simulated-annealing test on
@@ -50,6 +57,21 @@ Design
    them (tens of seconds, once); ``swarmsearch warmup`` does it ahead of use. A call that
    has to compile logs a warning and reports ``info["compile_time"]``; that time counts
    against its ``time_limit`` like any other set-up.
+6. **Clusters.** The nodes' clusters are the components of the neighbour graph (10
+   nearest) cut at arcs longer than 2.5 times the shorter local spacing of their two
+   ends (the cost to the 3rd nearest neighbour). Where some cluster is larger than the
+   neighbour lists, they confine the moves to it: a cluster with no visited node could
+   never be entered, and the clusters of a long tour never reordered (issue 19). There
+   every node also neighbours its nearest node in each of its 6 nearest other clusters
+   (so the arcs between clusters join neighbours too), and the cluster move is on (15 %
+   of the iterations with unequal scores, 5 % with equal ones). With more than one UAV
+   the restart after ``RESTART`` iterations without a new best is then a kick (a single
+   tour rebuilt from nothing would be a restart from scratch, and a long iteration that
+   the clock's estimate does not expect): one tour of the best is
+   emptied whatever its length and rebuilt around the others (two UAVs crowding the
+   same clusters was a trap: 2,000 Gaussian nodes @20 s, seeds 1 and 3: 36,689 and
+   35,804 without, 42,180 and 44,328 with). Elsewhere (a uniform field is one cluster)
+   none of this applies and the search is the one it was.
 
 Objectives: ``latency`` (default) maximises score, then minimises the score-weighted mean
 arrival time (with scores as the probability that the person is there, the expected time
@@ -91,6 +113,8 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import connected_components
 
 from swarmsearch.errors import InfeasibleError, UnsupportedError
 from swarmsearch.instance import DENSE_LIMIT, Instance
@@ -115,6 +139,21 @@ P_RANDOM, P_WORST = 0.25, 0.15
 #: Probability that a ruin step empties a whole tour instead (equal scores, unequal
 #: scores), and the longest tour so emptied (in multiples of the largest ruin size).
 P_TOUR, TOUR_RUIN = (0.0, 0.3), 3.0
+#: Ruins grow with the tours: up to this share of the longest tour (if above MAX_REMOVE).
+RUIN_SCALE = 0.1
+#: Probability of the cluster move (drop a whole cluster, open another with a detour) in
+#: an iteration, for equal and for unequal scores (only with a cluster larger than the
+#: neighbour lists, :func:`_confined`).
+P_CLUSTER = (0.05, 0.15)
+#: The cluster move drops clusters of up to max(TOUR_RUIN * max_remove, this share of
+#: the longest tour) visited nodes.
+CLUSTER_RUIN = 0.5
+#: Where clusters confine the neighbour lists, each node also neighbours its nearest node
+#: in this many nearest other clusters (:func:`_bridges`).
+BRIDGES = 6
+#: Clusters: arcs to this many nearest neighbours, cut when longer than this many times
+#: the local spacing (:func:`_clusters`).
+CLUSTER_LINKS, CLUSTER_GAP = 10, 2.5
 #: Iterations without a new best after which the search restarts from the best.
 RESTART = 300
 #: Probability that recreate starts by inserting a random unvisited node (equal scores,
@@ -227,6 +266,67 @@ def _neighbours(cost: np.ndarray, k: int) -> np.ndarray:
     return np.ascontiguousarray(cand[rows, order], dtype=np.int64)
 
 
+def _clusters(near: np.ndarray, nb: np.ndarray) -> np.ndarray:
+    """Each node's cluster: the components of the neighbour graph cut at its long arcs.
+
+    Node ``i`` keeps the arcs to its ``CLUSTER_LINKS`` nearest neighbours that are at most
+    ``CLUSTER_GAP`` times the shorter of the two ends' local scales (the round-trip cost
+    to their 3rd nearest neighbour): a gap much wider than both ends' spacing separates
+    two clusters, whatever the density on either side. A uniform field is one cluster.
+    """
+    n = len(near)
+    links = nb[:, : min(CLUSTER_LINKS, nb.shape[1])]
+    if links.shape[1] == 0:
+        return np.zeros(n, dtype=np.int64)
+    rows = np.repeat(np.arange(n), links.shape[1])
+    cols = links.ravel()
+    local = near[np.arange(n), nb[:, min(2, nb.shape[1] - 1)]]
+    keep = near[rows, cols] <= CLUSTER_GAP * np.minimum(local[rows], local[cols])
+    graph = csr_matrix((np.ones(int(keep.sum())), (rows[keep], cols[keep])), shape=(n, n))
+    _, label = connected_components(graph, directed=False)
+    return np.asarray(label, dtype=np.int64)
+
+
+def _bridges(near: np.ndarray, label: np.ndarray, count: int) -> np.ndarray:
+    """For every node, its nearest node in each of its ``count`` nearest other clusters.
+
+    Appended to the neighbour lists where clusters confine them (:func:`_confined`): the
+    arcs between clusters then join neighbours too, so 2-opt, or-opt and 2-opt* can
+    reorder the clusters of a long tour, and insertion can reach into the next cluster.
+    (Nearest first, repeated where there are fewer other clusters.) Chunks of rows keep
+    the memory at O(n) rows of cluster minima.
+    """
+    n = len(near)
+    order = np.argsort(label, kind="stable")
+    sizes = np.bincount(label)
+    firsts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    n_lab = len(sizes)
+    take = min(count, n_lab - 1)
+    out = np.empty((n, count), dtype=np.int64)
+    for lo in range(0, n, 256):
+        rows = np.arange(lo, min(n, lo + 256))
+        block = near[rows][:, order]
+        mins = np.minimum.reduceat(block, firsts, axis=1)
+        mins[np.arange(len(rows)), label[rows]] = np.inf
+        clusters = np.argsort(mins, axis=1, kind="stable")[:, :take]
+        for r, i in enumerate(rows):
+            for q, c in enumerate(clusters[r]):
+                part = block[r, firsts[c] : firsts[c] + sizes[c]]
+                out[i, q] = order[firsts[c] + int(np.argmin(part))]
+            out[i, take:] = out[i, take - 1]
+    return out
+
+
+def _confined(label: np.ndarray, k: int) -> bool:
+    """Whether some cluster is larger than the neighbour lists (and is not the only one).
+
+    Then moves along the neighbour lists may never leave (or enter) it, and the cluster
+    move is needed; elsewhere it would only take iterations from the others.
+    """
+    sizes = np.bincount(label)
+    return len(sizes) > 1 and int(sizes.max()) > k
+
+
 def _cost_stack(instance: Instance) -> tuple[np.ndarray, np.ndarray]:
     """The arc-cost matrices of the UAV classes, stacked, and each UAV's class index."""
     firsts = instance.uav_classes()
@@ -255,7 +355,14 @@ def _context(
     nb = _neighbours(near, min(k, instance.n - 1))
     starts = np.array(instance.starts, dtype=np.int64)
     flags = np.ones(instance.n, dtype=np.uint8)
-    pb = (cost, budgets, nb, weights, starts, np.int64(instance.source), flags, flags.copy(), cls)
+    label = _clusters(near, nb)
+    confined = _confined(label, nb.shape[1])
+    if confined:
+        nb = np.hstack([nb, _bridges(near, label, BRIDGES)])
+    pb = (
+        cost, budgets, nb, weights, starts, np.int64(instance.source), flags, flags.copy(), cls,
+        label,
+    )  # fmt: skip
     first = cost[0]
     nearest = first[np.arange(instance.n), nb[:, 0]] if nb.shape[1] else np.zeros(1)
     sample = first[: min(instance.n, 64)]  # a scale for the degenerate case, from a few rows
@@ -268,7 +375,8 @@ def _context(
     params = np.array(
         [max_remove, MAX_STRING, NOISE, 1e-3 * nn, MAX_ROUNDS, RUIN_FRACTION, P_RANDOM, P_WORST,
          RESTART, ALPHA[0], ALPHA[1], P_TOUR[weighted], TOUR_RUIN * max_remove,
-         P_SEED[weighted], CYCLE, 0, instance.waypoint_time, 1.0 / mean_weight],
+         P_SEED[weighted], CYCLE, 0, instance.waypoint_time, 1.0 / mean_weight, RUIN_SCALE,
+         P_CLUSTER[weighted] if confined else 0.0, CLUSTER_RUIN],
         dtype=np.float64,
     )  # fmt: skip
     m = instance.n + 2
