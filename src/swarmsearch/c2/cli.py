@@ -199,12 +199,6 @@ def _cmd_serve(args: argparse.Namespace) -> int:
     )
     service = app.state.service
     scheme = "https" if args.certfile else "http"
-    print(
-        f"swarmsearch C2 on {scheme}://{args.host}:{args.port}/ "
-        f"({len(service.missions)} missions, database {service.store.url}, "
-        f"speedup {args.speedup:g}, {len(settings.operators)} token(s))",
-        flush=True,
-    )
     server = uvicorn.Server(
         uvicorn.Config(
             app,
@@ -231,6 +225,12 @@ def _cmd_serve(args: argparse.Namespace) -> int:
     if threading.current_thread() is threading.main_thread():
         previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
+        print(  # after the handlers: a stop that follows this line is a graceful one
+            f"swarmsearch C2 on {scheme}://{args.host}:{args.port}/ "
+            f"({len(service.missions)} missions, database {service.store.url}, "
+            f"speedup {args.speedup:g}, {len(settings.operators)} token(s))",
+            flush=True,
+        )
         server.run()
     finally:
         for sig, handler in previous.items():
