@@ -108,3 +108,25 @@ def test_non_loopback_bind_needs_a_token(monkeypatch, tmp_path, capsys):
     assert is_loopback("::1") and is_loopback("localhost") and not is_loopback("0.0.0.0")
     assert main(["serve", "--db", db, "--token", "short"]) == 2
     assert main(["serve", "--db", "nosuchscheme://x"]) == 2
+
+
+def test_a_closed_stream_ends_at_once_on_a_quiet_mission(tmp_path):
+    """A real server unsubscribes a stream client when it closes, not at the next ping
+    (15 s on a mission that sends nothing): a shutting-down server waited that long."""
+    from c2support import CSRF, free_port, serve, wait_for
+
+    port = free_port()
+    base = f"http://127.0.0.1:{port}"
+    with serve(tmp_path / "c2.db", port, "--sim", "0"):
+        body = {"generator": "grid", "rows": 3, "cols": 3, "width": 300, "height": 300}
+        r = httpx.post(f"{base}/api/missions", json={**body, "n_uavs": 1}, headers=CSRF)
+        assert r.status_code == 201, r.text
+        mid = r.json()["mission"]
+
+        def subscribers() -> int:
+            return int(httpx.get(f"{base}/api/stats").json()["subscribers"])
+
+        with ws_client.connect(f"ws://127.0.0.1:{port}/api/missions/{mid}/stream") as ws:
+            assert json.loads(ws.recv(timeout=10))["snapshot"] is True
+            assert subscribers() == 1
+        wait_for(lambda: subscribers() == 0, 5.0, "the stream to end")  # the old: 15 s

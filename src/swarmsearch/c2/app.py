@@ -739,6 +739,18 @@ def _add_stream(
             state = await asyncio.to_thread(service.state, mid)
             await send(hub.stamp(mid, {**state, "snapshot": True}))
 
+        closed = asyncio.Event()
+
+        async def watch() -> None:  # what the client sends is not used; its close is
+            try:
+                while (await ws.receive())["type"] != "websocket.disconnect":
+                    pass
+            except Exception:  # any failure to read: the stream is over (nothing to say)
+                pass
+            finally:
+                closed.set()
+
+        watcher = asyncio.create_task(watch())
         try:
             replay = None if after is None else hub.since(mid, after)
             if replay is None:
@@ -749,10 +761,25 @@ def _add_stream(
                 for text in replay:
                     await send(text)
             while True:
-                try:
-                    text = await asyncio.wait_for(sub.queue.get(), PING_EVERY)
-                except TimeoutError:
+                # the next message, a ping when there is none, or the end: the client gone
+                # or the server shutting down (its close reaches ``receive``); without
+                # the last, a quiet mission's stream outlived its client by up to a ping,
+                # and a shutting-down server waited for it
+                getter = asyncio.ensure_future(sub.queue.get())
+                ended = asyncio.ensure_future(closed.wait())
+                await asyncio.wait(
+                    {getter, ended}, timeout=PING_EVERY, return_when="FIRST_COMPLETED"
+                )
+                ended.cancel()
+                if getter.done():
+                    text = getter.result()
+                else:
+                    getter.cancel()
+                    if closed.is_set():
+                        break
                     text = hub.stamp(mid, {"type": "ping", "mission": mid})
+                if closed.is_set():
+                    break
                 if text == LAG:
                     missed, sub.lagged = sub.lagged, 0
                     hub.lag_notices += 1
@@ -767,6 +794,7 @@ def _add_stream(
         except (WebSocketDisconnect, RuntimeError, ConnectionError):
             pass
         finally:
+            watcher.cancel()
             hub.unsubscribe(mid, sub)
 
 
