@@ -17,6 +17,8 @@ from swarmsearch.argtypes import nonneg_int, port, positive_float, positive_int
 from swarmsearch.c2.settings import LOOPBACK_HOSTS, Operator, ServerSettings, operators_from
 from swarmsearch.errors import SwarmSearchError
 
+#: The server's own defaults: the options below start from them (one place for each).
+_DEFAULTS = ServerSettings()
 LOOPBACK_NAMES = ("localhost",)
 
 
@@ -86,29 +88,36 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--safe-action",
         choices=("hold", "rtl"),
-        default="hold",
+        default=_DEFAULTS.safe_action,
         help="what a failing mission's UAVs are told after --fail-limit failed steps",
     )
     p.add_argument(
         "--fail-limit",
         type=positive_int,
-        default=5,
+        default=_DEFAULTS.fail_limit,
         metavar="N",
-        help="failed steps in a row before the safe action (default 5)",
+        help="failed steps in a row before the safe action (default %(default)s)",
     )
-    p.add_argument("--max-nodes", type=positive_int, default=5000, help="largest mission (nodes)")
-    p.add_argument("--max-uavs", type=positive_int, default=64, help="largest fleet")
+    p.add_argument(
+        "--max-nodes",
+        type=positive_int,
+        default=_DEFAULTS.max_nodes,
+        help="largest mission (nodes)",
+    )
+    p.add_argument(
+        "--max-uavs", type=positive_int, default=_DEFAULTS.max_uavs, help="largest fleet"
+    )
     p.add_argument(
         "--max-body",
         type=positive_int,
-        default=2_000_000,
+        default=_DEFAULTS.max_body_bytes,
         metavar="BYTES",
-        help="largest request body (default 2000000; larger: 413)",
+        help="largest request body (default %(default)s; larger: 413)",
     )
     p.add_argument(
         "--plan-in",
         choices=("process", "thread"),
-        default="process",
+        default=_DEFAULTS.plan_in,
         help="where replans are computed: worker processes (default; no planner can slow "
         "the ticks) or threads",
     )
