@@ -410,6 +410,16 @@ def test_a_restart_in_flight_keeps_flying_and_records_no_false_visit(peers):
         assert [it.command for it in peer.items[:2]] == [16, 178]  # home, speed: no takeoff
         wait_for(lambda: peer.set_current[-1][1] == peer.uploads, GUARD, "set current")
         assert peer.set_current[-1][0] == 1  # the new first item, after the new upload
+        link = again.links[0]
+
+        def confirmed() -> bool:  # the link counts the new mission's progress as its own
+            with link.lock:
+                return link.flown is not None and link.flown.confirmed
+
+        # only then faster: a peer sped up before the link heard the new mission's index
+        # passes its first waypoint unheard, and no progress after it counts (the index
+        # could still be the old mission's)
+        step_until(engine, confirmed, "the new mission confirmed")
         peer.fast_forward(25.0)  # the restart is over: the rest of the flight, faster
         step_until(engine, lambda: engine.state == "completed", "the mission to complete")
         kinds = [e["kind"] for e in events(engine, seen)]
