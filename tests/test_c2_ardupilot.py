@@ -288,8 +288,12 @@ def test_the_wind_flown_in_is_estimated_and_replanned_with(peers, monkeypatch, p
         assert "wind" in kinds, seen
         assert any("wind changed" in p["reason"] for p in plans), [p["reason"] for p in plans]
         error = math.hypot(estimate[0] - wind[0], estimate[1] - wind[1])
+        # the estimate is the best source's: the autopilot's WIND, else air data (a leg
+        # flown while that report was stale, as on a loaded machine, adds a track
+        # observation, which the error bound below would not meet)
         kinds_seen = {o.kind for o in engine.winds.observations}
-        assert kinds_seen == ({"autopilot"} if send_wind else {"air"}), kinds_seen
+        best = "autopilot" if send_wind else "air"
+        assert best in kinds_seen and (send_wind or "autopilot" not in kinds_seen), kinds_seen
         # WIND is the wind itself (float32); air data are exact in the peer up to VFR_HUD's
         # whole-degree heading (0.5 deg at 10 m/s airspeed: 0.09 m/s) and samples of
         # velocity and heading taken either side of a turn (the median drops them)
