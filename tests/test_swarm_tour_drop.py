@@ -30,7 +30,9 @@ def test_greedy_edge_tour_on_a_circle_is_the_circle() -> None:
     angle = 2 * np.pi * np.arange(12) / 12
     xy = np.column_stack([np.cos(angle), np.sin(angle)]) * 100
     cost = _dist(xy)
-    tour = kern.greedy_edge_tour(cost, _neighbours(cost, 4), 0, 0, np.ones(12, dtype=bool))
+    tour = kern.greedy_edge_tour(
+        cost, _neighbours(cost, 4), 0, 0, np.ones(12, dtype=bool), kern.new_clock()
+    )
     assert tour.tolist() in ([0, *range(1, 12), 0], [0, *range(11, 0, -1), 0])
 
 
@@ -42,7 +44,7 @@ def test_greedy_edge_tour_visits_every_taken_node_once(seed: int, start: int) ->
     cost = _dist(xy) * rng.uniform(1.0, 1.2, size=(n, n))  # asymmetric, like wind
     take = rng.random(n) < 0.8
     source = 0
-    tour = kern.greedy_edge_tour(cost, _neighbours(cost, 5), start, source, take)
+    tour = kern.greedy_edge_tour(cost, _neighbours(cost, 5), start, source, take, kern.new_clock())
     assert tour[0] == start and tour[-1] == source
     want = set(np.flatnonzero(take).tolist()) - {start, source}
     assert sorted(tour[1:-1].tolist()) == sorted(want)
@@ -58,7 +60,7 @@ def test_drop_removes_a_far_poor_cluster_whole_and_keeps_the_near_rich_one() -> 
     score = np.r_[0.0, np.full(10, 10.0), np.ones(10)]
     label = np.r_[0, np.ones(10, dtype=np.int64), np.full(10, 2)].astype(np.int64)
     tour = np.r_[0, np.arange(1, 21), 0].astype(np.int64)
-    cut = kern.drop_to_budget(tour, cost, score, label, 30.0)
+    cut = kern.drop_to_budget(tour, cost, score, label, 30.0, kern.new_clock())
     assert cut.tolist() == [0, *range(1, 11), 0]
     assert _length(cost, cut) <= 30.0
 
@@ -75,7 +77,7 @@ def test_drop_near_the_budget_cuts_the_cheap_node_not_the_whole_cluster() -> Non
     label = np.array([0, 1, 2, 2, 2], dtype=np.int64)
     tour = np.array([0, 1, 2, 3, 4, 0], dtype=np.int64)
     full = _length(cost, tour)
-    cut = kern.drop_to_budget(tour, cost, score, label, full - 4.0)
+    cut = kern.drop_to_budget(tour, cost, score, label, full - 4.0, kern.new_clock())
     assert cut.tolist() == [0, 2, 3, 4, 0]
     assert _length(cost, cut) <= full - 4.0
 
@@ -90,7 +92,7 @@ def test_drop_keeps_the_order_the_ends_and_the_budget(seed: int) -> None:
     label = rng.integers(0, 5, size=n).astype(np.int64)
     tour = np.r_[0, rng.permutation(np.arange(1, n)), 0].astype(np.int64)
     budget = float(rng.uniform(0.2, 0.9)) * _length(cost, tour)
-    cut = kern.drop_to_budget(tour, cost, score, label, budget)
+    cut = kern.drop_to_budget(tour, cost, score, label, budget, kern.new_clock())
     assert cut[0] == 0 and cut[-1] == 0
     where = {v: i for i, v in enumerate(tour[1:-1].tolist())}
     assert [where[v] for v in cut[1:-1]] == sorted(where[v] for v in cut[1:-1])

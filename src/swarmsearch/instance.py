@@ -423,6 +423,10 @@ class Instance:
             self._cost_matrices[cls] = matrix
         return matrix
 
+    def has_cost_matrix(self, k: int | None = None) -> bool:
+        """Whether UAV ``k``'s cost matrix is computed already (:meth:`cost_matrix` is free)."""
+        return self.uav_classes()[self._uav(k)] in self._cost_matrices
+
     @cached_property
     def _cost_matrices(self) -> dict[int, np.ndarray]:
         return {}

@@ -143,8 +143,14 @@ class SpatialNearest:
             self._rebuild()
 
 
-def nearest_oracle(instance: Instance, visited: np.ndarray) -> DenseNearest | SpatialNearest:
-    """The right nearest-unvisited structure for the instance's size."""
-    if instance.n > SPATIAL_THRESHOLD:
+def nearest_oracle(
+    instance: Instance, visited: np.ndarray, dense: bool | None = None
+) -> DenseNearest | SpatialNearest:
+    """The right nearest-unvisited structure for the instance's size, or as ``dense`` says.
+
+    (Both give the same answers; ``dense=True`` suits a caller that has the cost matrices
+    anyway, ``dense=False`` one that cannot wait for them.)
+    """
+    if dense is False or (dense is None and instance.n > SPATIAL_THRESHOLD):
         return SpatialNearest(instance, visited)
     return DenseNearest(instance, visited)

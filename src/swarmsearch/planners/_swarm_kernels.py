@@ -17,15 +17,22 @@ The search state is a tuple ``st = (tours, lens, times, cum, tour_of, pos, rcum,
   costs).
 
 The problem is a tuple
-``pb = (cost, budgets, nb, score, starts, source, dirty, mark, cls, label)``:
+``pb = (cost, budgets, nb, score, starts, source, dirty, mark, cls, label, clock)``:
 the stack of dense arc-cost matrices, one per UAV class (``cost[cls[k], i, j]`` is UAV
 ``k``'s cost of arc ``(i, j)``, asymmetric in wind), the budgets, the ``k`` nearest
 neighbours of every node (sorted), the score that is maximised (0 for nodes that do not
 count), the start node of each UAV, the source, two scratch flag arrays for the don't-look
 bits (a local-search round only examines the ``dirty`` nodes, and every applied move
 ``mark``s the nodes whose tour neighbours changed, which become the dirty nodes of the
-next round), each UAV's class and each node's cluster label (:func:`ruin_cluster`,
-:func:`seed_insert`).
+next round), each UAV's class, each node's cluster label (:func:`ruin_cluster`,
+:func:`seed_insert`) and the deadline's clock (:func:`new_clock`).
+
+The deadline: the kernels count their work in units (about one node examined by a
+move pass, or 16 positions of a tour rewritten) and read the clock every
+``CHECK_UNITS`` units (numba has no clock of its own: an object-mode call to
+``time.perf_counter``, ~1-3 us, ~0.3 % of the time between reads). Once the deadline
+has passed, every kernel returns at its next check with a valid state: a move is applied
+whole or not at all, and an iteration of :func:`ils_batch` cut short is dropped.
 
 Every move is evaluated in O(1) from ``cost``, ``cum`` and ``rcum``; candidate moves come
 from the neighbour lists, so a pass over all nodes costs O(n k). A move is applied by
@@ -39,9 +46,10 @@ our sums.
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
-from numba import njit
+from numba import njit, objmode
 
 #: Smallest time change counted as an improvement (seconds).
 EPS = 1e-9
@@ -51,6 +59,62 @@ EPS = 1e-9
 #: Hard 600-node fields, 8 instances x 2 seeds @3 s: 3,538 -> 3,592 nodes (25 % more
 #: iterations); TOP p4.3/p4.4 and the clustered fields level.
 SEGMENT_NEIGHBOURS, LIST_NEIGHBOURS = 12, 30
+#: Work units between two reads of the clock (a unit is about one node examined by a
+#: move pass; measured: ~0.2-2 ms between reads, ``benchmarks/results/clock.md``).
+CHECK_UNITS = 2000.0
+#: The clock array: the deadline (``time.perf_counter`` seconds, inf: none), the units
+#: left before the next read, whether the deadline was seen passed (1.0), the last read,
+#: the longest time between two reads, the reads and the units counted so far.
+DEADLINE, LEFT, STOPPED, LAST, GAP, READS, UNITS = range(7)
+
+
+def new_clock(left: float | None = None) -> np.ndarray:
+    """A clock array (``pb[10]``) armed to stop in ``left`` seconds (``None``: never)."""
+    clock = np.zeros(7)
+    arm(clock, left)
+    return clock
+
+
+def arm(clock: np.ndarray, left: float | None) -> None:
+    """Stop in ``left`` seconds from now (``None``: never); read the clock at the next check.
+
+    (Seconds left, not a deadline: the caller's clock need not be this module's.)
+    """
+    now = time.perf_counter()
+    clock[DEADLINE] = math.inf if left is None else now + left
+    clock[LEFT] = 0.0
+    clock[STOPPED] = 0.0
+    clock[LAST] = now
+
+
+@njit(cache=True)
+def tick(clock, units):
+    """Count ``units`` of work done (the next :func:`out_of_time` reads the clock if due)."""
+    clock[UNITS] += units
+    clock[LEFT] -= units
+
+
+@njit(cache=True)
+def out_of_time(clock, units):
+    """Count ``units`` of work; whether the deadline has passed (read every CHECK_UNITS)."""
+    clock[UNITS] += units
+    if clock[STOPPED] != 0.0:
+        return True
+    clock[LEFT] -= units
+    if clock[LEFT] > 0.0:
+        return False
+    clock[LEFT] = CHECK_UNITS
+    if clock[DEADLINE] == np.inf:
+        return False
+    with objmode(now="float64"):
+        now = time.perf_counter()
+    clock[GAP] = max(clock[GAP], now - clock[LAST])
+    clock[LAST] = now
+    clock[READS] += 1.0
+    if now >= clock[DEADLINE]:
+        clock[STOPPED] = 1.0
+        return True
+    return False
 
 
 # -- state bookkeeping ---------------------------------------------------------------------
@@ -61,6 +125,7 @@ def refresh(st, pb, k):
     cost, score = pb[0], pb[3]
     g = pb[8][k]
     length = lens[k]
+    tick(pb[10], length * cost.shape[0] / 16.0)
     t = 0.0
     r = 0.0
     sc = score[tours[k, 0]]
@@ -333,10 +398,15 @@ def insert_all(st, pb, noise, ratio_eps, alpha=1.0, lat=0.0):
             return
         ratio[idx] = (score[u] if alpha == 1.0 else score[u] ** alpha) / (max(d, 0.0) + ratio_eps)
 
+    clock = pb[10]
     for idx in range(m):
         value(idx)
+        if out_of_time(clock, 1.0):
+            return 0
     count = 0
     while True:
+        if out_of_time(clock, m / 8.0):
+            return count
         best_r, best_idx = -1.0, -1
         for idx in range(m):
             if where[idx] >= 0:
@@ -385,6 +455,8 @@ def replace_pass(st, pb):
     for u in range(len(tour_of)):
         if tour_of[u] != -1 or score[u] <= 0.0:
             continue
+        if out_of_time(pb[10], 1.0):
+            return count
         done = False
         for w0 in nb[u]:
             k = tour_of[w0]
@@ -444,6 +516,8 @@ def two_opt(st, pb, k):
         if not (dirty[a] or dirty[b]):
             i += 1
             continue
+        if out_of_time(pb[10], 1.0):
+            return count
         for c in nb[a]:
             j = position_in(tour_of, pos, lens, starts, s, c, k)
             if j < 0:
@@ -563,6 +637,8 @@ def relocate(st, pb, buf):
     for v in range(len(tour_of)):
         if not dirty[v]:
             continue
+        if out_of_time(pb[10], 2.0):
+            return count
         for m in range(1, 4):
             a = tour_of[v]
             if a < 0:
@@ -616,6 +692,8 @@ def swap(st, pb):
         a = tour_of[v]
         if a < 0 or not dirty[v]:
             continue
+        if out_of_time(pb[10], 1.0):
+            return count
         done = False
         for w0 in nb[v]:
             i = pos[v]
@@ -679,6 +757,8 @@ def two_opt_star(st, pb, buf):
             if not (pb[6][v] or pb[6][nxt]):
                 i += 1
                 continue
+            if out_of_time(pb[10], 1.0):
+                return count
             for w in nb[v]:
                 for b in range(n_tours):
                     if b == a:
@@ -720,12 +800,15 @@ def local_search(st, pb, buf, ratio_eps, max_rounds, filled=False):
     The first round examines the nodes marked so far (see :func:`mark_all` to examine all).
     With ``filled`` (the caller has just run :func:`insert_all`: no unvisited node fits
     anywhere) the first round skips its insertion pass, which would insert nothing.
-    Returns the number of moves of the last round (0: no move applies any more).
+    Returns the number of moves of the last round (0: no move applies any more; at least
+    1 when the deadline, ``pb[10]``, cut it short).
     """
     n_tours = len(st[1])
-    dirty, mark = pb[6], pb[7]
+    dirty, mark, clock = pb[6], pb[7], pb[10]
     count = 0
     for r in range(max_rounds):
+        if out_of_time(clock, 0.0):
+            return count
         dirty[:] = mark
         mark[:] = 0
         count = 0 if filled and r == 0 else insert_all(st, pb, 0.0, ratio_eps)
@@ -735,6 +818,12 @@ def local_search(st, pb, buf, ratio_eps, max_rounds, filled=False):
         count += relocate(st, pb, buf)
         count += swap(st, pb)
         count += two_opt_star(st, pb, buf)
+        if clock[STOPPED] != 0.0:
+            # cut short: the nodes not examined stay marked for a later call
+            for v in range(len(mark)):
+                if dirty[v]:
+                    mark[v] = 1
+            return max(count, 1)
         if count == 0:
             return 0
     return count
@@ -756,7 +845,7 @@ def _root(parent, v):
 
 
 @njit(cache=True)
-def greedy_edge_tour(cost, nb, start, source, take):
+def greedy_edge_tour(cost, nb, start, source, take, clock):
     """Greedy-edge tour from ``start`` through every node with ``take`` set, to ``source``.
 
     The neighbour-list arcs, shortest first (by the round trip ``c(i, j) + c(j, i)``),
@@ -766,6 +855,7 @@ def greedy_edge_tour(cost, nb, start, source, take):
     tour (Johnson & McGeoch's experiments: ~15-20 % above the optimum before the local
     search, ~25 % for the nearest neighbour). After 2-opt and or-opt on TSPLIB fl1400 /
     pcb3038: 20,802 / 142,830 from it, 22,017 / 145,920 from the nearest neighbour.
+    Past the ``clock``'s deadline it returns an empty array.
     """
     n = len(take)
     inside = take.copy()
@@ -825,6 +915,8 @@ def greedy_edge_tour(cost, nb, start, source, take):
             prev, at = at, nxt
         if p == count:
             break
+        if out_of_time(clock, n / 16.0):
+            return np.empty(0, dtype=np.int64)
         # the nearest free node of degree < 2 (a fragment end, or a node cut off by the
         # source's removal), else any free node
         best, nxt = np.inf, -1
@@ -852,14 +944,15 @@ def _free_degree(adj, deg, used, v):
 
 
 @njit(cache=True)
-def drop_to_budget(tour, cost, score, label, budget):
+def drop_to_budget(tour, cost, score, label, budget, clock):
     """Cut ``tour`` down to ``budget`` by removing what costs most time per score.
 
     Each step removes one interior node, or one run of consecutive nodes of the same
     cluster (``label``): the one of least score per second saved, the saving counted at
     most up to the excess over the budget (so that near the end a small cut is not
     outbid by a whole cluster it would not need). O(length) per step. Returns the cut
-    tour (the first and last node stay), over the budget only if no removal saves time.
+    tour (the first and last node stay), over the budget only if no removal saves time;
+    past the ``clock``'s deadline, an empty array.
     """
     t = tour.copy()
     m = len(t)
@@ -867,6 +960,8 @@ def drop_to_budget(tour, cost, score, label, budget):
     for p in range(m - 1):
         length += cost[t[p], t[p + 1]]
     while length > budget and m > 2:
+        if out_of_time(clock, m / 4.0):
+            return np.empty(0, dtype=t.dtype)
         excess = length - budget
         best_r, lo, hi = np.inf, -1, -1
         for p in range(1, m - 1):
@@ -1034,6 +1129,7 @@ def seed_insert(st, pb, tries, ratio_eps, valued):
     best_r, best_u, best_k, best_p = -1.0, -1, -1, -1
     for _ in range(tries):
         u = free[np.random.randint(0, len(free))]
+        tick(pb[10], st[1].sum() / 16.0)
         d, k, p = cheapest_anywhere(st, pb, u)
         if k < 0:
             continue
@@ -1102,6 +1198,7 @@ def repair(st, pb):
     for k in range(len(lens)):
         g = cls[k]
         while times[k] > budgets[k] and lens[k] > 2:
+            tick(pb[10], lens[k] / 8.0)
             best_p, best_r = -1, np.inf
             for p in range(1, lens[k] - 1):
                 a, v, b = tours[k, p - 1], tours[k, p], tours[k, p + 1]
@@ -1169,7 +1266,8 @@ def ils_batch(cur, best, cand, pb, buf, n_iter, seed, temp0, weight, need, param
     ``score ** alpha / added cost``, ``alpha`` uniform in [alpha_lo, alpha_hi], the cost
     being added time, or in mode 1 added score-weighted arrival times times the scale.
     ``stats[0]`` counts the iterations since the last new best or restart (it carries over
-    between batches). Returns the number of iterations that improved ``best``.
+    between batches). The deadline (``pb[10]``) ends the batch early: an iteration it cuts
+    short is dropped, uncounted. Returns the number of iterations that improved ``best``.
     """
     np.random.seed(seed)
     mark = pb[7]
@@ -1183,7 +1281,10 @@ def ils_batch(cur, best, cand, pb, buf, n_iter, seed, temp0, weight, need, param
     cur_score, cur_sec = score_of(cur, pb), secondary_of(cur, pb, mode, overhead)
     best_score, best_sec = score_of(best, pb), secondary_of(best, pb, mode, overhead)
     gains = 0
+    clock = pb[10]
     for _ in range(n_iter):
+        if out_of_time(clock, 0.0):
+            break
         if stats[0] >= restart:
             copy_state(best, cur)
             stats[0] = 0
@@ -1229,6 +1330,12 @@ def ils_batch(cur, best, cand, pb, buf, n_iter, seed, temp0, weight, need, param
             budgets[:] = true_budgets
             if repair(cand, pb) > 0:
                 local_search(cand, pb, buf, ratio_eps, max_rounds)
+        if clock[STOPPED] != 0.0:
+            # the deadline cut this iteration short: it is dropped (not counted)
+            budgets[:] = true_budgets
+            stats[0] -= 1
+            stats[1] -= 1
+            break
         sc = score_of(cand, pb)
         if sc < need:
             continue

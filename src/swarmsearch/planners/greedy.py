@@ -26,15 +26,16 @@ def _initially_visited(instance: Instance) -> np.ndarray:
 @register(
     "gb", "greedy best (paper Alg. 2): extend to the nearest unvisited node while it can fly home"
 )
-def greedy_best(instance: Instance, **_: Any) -> Output:
+def greedy_best(instance: Instance, *, dense: bool | None = None, **_: Any) -> Output:
     """GB: each UAV in turn extends its path to the nearest unvisited node ``j``.
 
     UAV ``k`` at node ``i`` with path time ``t`` takes ``j`` only if
     ``t + c(i, j) + c(j, s) <= B(k)``; otherwise it retires. The tour closes with the
-    arc back to ``s``.
+    arc back to ``s``. ``dense`` picks the nearest-node structure (:func:`nearest_oracle`:
+    the same tours either way).
     """
     s = instance.source
-    oracle = nearest_oracle(instance, _initially_visited(instance))
+    oracle = nearest_oracle(instance, _initially_visited(instance), dense)
     paths = [[start] for start in instance.starts]
     times = [0.0] * instance.n_uavs
     active = list(range(instance.n_uavs))
@@ -57,16 +58,16 @@ def greedy_best(instance: Instance, **_: Any) -> Output:
 
 
 @register("dp", "dual path (paper Alg. 3): grow an outbound and a return path and join them")
-def dual_path(instance: Instance, **_: Any) -> Output:
+def dual_path(instance: Instance, *, dense: bool | None = None, **_: Any) -> Output:
     """DP: each UAV grows an outbound path P1 from its start and a return path P2 from ``s``.
 
     In its turn UAV ``k`` adds the nearest unvisited node ``j`` to the end ``a`` of P1
     if ``|P1| + c(a, j) + |P2| + c(j, b) <= B(k)`` (``b`` the end of P2), then the
     nearest unvisited node to ``b`` under the symmetric test. A failed test retires
-    the UAV. Tour = P1, the joining arc, P2 reversed.
+    the UAV. Tour = P1, the joining arc, P2 reversed. ``dense`` as in :func:`greedy_best`.
     """
     s = instance.source
-    oracle = nearest_oracle(instance, _initially_visited(instance))
+    oracle = nearest_oracle(instance, _initially_visited(instance), dense)
     out_paths = [[start] for start in instance.starts]
     back_paths = [[s] for _ in instance.starts]
     out_times = [0.0] * instance.n_uavs

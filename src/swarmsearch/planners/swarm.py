@@ -215,6 +215,13 @@ MAKESPAN_PROBES = 8
 #: many iterations each, and the cap on every tour of its latency search (times the
 #: longest tour of the plan it starts from).
 LATENCY_PROBES, PROBE_ITERATIONS, LATENCY_SLACK = 4, 25, 1.15
+#: Set-up in blocks of about this many matrix entries between two looks at the clock
+#: (:func:`_neighbours`: ~10-30 ms a block).
+ROW_BLOCK = 1_000_000
+#: The cost matrices' time is estimated from this many entries; the search falls back to
+#: GB's plan when the estimate is over SETUP_SHARE of the time left (it was 0.9-2.5 times
+#: short of the real time on 1,000-5,000 nodes: temporaries out of the caches).
+SAMPLE_ENTRIES, SETUP_SHARE = 50_000, 0.45
 #: Longest best-so-far trace kept in ``info`` (older points are thinned out).
 TRACE_POINTS = 1000
 
@@ -268,7 +275,13 @@ class _Run:
     began: float
     time_limit: float | None
     progress: Progress | None
+    counted: bool = False  # an iteration count rules, not the clock
     trace: list[list[float]] = dataclasses.field(default_factory=list)
+
+    @property
+    def clock(self) -> float | None:
+        """The deadline when the clock rules (a time limit and no iteration count)."""
+        return self.deadline() if self.time_limit is not None and not self.counted else None
 
     def deadline(self, share: float = 1.0) -> float:
         """When the share ``share`` of the time limit has passed since the call began."""
@@ -288,17 +301,43 @@ class _Run:
             self.progress(*point)
 
 
-def _neighbours(cost: np.ndarray, k: int) -> np.ndarray:
-    """The ``k`` nearest other nodes of every node, nearest first (ties by index)."""
+class _OutOfTime(Exception):
+    """A set-up step could not finish before the deadline (the call falls back to GB)."""
+
+
+def _check(deadline: float | None, began: float = 0.0, done: int = 0, total: int = 0) -> None:
+    """:class:`_OutOfTime` past the ``deadline``, or if at the pace since ``began`` the
+    ``total`` blocks (``done`` so far) would end after it."""
+    if deadline is None:
+        return
+    now = time.perf_counter()
+    if now >= deadline or (done and now + (now - began) * (total - done) / done > deadline):
+        raise _OutOfTime
+
+
+def _neighbours(cost: np.ndarray, k: int, deadline: float | None = None) -> np.ndarray:
+    """The ``k`` nearest other nodes of every node, nearest first (ties by index).
+
+    In blocks of rows (each row on its own, so the same lists as at once), the
+    ``deadline`` checked after each: :class:`_OutOfTime` when it has passed.
+    """
     n = len(cost)
     if k == 0:
         return np.zeros((n, 0), dtype=np.int64)
-    masked = cost.copy()
-    np.fill_diagonal(masked, np.inf)
-    cand = np.argpartition(masked, k - 1, axis=1)[:, :k]
-    rows = np.arange(n)[:, None]
-    order = np.lexsort((cand, masked[rows, cand]), axis=1)
-    return np.ascontiguousarray(cand[rows, order], dtype=np.int64)
+    out = np.empty((n, k), dtype=np.int64)
+    step = max(1, ROW_BLOCK // n)
+    began = time.perf_counter()
+    blocks = -(-n // step)
+    for lo in range(0, n, step):
+        _check(deadline, began, lo // step, blocks)
+        hi = min(n, lo + step)
+        masked = cost[lo:hi].copy()
+        masked[np.arange(hi - lo), np.arange(lo, hi)] = np.inf
+        cand = np.argpartition(masked, k - 1, axis=1)[:, :k]
+        rows = np.arange(hi - lo)[:, None]
+        order = np.lexsort((cand, masked[rows, cand]), axis=1)
+        out[lo:hi] = cand[rows, order]
+    return out
 
 
 def _clusters(near: np.ndarray, nb: np.ndarray) -> np.ndarray:
@@ -322,14 +361,17 @@ def _clusters(near: np.ndarray, nb: np.ndarray) -> np.ndarray:
     return np.asarray(label, dtype=np.int64)
 
 
-def _bridges(near: np.ndarray, label: np.ndarray, count: int) -> np.ndarray:
+def _bridges(
+    near: np.ndarray, label: np.ndarray, count: int, deadline: float | None = None
+) -> np.ndarray:
     """For every node, its nearest node in each of its ``count`` nearest other clusters.
 
     Appended to the neighbour lists where clusters confine them (:func:`_confined`): the
     arcs between clusters then join neighbours too, so 2-opt, or-opt and 2-opt* can
     reorder the clusters of a long tour, and insertion can reach into the next cluster.
     (Nearest first, repeated where there are fewer other clusters.) Chunks of rows keep
-    the memory at O(n) rows of cluster minima.
+    the memory at O(n) rows of cluster minima; the ``deadline`` is checked after each
+    (:class:`_OutOfTime`).
     """
     n = len(near)
     order = np.argsort(label, kind="stable")
@@ -338,7 +380,9 @@ def _bridges(near: np.ndarray, label: np.ndarray, count: int) -> np.ndarray:
     n_lab = len(sizes)
     take = min(count, n_lab - 1)
     out = np.empty((n, count), dtype=np.int64)
+    began = time.perf_counter()
     for lo in range(0, n, 256):
+        _check(deadline, began, lo // 256, -(-n // 256))
         rows = np.arange(lo, min(n, lo + 256))
         block = near[rows][:, order]
         mins = np.minimum.reduceat(block, firsts, axis=1)
@@ -380,23 +424,36 @@ def _context(
     instance: Instance,
     weights: np.ndarray,
     budgets: np.ndarray,
-    costs: tuple[np.ndarray, np.ndarray] | None = None,
+    base: _Context | None = None,
+    deadline: float | None = None,
 ) -> _Context:
-    cost, cls = costs if costs is not None else _cost_stack(instance)
-    k = SMALL_NEIGHBOURS if instance.n <= INSERTION_SEED_NODES else NEIGHBOURS
-    # with symmetric legs c + c.T orders every row like c (the waypoint overhead adds the same to
-    # every other node but the source), so calm instances keep the one-matrix lists
-    near = cost[0] if instance.symmetric else cost[0] + cost[0].T
-    nb = _neighbours(near, min(k, instance.n - 1))
+    """The search's view of ``instance`` with these weights and budgets.
+
+    With ``base`` (a context of the same instance), its cost matrices and neighbour
+    lists are shared (they do not depend on the budgets or weights' values). The set-up
+    checks ``deadline`` (:class:`_OutOfTime`).
+    """
+    k = min(SMALL_NEIGHBOURS if instance.n <= INSERTION_SEED_NODES else NEIGHBOURS, instance.n - 1)
+    if base is not None:
+        cost, cls, nb, label = base.pb[0], base.cls, base.pb[2], base.pb[9]
+        confined = _confined(label, k)
+    else:
+        cost, cls = _cost_stack(instance)
+        _check(deadline)
+        # with symmetric legs c + c.T orders every row like c (the waypoint overhead adds the
+        # same to every other node but the source), so calm instances keep the one-matrix lists
+        near = cost[0] if instance.symmetric else cost[0] + cost[0].T
+        nb = _neighbours(near, k, deadline)
+        label = _clusters(near, nb)
+        confined = _confined(label, k)
+        if confined:
+            nb = np.hstack([nb, _bridges(near, label, BRIDGES, deadline)])
+        _check(deadline)
     starts = np.array(instance.starts, dtype=np.int64)
     flags = np.ones(instance.n, dtype=np.uint8)
-    label = _clusters(near, nb)
-    confined = _confined(label, nb.shape[1])
-    if confined:
-        nb = np.hstack([nb, _bridges(near, label, BRIDGES)])
     pb = (
         cost, budgets, nb, weights, starts, np.int64(instance.source), flags, flags.copy(), cls,
-        label,
+        label, kern.new_clock(),
     )  # fmt: skip
     first = cost[0]
     nearest = first[np.arange(instance.n), nb[:, 0]] if nb.shape[1] else np.zeros(1)
@@ -428,6 +485,75 @@ def _context(
         stats=np.zeros(2, dtype=np.int64),
         cls=cls,
     )
+
+
+def _matrix_seconds(instance: Instance) -> float:
+    """Estimated seconds to compute the cost matrices the instance does not have yet.
+
+    Timed on ``SAMPLE_ENTRIES`` entries (a few rows, so a few ms) and scaled to n^2.
+    """
+    missing = [h for h in sorted(set(instance.uav_classes())) if not instance.has_cost_matrix(h)]
+    if not missing:
+        return 0.0
+    n = instance.n
+    rows = max(1, min(n, SAMPLE_ENTRIES // n))
+    began = time.perf_counter()
+    instance.leg_times(instance.coords[:rows, None, :], instance.coords[None, :, :], missing[0])
+    return (time.perf_counter() - began) * n / rows * len(missing)
+
+
+def _setup(
+    instance: Instance, weights: np.ndarray, budgets: np.ndarray, deadline: float | None
+) -> _Context | None:
+    """The search's context, or ``None`` if it would not be ready by the ``deadline``.
+
+    ``None`` when the cost matrices are estimated (:func:`_matrix_seconds`) to take more
+    than ``SETUP_SHARE`` of the time left, or when the neighbour lists would end after
+    the deadline (they are built in blocks, the pace measured on the way).
+    """
+    if deadline is not None:
+        left = deadline - time.perf_counter()
+        if _matrix_seconds(instance) > SETUP_SHARE * left:
+            return None
+    try:
+        return _context(instance, weights, budgets, deadline=deadline)
+    except _OutOfTime:
+        return None
+
+
+def _quick_plan(
+    instance: Instance, rng: np.random.Generator, objective: str, fallback: bool, limit: float
+) -> Output:
+    """GB's plan, for a time limit too short for the search's set-up (:func:`_setup`).
+
+    Built from the cost matrices where they are ready, else with the k-d tree (the same
+    plan). A cover-all objective raises :class:`InfeasibleError` if it does not cover
+    every node (or, with ``fallback``, returns it and says so).
+    """
+    dense = all(instance.has_cost_matrix(h) for h in set(instance.uav_classes()))
+    tours = greedy_best(instance, rng=rng, time_limit=None, dense=dense).tours
+    why = f"the time limit ({limit:g} s) is too short for the search's set-up on {instance.n} nodes"
+    logger.warning("swarm: %s: the plan is GB's", why)
+    info: dict[str, Any] = {"objective": objective, "seed": "gb", "iterations": 0, "set_up": why}
+    if objective == "latency":
+        info["latency_phase"] = False
+    if objective in ("total-time", "makespan"):
+        visited = {v for tour in tours for v in tour}
+        missing = sum(1 for v in range(instance.n) if v not in visited)
+        if missing:
+            if not fallback:
+                raise InfeasibleError(
+                    f"{objective}: no plan covers every node: {why} (GB's plan misses {missing} "
+                    f"of {instance.n} nodes; pass fallback=True for maximum coverage)"
+                )
+            info.update(fallback=True, status=f"{why}; GB's plan (maximum coverage not searched)")
+        elif objective == "makespan":
+            ctx_time = [
+                sum(instance.arc_cost(k, a, b) for a, b in zip(t[:-1], t[1:]))
+                for k, t in enumerate(tours)
+            ]
+            info["makespan"] = max(ctx_time)
+    return Output(tours, info)
 
 
 def _node_weights(instance: Instance, every_node: bool) -> np.ndarray:
@@ -480,16 +606,19 @@ def _rank(ctx: _Context, st: State) -> tuple[float, float]:
 
 # -- search ---------------------------------------------------------------------------------
 def _settle(ctx: _Context, st: State, deadline: float | None) -> None:
-    """Local search on every node of ``st``; with a ``deadline``, checked after every round."""
+    """Local search on every node of ``st``; it stops at the ``deadline`` (inside a round).
+
+    Every move keeps ``st`` valid, so a search cut short leaves a valid, shorter or
+    fuller, state.
+    """
     kern.mark_all(ctx.pb)
-    if deadline is None:
-        kern.local_search(st, ctx.pb, ctx.buf, ctx.params[3], MAX_ROUNDS)
-        return
-    for _ in range(MAX_ROUNDS):
-        if time.perf_counter() >= deadline:
-            return
-        if kern.local_search(st, ctx.pb, ctx.buf, ctx.params[3], 1) == 0:
-            return
+    _arm(ctx.pb[10], deadline)
+    kern.local_search(st, ctx.pb, ctx.buf, ctx.params[3], MAX_ROUNDS)
+
+
+def _arm(clock: np.ndarray, deadline: float | None) -> None:
+    """Have the kernels stop at ``deadline`` (this module's clock; ``None``: never)."""
+    kern.arm(clock, None if deadline is None else deadline - time.perf_counter())
 
 
 def _polish(ctx: _Context, tours: list[list[int]], deadline: float | None) -> State:
@@ -534,19 +663,30 @@ def _tour_then_drop(ctx: _Context, deadline: float | None) -> list[int] | None:
     cluster runs of least score per second saved). On a field of
     clusters the full tour visits them in a good order, and the cut keeps the order: a
     loop around the clusters that insertion from the source does not find (fl1400, issue
-    19). ``None`` if the cut tour is still over budget.
+    19). ``None`` if the cut tour is still over budget, or if the ``deadline`` passed
+    before it was done (every step checks it).
     """
     inst = ctx.instance
     start, s = inst.starts[0], inst.source
     cost = ctx.uav_cost(0)
     take = (ctx.weights > 0) & (cost[start] + cost[:, s] <= ctx.budgets[0])
-    tour = kern.greedy_edge_tour(cost, ctx.pb[2], start, s, take)
+    clock = ctx.pb[10]
+    _arm(clock, deadline)
+    tour = kern.greedy_edge_tour(cost, ctx.pb[2], start, s, take, clock)
+    if not len(tour):
+        return None  # out of time
     free = dataclasses.replace(ctx, budgets=np.full(1, np.inf))
     free.pb = (ctx.pb[0], free.budgets, *ctx.pb[2:])
     st = _state(free, [tour.tolist()])
     _settle(free, st, deadline)
-    cut = kern.drop_to_budget(st[0][0, : st[1][0]], cost, ctx.weights, ctx.pb[9], ctx.budgets[0])
+    if clock[kern.STOPPED]:
+        return None  # the shortening was cut short: a poor seed, not worth the cut
+    cut = kern.drop_to_budget(
+        st[0][0, : st[1][0]], cost, ctx.weights, ctx.pb[9], ctx.budgets[0], clock
+    )
     cut_list = cut.tolist()
+    if len(cut_list) < 2:
+        return None  # out of time
     return cut_list if ctx.arc_time(0, cut_list) <= ctx.budgets[0] else None
 
 
@@ -559,9 +699,12 @@ def _seeded(ctx: _Context, rng: np.random.Generator, stop: _Budget, run: _Run) -
     """
     inst = ctx.instance
     view = inst if tuple(ctx.budgets) == inst.budgets else inst.replace(budgets=ctx.budgets)
-    seeds = {"gb": _state(ctx, greedy_best(view, rng=rng, time_limit=None).tours)}
+    # from the cost matrices the search has anyway (the k-d tree above 4,000 nodes was
+    # slower: 0.2 s on 5,000 nodes and 3 UAVs; the same tours)
+    dense = True if view is inst else None
+    seeds = {"gb": _state(ctx, greedy_best(view, rng=rng, time_limit=None, dense=dense).tours)}
     if not stop.over():
-        seeds["dp"] = _state(ctx, dual_path(view, rng=rng, time_limit=None).tours)
+        seeds["dp"] = _state(ctx, dual_path(view, rng=rng, time_limit=None, dense=dense).tours)
     if inst.n <= INSERTION_SEED_NODES:
         seeds["insertion"] = _state(ctx, _empty_tours(inst))
     elif inst.n_uavs == 1 and not stop.over():
@@ -626,15 +769,18 @@ def _improve(
             batch = min(BATCH, stop.iterations - done)
         seed = int(rng.integers(0, 2**32 - 1))
         tick = time.perf_counter()
+        _arm(ctx.pb[10], stop.clock)
         gains = kern.ils_batch(
             cur, best, cand, ctx.pb, ctx.buf, batch, seed,
             temp0, ctx.weight, need, ctx.params, ctx.stats,
         )  # fmt: skip
         # a cautious estimate: the slowest recent iterations count most
         per_iter = max((time.perf_counter() - tick) / batch, 0.7 * per_iter)
-        done += batch
+        done = int(ctx.stats[1])  # an iteration the deadline cut short is not counted
         if gains:
             run.record(ctx, best)
+        if ctx.pb[10][kern.STOPPED]:
+            break
     ctx.params[15] = 0
     return done
 
@@ -705,6 +851,8 @@ def _warm() -> None:
     # kernels compiled here too, not inside a planning call's time limit
     one = Instance(inst.coords, source=0, speed=1.0, budgets=[3.0])
     _tour_then_drop(_context(one, _node_weights(one, every_node=False), np.array([3.0])), None)
+    # the first read of the clock inside a kernel (object mode) took ~40 ms once
+    kern.out_of_time(kern.new_clock(-1.0), 0.0)
 
 
 def warmup() -> float:
@@ -782,7 +930,7 @@ def swarm(
         raise UnsupportedError("progress: must be a callable (seconds, score, latency)")
     iterations = None if iterations is None else int(iterations)
     compile_info = _ensure_compiled()
-    run = _Run(began, time_limit, progress)
+    run = _Run(began, time_limit, progress, counted=iterations is not None)
     out = _solve(instance, rng, run, objective, iterations, bool(fallback))
     info = dict(out.info or {})
     if compile_info is not None:
@@ -802,7 +950,11 @@ def _solve(
 ) -> Output:
     budgets = np.array(instance.budgets, dtype=np.float64)
     if objective in ("coverage", "latency"):
-        ctx = _context(instance, _node_weights(instance, every_node=False), budgets)
+        ready = _setup(instance, _node_weights(instance, every_node=False), budgets, run.clock)
+        if ready is None:
+            assert run.time_limit is not None
+            return _quick_plan(instance, rng, objective, fallback, run.time_limit)
+        ctx = ready
         lost = _unreachable(ctx)
         reach = ctx.full - float(ctx.weights[lost].sum())
         stop = _Budget(iterations, run.deadline())
@@ -848,7 +1000,7 @@ def _latency_phase(
 
     start = min(candidates, key=key)
     cap = LATENCY_SLACK * max(ctx.arc_time(k, t) for k, t in enumerate(start))
-    capped = _context(ctx.instance, ctx.weights, np.minimum(ctx.budgets, cap), (ctx.pb[0], ctx.cls))
+    capped = _context(ctx.instance, ctx.weights, np.minimum(ctx.budgets, cap), ctx)
     st = _state(capped, start)
     stop = _Budget(iterations, run.deadline())
     done = _improve(capped, st, rng, stop, run, need=need, mode=1)
@@ -865,7 +1017,11 @@ def _cover_all(
     fallback: bool,
 ) -> Output:
     budgets = np.array(instance.budgets, dtype=np.float64)
-    ctx = _context(instance, _node_weights(instance, every_node=True), budgets)
+    ready = _setup(instance, _node_weights(instance, every_node=True), budgets, run.clock)
+    if ready is None:
+        assert run.time_limit is not None
+        return _quick_plan(instance, rng, objective, fallback, run.time_limit)
+    ctx = ready
     info: dict[str, Any] = {"objective": objective}
     lost = _unreachable(ctx)
     stop = _Budget(iterations, run.deadline(0.4))
@@ -933,7 +1089,6 @@ def _bisect_makespan(
         return max(ctx.arc_time(k, t) for k, t in enumerate(plan))
 
     high = span(tours)
-    costs = (ctx.pb[0], ctx.cls)
     for number in range(probes):
         if high - low <= 1e-3 * high:
             break
@@ -941,7 +1096,7 @@ def _bisect_makespan(
         if iterations is None and time.perf_counter() >= run.deadline(share):
             break
         cap = 0.5 * (low + high)
-        probe_ctx = _context(inst, ctx.weights, np.minimum(ctx.budgets, cap), costs)
+        probe_ctx = _context(inst, ctx.weights, np.minimum(ctx.budgets, cap), ctx)
         if probe_iterations is None:
             stop = _Budget(iterations, run.deadline(share))
         else:
