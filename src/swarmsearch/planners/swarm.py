@@ -133,6 +133,7 @@ the seed; with a time limit alone it depends on the machine's speed.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import logging
 import time
 from collections.abc import Callable
@@ -548,11 +549,10 @@ def _quick_plan(
                 )
             info.update(fallback=True, status=f"{why}; GB's plan (maximum coverage not searched)")
         elif objective == "makespan":
-            ctx_time = [
-                sum(instance.arc_cost(k, a, b) for a, b in zip(t[:-1], t[1:]))
+            info["makespan"] = max(
+                sum(instance.arc_cost(k, a, b) for a, b in itertools.pairwise(t))
                 for k, t in enumerate(tours)
-            ]
-            info["makespan"] = max(ctx_time)
+            )
     return Output(tours, info)
 
 
