@@ -808,7 +808,7 @@ def local_search(st, pb, buf, ratio_eps, max_rounds, filled=False):
     count = 0
     for r in range(max_rounds):
         if out_of_time(clock, 0.0):
-            return count
+            return max(count, 1)
         dirty[:] = mark
         mark[:] = 0
         count = 0 if filled and r == 0 else insert_all(st, pb, 0.0, ratio_eps)

@@ -1,0 +1,158 @@
+"""The swarm planner's honest clock (issues 14/19): its kernels and set-up stop at the deadline.
+
+No wall-clock assertion here: a deadline already in the past, and a clock array whose next
+reading is a known number of work units away, make every stop deterministic; the tests
+count work (moves, iterations, work units), never seconds.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from swarmsearch import generators
+from swarmsearch.errors import InfeasibleError
+from swarmsearch.planners import _swarm_kernels as kern
+from swarmsearch.planners import plan
+from swarmsearch.planners import swarm as sw
+
+
+def _free_tour_context(n: int, seed: int) -> tuple[sw._Context, sw.State]:
+    """One UAV, no budget to speak of, a random tour through every node (lots to improve)."""
+    inst = generators.random(n, 3000, 3000, n_uavs=1, rng=seed, budget_min=1e4, budget_max=1e4)
+    ctx = sw._context(inst, sw._node_weights(inst, every_node=False), np.array([1e9]))
+    order = np.random.default_rng(seed).permutation(np.arange(1, n))
+    return ctx, sw._state(ctx, [[0, *order.tolist(), 0]])
+
+
+def _consistent(ctx: sw._Context, st: sw.State) -> None:
+    """Every node once, and the stored times equal to the tours' arc sums (recomputed)."""
+    tours = sw._tours(st)
+    inner = sorted(v for t in tours for v in t[1:-1])
+    assert len(inner) == len(set(inner))
+    for k, tour in enumerate(tours):
+        assert st[2][k] == pytest.approx(ctx.arc_time(k, tour), rel=1e-9)
+        assert st[2][k] <= ctx.budgets[k]
+
+
+def _past(units: float = 0.0) -> np.ndarray:
+    """A clock whose deadline has passed; it is read (and stops) after ``units`` of work."""
+    clock = kern.new_clock(-1.0)
+    clock[kern.LEFT] = units
+    return clock
+
+
+def test_local_search_with_a_past_deadline_makes_no_move() -> None:
+    ctx, st = _free_tour_context(400, 0)
+    before = sw._tours(st)
+    ctx.pb[10][:] = _past()
+    kern.mark_all(ctx.pb)
+    assert kern.local_search(st, ctx.pb, ctx.buf, ctx.params[3], sw.MAX_ROUNDS) >= 1  # not done
+    assert sw._tours(st) == before
+    assert ctx.pb[10][kern.STOPPED] == 1.0
+
+
+def test_local_search_stops_one_check_after_the_deadline_is_read() -> None:
+    ctx, st = _free_tour_context(400, 1)
+    length = st[2][0]
+    ctx.pb[10][:] = _past(units=300.0)
+    kern.mark_all(ctx.pb)
+    kern.local_search(st, ctx.pb, ctx.buf, ctx.params[3], sw.MAX_ROUNDS)
+    cut = ctx.pb[10][kern.UNITS]
+    _consistent(ctx, st)
+    assert st[2][0] < length  # it did improve before the reading
+    # at most one step of work past the 300 units: one node examined (2 units) and the
+    # tour rewritten by its move (400 / 16 units)
+    assert cut <= 300.0 + 2.0 + 400 / 16 + 1e-9
+    # the same search without a deadline runs to its end: far more work, a shorter tour
+    ctx2, st2 = _free_tour_context(400, 1)
+    kern.arm(ctx2.pb[10], None)
+    kern.mark_all(ctx2.pb)
+    kern.local_search(st2, ctx2.pb, ctx2.buf, ctx2.params[3], sw.MAX_ROUNDS)
+    assert ctx2.pb[10][kern.UNITS] > 10 * cut
+    assert st2[2][0] < st[2][0]
+
+
+def test_ils_batch_with_a_past_deadline_runs_no_iteration() -> None:
+    inst = generators.random(200, 2000, 3000, n_uavs=3, rng=2, budget_min=4, budget_max=6)
+    ctx = sw._context(inst, sw._node_weights(inst, every_node=False), np.array(inst.budgets))
+    best = sw._polish(ctx, sw._empty_tours(inst), None)
+    rank = sw._rank(ctx, best)
+    budgets = ctx.pb[1].copy()
+    for units, most in ((0.0, 0), (3000.0, 63)):
+        cur, cand = sw._copy(best), sw._copy(best)
+        ctx.stats[:] = 0
+        ctx.pb[10][:] = _past(units)
+        gains = kern.ils_batch(
+            cur, best, cand, ctx.pb, ctx.buf, 64, 0, 1.0, ctx.weight, -np.inf, ctx.params,
+            ctx.stats,
+        )  # fmt: skip
+        assert ctx.stats[1] <= most  # iterations counted: only the whole ones
+        assert np.array_equal(ctx.pb[1], budgets)  # an overfill cut short gives them back
+        _consistent(ctx, cur)
+        _consistent(ctx, best)
+        if units == 0.0:
+            assert gains == 0 and sw._rank(ctx, best) == rank
+
+
+def test_tour_then_drop_gives_up_at_a_past_deadline() -> None:
+    inst = generators.random(400, 3000, 3000, n_uavs=1, rng=3, budget_min=30, budget_max=30)
+    ctx = sw._context(inst, sw._node_weights(inst, every_node=False), np.array(inst.budgets))
+    tour = sw._tour_then_drop(ctx, None)
+    assert tour is not None and ctx.arc_time(0, tour) <= inst.budgets[0]
+    import time
+
+    assert sw._tour_then_drop(ctx, time.perf_counter() - 1.0) is None
+
+
+@pytest.mark.parametrize("units", [0.0, 200.0, 2000.0])
+def test_greedy_edge_tour_and_drop_stop_at_the_deadline(units: float) -> None:
+    inst = generators.random(300, 3000, 3000, n_uavs=1, rng=4)
+    cost = inst.cost_matrix(0)
+    nb = sw._neighbours(cost, 10)
+    take = np.ones(inst.n, dtype=bool)
+    full = kern.greedy_edge_tour(cost, nb, 0, 0, take, kern.new_clock())
+    assert len(full) == inst.n + 1
+    clock = _past(units)
+    got = kern.greedy_edge_tour(cost, nb, 0, 0, take, clock)
+    assert len(got) == 0 or got.tolist() == full.tolist()
+    assert clock[kern.UNITS] <= units + inst.n / 16 + 1e-9 or len(got)
+    score = np.ones(inst.n)
+    label = np.zeros(inst.n, dtype=np.int64)
+    budget = 0.3 * float(cost[full[:-1], full[1:]].sum())
+    clock = _past(units)
+    cut = kern.drop_to_budget(full, cost, score, label, budget, clock)
+    assert len(cut) == 0  # hundreds of drops: none of these budgets of work suffices
+    assert clock[kern.UNITS] <= units + (inst.n + 1) / 4 + 1e-9
+
+
+def test_neighbour_lists_in_blocks_are_the_lists_and_stop_at_the_deadline(monkeypatch) -> None:
+    inst = generators.random(300, 3000, 3000, n_uavs=1, rng=5)
+    cost = inst.cost_matrix(0)
+    masked = cost.copy()
+    np.fill_diagonal(masked, np.inf)
+    want = np.argsort(masked, axis=1, kind="stable")[:, :12]  # ties by index
+    monkeypatch.setattr(sw, "ROW_BLOCK", 7 * inst.n)  # 43 blocks of 7 rows
+    assert np.array_equal(sw._neighbours(cost, 12), want)
+    import time
+
+    with pytest.raises(sw._OutOfTime):
+        sw._neighbours(cost, 12, time.perf_counter() - 1.0)
+
+
+def test_a_set_up_too_long_for_the_limit_returns_gbs_plan(monkeypatch) -> None:
+    inst = generators.random(300, 2000, 3000, n_uavs=3, rng=6, budget_min=4, budget_max=6)
+    monkeypatch.setattr(sw, "_matrix_seconds", lambda instance: 1e9)
+    p = plan(inst, "swarm", rng=0, time_limit=0.5)
+    assert p.is_feasible(), p.violations()
+    assert not inst.has_cost_matrix(0)  # it did not build the matrix
+    assert p.tours == plan(inst, "gb").tours
+    assert p.info["seed"] == "gb" and p.info["iterations"] == 0 and "set_up" in p.info
+    # the cover-all objectives say that nothing covering every node was found
+    with pytest.raises(InfeasibleError, match="too short"):
+        plan(inst, "swarm", time_limit=0.5, objective="makespan")
+    q = plan(inst, "swarm", time_limit=0.5, objective="makespan", fallback=True)
+    assert q.info["fallback"] and q.is_feasible()
+    # with an iteration count the clock does not rule: the search runs
+    r = plan(inst, "swarm", rng=0, iterations=5)
+    assert r.info["seed"] != "gb" or r.info["iterations"] == 5
