@@ -118,12 +118,21 @@ they raise :class:`~swarmsearch.errors.InfeasibleError`, or with ``fallback=True
 the maximum-coverage plan and say so in ``info``.
 
 Time limit: it bounds the whole call, set-up included (kernel compile or cache load, cost
-matrices, neighbour lists, GB/DP, polishing the seeds): the clock is checked after every
-set-up step, after every local-search round of the seeds and between batches of
-iterations (sized to about a fifth of the time left from a cautious per-iteration
-estimate). Only the cost matrix and neighbour lists cannot be cut short (~0.05 s on 600
-nodes, seconds at 10,000). The cover-all objectives split the limit between their phases
-(0.4 for the coverage phase; makespan probes share the rest).
+matrices, neighbour lists, GB/DP, polishing the seeds): wall time at most the limit plus
+5 % or 50 ms (issues 14/19; ``benchmarks/bench_clock.py``). The kernels read the clock
+themselves, every few thousand units of work (~1-15 ms apart,
+:data:`~swarmsearch.planners._swarm_kernels.CHECK_UNITS`): a local search, an ILS batch,
+the greedy-edge tour or the drop to the budget stops at the deadline with a valid state,
+and an iteration cut short is dropped. (Before, one uninterruptible call on the long
+single tour of tour-then-drop ran 1-2 s past a 0.2-1 s limit.) The set-up checks the
+clock between its steps and inside the neighbour lists and bridges (blocks of rows, the
+pace measured on the way); the cost matrices cannot be cut short, so their time is
+estimated from a few rows first. When the matrices or the lists would not be ready in
+time (e.g. 5,000 nodes in 1 s, 2,000 in 0.2 s), the plan is GB's, built with the k-d
+tree, and ``info["set_up"]`` says why (a warning is logged). Between batches the
+iterations are sized to about a fifth of the time left from a cautious per-iteration
+estimate. The cover-all objectives split the limit between their phases (0.4 for the
+coverage phase; makespan probes share the rest).
 
 Determinism: with ``iterations`` the search runs exactly that many iterations (per search
 phase) in fixed batches whose random seeds come from ``rng``, so the plan depends only on
