@@ -405,7 +405,8 @@ def insert_all(st, pb, noise, ratio_eps, alpha=1.0, lat=0.0):
             return 0
     count = 0
     while True:
-        if out_of_time(clock, m / 8.0):
+        # a pick scans the m nodes, and re-prices after it look at their neighbour lists
+        if out_of_time(clock, m * (1.0 + nb.shape[1] / 16.0) / 8.0):
             return count
         best_r, best_idx = -1.0, -1
         for idx in range(m):

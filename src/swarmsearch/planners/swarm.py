@@ -228,10 +228,10 @@ LATENCY_PROBES, PROBE_ITERATIONS, LATENCY_SLACK = 4, 25, 1.15
 #: Set-up in blocks of about this many matrix entries between two looks at the clock
 #: (:func:`_neighbours`: ~10-30 ms a block).
 ROW_BLOCK = 1_000_000
-#: The cost matrices' time is estimated from this many entries; the search falls back to
-#: GB's plan when the estimate is over SETUP_SHARE of the time left (it was 0.9-2.5 times
-#: short of the real time on 1,000-5,000 nodes: temporaries out of the caches).
-SAMPLE_ENTRIES, SETUP_SHARE = 50_000, 0.45
+#: The cost matrices' time is estimated from this many entries (scaled up above
+#: MATRIX_SCALE nodes, :func:`_matrix_seconds`); the search falls back to GB's plan when
+#: the estimate is over SETUP_SHARE of the time left.
+SAMPLE_ENTRIES, MATRIX_SCALE, SETUP_SHARE = 50_000, 1500, 0.45
 #: Longest best-so-far trace kept in ``info`` (older points are thinned out).
 TRACE_POINTS = 1000
 
@@ -500,16 +500,23 @@ def _context(
 def _matrix_seconds(instance: Instance) -> float:
     """Estimated seconds to compute the cost matrices the instance does not have yet.
 
-    Timed on ``SAMPLE_ENTRIES`` entries (a few rows, so a few ms) and scaled to n^2.
+    Timed on ``SAMPLE_ENTRIES`` entries (a few rows, so a few ms; the faster of two
+    samples, a pause of the process in one is not the matrix's pace), scaled to n^2 and
+    by ``n / MATRIX_SCALE`` (between 1 and 2): the whole matrix and its temporaries do
+    not stay in the caches as the rows do (1.0-1.2 times the estimate up to 1,500 nodes,
+    0.9-2.5 on 2,000-5,000).
     """
     missing = [h for h in sorted(set(instance.uav_classes())) if not instance.has_cost_matrix(h)]
     if not missing:
         return 0.0
     n = instance.n
     rows = max(1, min(n, SAMPLE_ENTRIES // n))
-    began = time.perf_counter()
-    instance.leg_times(instance.coords[:rows, None, :], instance.coords[None, :, :], missing[0])
-    return (time.perf_counter() - began) * n / rows * len(missing)
+    sample = np.inf
+    for _ in range(2):
+        began = time.perf_counter()
+        instance.leg_times(instance.coords[:rows, None, :], instance.coords[None, :, :], missing[0])
+        sample = min(sample, time.perf_counter() - began)
+    return float(sample * n / rows * len(missing) * np.clip(n / MATRIX_SCALE, 1.0, 2.0))
 
 
 def _setup(
