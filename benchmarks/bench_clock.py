@@ -65,7 +65,7 @@ class _Gaps:
             self.clocks.append(clock)
             return clock
 
-        kern.new_clock = new_clock  # type: ignore[assignment]
+        kern.new_clock = new_clock
 
     def longest(self) -> float:
         """Seconds of the longest stretch between two readings since the last call."""
@@ -78,7 +78,7 @@ class _Gaps:
 
 def run_pass(sizes: list[int], seeds: int, gaps: _Gaps, label: str) -> list[dict[str, Any]]:
     """Every call of one pass: a row per (size, UAVs, limit, seed)."""
-    rows = []
+    rows: list[dict[str, Any]] = []
     for n in sizes:
         for uavs in UAVS:
             for limit in LIMITS:
