@@ -64,13 +64,15 @@ SEGMENT_NEIGHBOURS, LIST_NEIGHBOURS = 12, 30
 CHECK_UNITS = 2000.0
 #: The clock array: the deadline (``time.perf_counter`` seconds, inf: none), the units
 #: left before the next read, whether the deadline was seen passed (1.0), the last read,
-#: the longest time between two reads, the reads and the units counted so far.
-DEADLINE, LEFT, STOPPED, LAST, GAP, READS, UNITS = range(7)
+#: the longest time between two reads, the reads and the units counted so far, and the
+#: thread's CPU time at the last read and the most of it between two reads (the work of
+#: the longest stretch, whatever the load: ``benchmarks/bench_clock.py``).
+DEADLINE, LEFT, STOPPED, LAST, GAP, READS, UNITS, CPU_LAST, CPU_GAP = range(9)
 
 
 def new_clock(left: float | None = None) -> np.ndarray:
     """A clock array (``pb[10]``) armed to stop in ``left`` seconds (``None``: never)."""
-    clock = np.zeros(7)
+    clock = np.zeros(9)
     arm(clock, left)
     return clock
 
@@ -85,6 +87,7 @@ def arm(clock: np.ndarray, left: float | None) -> None:
     clock[LEFT] = 0.0
     clock[STOPPED] = 0.0
     clock[LAST] = now
+    clock[CPU_LAST] = time.thread_time()
 
 
 @njit(cache=True)
@@ -106,10 +109,13 @@ def out_of_time(clock, units):
     clock[LEFT] = CHECK_UNITS
     if clock[DEADLINE] == np.inf:
         return False
-    with objmode(now="float64"):
+    with objmode(now="float64", cpu="float64"):
         now = time.perf_counter()
+        cpu = time.thread_time()
     clock[GAP] = max(clock[GAP], now - clock[LAST])
     clock[LAST] = now
+    clock[CPU_GAP] = max(clock[CPU_GAP], cpu - clock[CPU_LAST])
+    clock[CPU_LAST] = cpu
     clock[READS] += 1.0
     if now >= clock[DEADLINE]:
         clock[STOPPED] = 1.0
