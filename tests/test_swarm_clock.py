@@ -156,3 +156,17 @@ def test_a_set_up_too_long_for_the_limit_returns_gbs_plan(monkeypatch) -> None:
     # with an iteration count the clock does not rule: the search runs
     r = plan(inst, "swarm", rng=0, iterations=5)
     assert r.info["seed"] != "gb" or r.info["iterations"] == 5
+
+
+def test_gb_past_its_deadline_flies_every_uav_home_feasibly() -> None:
+    import time
+
+    from swarmsearch.planners.greedy import greedy_best
+
+    inst = generators.random(300, 2000, 3000, n_uavs=3, rng=7, budget_min=4, budget_max=6)
+    inst = inst.replace(starts=[0, 5, 9])
+    full = greedy_best(inst)
+    assert full.info is None and all(len(t) > 2 for t in full.tours)
+    cut = greedy_best(inst, deadline=time.perf_counter() - 1.0)
+    assert cut.info == {"cut_short": True}
+    assert cut.tours == [[0, 0], [5, 0], [9, 0]]  # no step taken: each UAV flies home

@@ -7,6 +7,7 @@ time its test fails: they do not look further for a node that would still fit.
 
 from __future__ import annotations
 
+import time
 from typing import Any
 
 import numpy as np
@@ -26,20 +27,27 @@ def _initially_visited(instance: Instance) -> np.ndarray:
 @register(
     "gb", "greedy best (paper Alg. 2): extend to the nearest unvisited node while it can fly home"
 )
-def greedy_best(instance: Instance, *, dense: bool | None = None, **_: Any) -> Output:
+def greedy_best(
+    instance: Instance, *, dense: bool | None = None, deadline: float | None = None, **_: Any
+) -> Output:
     """GB: each UAV in turn extends its path to the nearest unvisited node ``j``.
 
     UAV ``k`` at node ``i`` with path time ``t`` takes ``j`` only if
     ``t + c(i, j) + c(j, s) <= B(k)``; otherwise it retires. The tour closes with the
     arc back to ``s``. ``dense`` picks the nearest-node structure (:func:`nearest_oracle`:
-    the same tours either way).
+    the same tours either way). At ``deadline`` (a ``time.perf_counter()`` value) the
+    tours stop growing and fly home, each still within its budget (``info["cut_short"]``).
     """
     s = instance.source
     oracle = nearest_oracle(instance, _initially_visited(instance), dense)
     paths = [[start] for start in instance.starts]
     times = [0.0] * instance.n_uavs
     active = list(range(instance.n_uavs))
+    cut = False
     while active:
+        if deadline is not None and time.perf_counter() >= deadline:
+            cut = True
+            break
         still = []
         for k in active:
             i = paths[k][-1]
@@ -54,7 +62,7 @@ def greedy_best(instance: Instance, *, dense: bool | None = None, **_: Any) -> O
             oracle.visit(j)
             still.append(k)
         active = still
-    return Output([path + [s] for path in paths])
+    return Output([path + [s] for path in paths], {"cut_short": True} if cut else None)
 
 
 @register("dp", "dual path (paper Alg. 3): grow an outbound and a return path and join them")

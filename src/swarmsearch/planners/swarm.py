@@ -539,19 +539,24 @@ def _setup(
 
 
 def _quick_plan(
-    instance: Instance, rng: np.random.Generator, objective: str, fallback: bool, limit: float
+    instance: Instance, rng: np.random.Generator, objective: str, fallback: bool, run: _Run
 ) -> Output:
     """GB's plan, for a time limit too short for the search's set-up (:func:`_setup`).
 
     Built from the cost matrices where they are ready, else with the k-d tree (the same
-    plan). A cover-all objective raises :class:`InfeasibleError` if it does not cover
-    every node (or, with ``fallback``, returns it and says so).
+    plan); at the deadline its tours stop growing and fly home (``info["cut_short"]``;
+    5,000-10,000 nodes and 3 UAVs took GB 0.1-0.3 s). A cover-all objective raises
+    :class:`InfeasibleError` if it does not cover every node (or, with ``fallback``,
+    returns it and says so).
     """
     dense = all(instance.has_cost_matrix(h) for h in set(instance.uav_classes()))
-    tours = greedy_best(instance, rng=rng, time_limit=None, dense=dense).tours
+    gb = greedy_best(instance, rng=rng, time_limit=None, dense=dense, deadline=run.deadline())
+    tours = gb.tours
+    limit = run.time_limit
     why = f"the time limit ({limit:g} s) is too short for the search's set-up on {instance.n} nodes"
     logger.warning("swarm: %s: the plan is GB's", why)
     info: dict[str, Any] = {"objective": objective, "seed": "gb", "iterations": 0, "set_up": why}
+    info.update(gb.info or {})
     if objective == "latency":
         info["latency_phase"] = False
     if objective in ("total-time", "makespan"):
@@ -968,8 +973,7 @@ def _solve(
     if objective in ("coverage", "latency"):
         ready = _setup(instance, _node_weights(instance, every_node=False), budgets, run.clock)
         if ready is None:
-            assert run.time_limit is not None
-            return _quick_plan(instance, rng, objective, fallback, run.time_limit)
+            return _quick_plan(instance, rng, objective, fallback, run)
         ctx = ready
         lost = _unreachable(ctx)
         reach = ctx.full - float(ctx.weights[lost].sum())
@@ -1035,8 +1039,7 @@ def _cover_all(
     budgets = np.array(instance.budgets, dtype=np.float64)
     ready = _setup(instance, _node_weights(instance, every_node=True), budgets, run.clock)
     if ready is None:
-        assert run.time_limit is not None
-        return _quick_plan(instance, rng, objective, fallback, run.time_limit)
+        return _quick_plan(instance, rng, objective, fallback, run)
     ctx = ready
     info: dict[str, Any] = {"objective": objective}
     lost = _unreachable(ctx)
