@@ -232,6 +232,9 @@ ROW_BLOCK = 1_000_000
 #: MATRIX_SCALE nodes, :func:`_matrix_seconds`); the search falls back to GB's plan when
 #: the estimate is over SETUP_SHARE of the time left.
 SAMPLE_ENTRIES, MATRIX_SCALE, SETUP_SHARE = 50_000, 1500, 0.45
+#: The time-limit contract's slack: a call ends within the limit plus this share of it
+#: or these seconds, whichever is larger (the fallback plan may use half of it).
+SLACK_SHARE, SLACK_SECONDS = 0.05, 0.05
 #: Longest best-so-far trace kept in ``info`` (older points are thinned out).
 TRACE_POINTS = 1000
 
@@ -543,16 +546,20 @@ def _quick_plan(
 ) -> Output:
     """GB's plan, for a time limit too short for the search's set-up (:func:`_setup`).
 
-    Built from the cost matrices where they are ready, else with the k-d tree (the same
-    plan); at the deadline its tours stop growing and fly home (``info["cut_short"]``;
-    5,000-10,000 nodes and 3 UAVs took GB 0.1-0.3 s). A cover-all objective raises
-    :class:`InfeasibleError` if it does not cover every node (or, with ``fallback``,
-    returns it and says so).
+    Built from the cost matrices where they are ready (a few ms: it runs to its end, even
+    when a slow matrix has taken the call past its deadline), else with the k-d tree
+    (the same plan; 5,000-10,000 nodes and 3 UAVs took it 0.1-0.5 s): then at the
+    deadline plus half the contract's slack its tours stop growing and fly home
+    (``info["cut_short"]``). A cover-all objective raises :class:`InfeasibleError` if
+    it does not cover every node (or, with ``fallback``, returns it and says so).
     """
     dense = all(instance.has_cost_matrix(h) for h in set(instance.uav_classes()))
-    gb = greedy_best(instance, rng=rng, time_limit=None, dense=dense, deadline=run.deadline())
-    tours = gb.tours
     limit = run.time_limit
+    assert limit is not None  # only a timed call falls back
+    grace = 0.5 * max(SLACK_SHARE * limit, SLACK_SECONDS)
+    deadline = None if dense else run.deadline() + grace
+    gb = greedy_best(instance, rng=rng, time_limit=None, dense=dense, deadline=deadline)
+    tours = gb.tours
     why = f"the time limit ({limit:g} s) is too short for the search's set-up on {instance.n} nodes"
     logger.warning("swarm: %s: the plan is GB's", why)
     info: dict[str, Any] = {"objective": objective, "seed": "gb", "iterations": 0, "set_up": why}
