@@ -144,6 +144,7 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import logging
+import os
 import time
 from collections.abc import Callable
 from typing import Any
@@ -522,18 +523,35 @@ def _matrix_seconds(instance: Instance) -> float:
     return float(sample * n / rows * len(missing) * np.clip(n / MATRIX_SCALE, 1.0, 2.0))
 
 
+def _load_factor() -> float:
+    """How many times longer than its CPU time a long computation takes on this machine now.
+
+    The 1-minute load average per core, at least 1 (where it is unknown: 1): the cost
+    matrices take ms to sample but up to seconds to build, and on a shared machine the
+    process gets about one core in ``load / cores`` meanwhile (5,000 nodes at 3 s, load
+    average ~7 on 2 cores: the matrix estimated at ~1 s took ~5 s).
+    """
+    try:
+        load = os.getloadavg()[0]
+    except (AttributeError, OSError):
+        return 1.0
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return max(1.0, load / max(1, cores or 1))
+
+
 def _setup(
     instance: Instance, weights: np.ndarray, budgets: np.ndarray, deadline: float | None
 ) -> _Context | None:
     """The search's context, or ``None`` if it would not be ready by the ``deadline``.
 
-    ``None`` when the cost matrices are estimated (:func:`_matrix_seconds`) to take more
-    than ``SETUP_SHARE`` of the time left, or when the neighbour lists would end after
-    the deadline (they are built in blocks, the pace measured on the way).
+    ``None`` when the cost matrices are estimated (:func:`_matrix_seconds`, times
+    :func:`_load_factor`) to take more than ``SETUP_SHARE`` of the time left, or when
+    the neighbour lists would end after the deadline (they are built in blocks, the
+    pace measured on the way).
     """
     if deadline is not None:
         left = deadline - time.perf_counter()
-        if _matrix_seconds(instance) > SETUP_SHARE * left:
+        if _matrix_seconds(instance) * _load_factor() > SETUP_SHARE * left:
             return None
     try:
         return _context(instance, weights, budgets, deadline=deadline)
