@@ -60,7 +60,8 @@ EPS = 1e-9
 #: iterations); TOP p4.3/p4.4 and the clustered fields level.
 SEGMENT_NEIGHBOURS, LIST_NEIGHBOURS = 12, 30
 #: Work units between two reads of the clock (a unit is about one node examined by a
-#: move pass; measured: ~0.2-2 ms between reads, ``benchmarks/results/clock.md``).
+#: move pass; the most CPU time measured between two reads: 3-16 ms on 200-5,000 nodes,
+#: ``benchmarks/results/clock.md``).
 CHECK_UNITS = 2000.0
 #: The clock array: the deadline (``time.perf_counter`` seconds, inf: none), the units
 #: left before the next read, whether the deadline was seen passed (1.0), the last read,
