@@ -610,7 +610,11 @@ def _improve(
     if temp0 is None:
         temp0 = (LATENCY_TEMPERATURE if mode == 1 else TEMPERATURE[ctx.weighted]) * ctx.nn
     done, per_iter = 0, 0.0
-    while target is None or kern.score_of(best, ctx.pb) < target:
+    # the kernels sum the scores in tour order, the target is summed otherwise: with
+    # fractional scores (probabilities) an exact test never held, and the coverage phase
+    # of the latency objective ran to the deadline (issue 14, benchmarks/bench_latency.py)
+    goal = np.inf if target is None else target - 1e-9 * max(1.0, abs(target))
+    while kern.score_of(best, ctx.pb) < goal:
         if stop.iterations is not None and done >= stop.iterations:
             break
         if stop.timed:
