@@ -42,6 +42,7 @@ import json
 import math
 import os
 import sys
+import time
 from pathlib import Path
 from statistics import geometric_mean
 from typing import Any
@@ -109,6 +110,8 @@ OBJECTIVES = ("latency", "coverage", "total-time", "makespan")
 BASELINES = ("pyvrp", "ortools")
 #: Default time limit (s) and the baselines' longer one (times the limit).
 LIMIT, LONG = 5.0, 3.0
+#: A latency ratio above this counts as swarm doing worse (below it, a tie at best).
+WORSE = 1.001
 
 
 def probability_map(xy: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -257,7 +260,7 @@ def ratios(rows: list[dict], limit: float) -> list[dict]:
                     unequal += 1
                     continue
                 values.append(a["latency_s"] / b["latency_s"])
-                if values[-1] > 1:
+                if values[-1] > WORSE:
                     worse.append(name)
             out.append(
                 {
@@ -274,7 +277,7 @@ def ratios(rows: list[dict], limit: float) -> list[dict]:
     return out
 
 
-def table(specs: list[Spec], load: dict, rows: list[dict], limit: float) -> str:
+def table(specs: list[Spec], load: dict, rows: list[dict], limit: float, wall: float) -> str:
     lines = [
         "# Latency: swarm's objectives against PyVRP and OR-Tools (issue 14)",
         "",
@@ -319,7 +322,7 @@ def table(specs: list[Spec], load: dict, rows: list[dict], limit: float) -> str:
         "the person sooner.",
         "",
         "| swarm objective | baseline | instances | unequal | geometric mean | min | max "
-        "| instances where swarm is worse |",
+        f"| instances where swarm is worse (ratio > {WORSE:g}) |",
         "|---|---|---|---|---|---|---|---|",
     ]
     for q in ratios(rows, limit):
@@ -330,6 +333,12 @@ def table(specs: list[Spec], load: dict, rows: list[dict], limit: float) -> str:
             f"| {q['objective']} | {q['baseline']} | {q['instances']} | {q['unequal']} | "
             f"{nums} | {', '.join(q['worse']) or 'none'} |"
         )
+    end = os.getloadavg()
+    lines += [
+        "",
+        f"load average at end: {end[0]:.2f} / {end[1]:.2f} / {end[2]:.2f}; the run took "
+        f"{wall:.0f} s of wall time.",
+    ]
     return "\n".join(lines) + "\n"
 
 
@@ -377,14 +386,16 @@ def main() -> None:
     if args.write and missing_baselines():
         skipped.append(f"a missing baseline ({', '.join(missing_baselines())})")
     out = output_dir(parser, args, skipped)
+    began = time.perf_counter()
     load, rows, tours = run(specs, limit, args.long)
+    wall = time.perf_counter() - began
     if not rows:
         parser.error("no plan was made (no instance selected?)")
     write_csv(out, "latency.csv", rows)
     path = out / "latency-tours.json"
     write_text_atomic(path, json.dumps({"limit": limit, "instances": tours}) + "\n")
     print(f"wrote {path}")
-    write_text(out, "latency.md", table(specs, load, rows, limit))
+    write_text(out, "latency.md", table(specs, load, rows, limit, wall))
 
 
 if __name__ == "__main__":

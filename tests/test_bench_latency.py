@@ -121,6 +121,14 @@ def test_the_latency_check_sees_waypoint_overheads_and_take_off():
     assert latency(inst, tours) == pytest.approx((w_a * t_a + w_b * t_b) / (w_a + w_b))
 
 
+def test_the_latency_row_is_swarms_default_objective():
+    # the benchmark runs no separate "default" row: plan(instance, "swarm") is latency
+    from swarmsearch.planners import plan
+
+    inst = bl.make_instance(bl.QUICK[0])
+    assert plan(inst, "swarm", rng=0, iterations=2).info["objective"] == "latency"
+
+
 def test_write_is_refused_for_the_quick_run():
     committed = {
         name: (BENCH / "results" / name).read_bytes()
