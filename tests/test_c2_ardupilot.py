@@ -306,6 +306,56 @@ def test_the_wind_flown_in_is_estimated_and_replanned_with(peers, monkeypatch, p
         fleet.close()
 
 
+def test_progress_reported_before_the_set_current_returns_counts_for_the_new_mission(
+    peers, monkeypatch
+):
+    """In flight ArduPilot moves on from the item set current at once (past the speed item
+    to the first waypoint), and progress is reported on change only: when those reports
+    come in before the link's own thread is back from the set-current (a loaded machine
+    deschedules it), the new mission's progress must still count as its own. It did not:
+    no visit of that mission was credited by progress (a restart test met it under load).
+    """
+    import time
+
+    from swarmsearch.vehicles.mavsdk_link import MavsdkVehicle
+
+    inst = geo_instance()
+    peer = peers(timescale=6.0, battery_per_s=1e-4, boot_busy=0.0)
+    fleet = fleet_for(inst, [peer])
+    link = fleet.links[0]
+    slow = {"on": False}
+    set_current = MavsdkVehicle.set_current_item
+
+    def descheduled(self: Any, seq: int) -> None:
+        set_current(self, seq)
+        if slow["on"]:  # the thread comes back late, after the vehicle's reports
+            wait_for(lambda: peer.current > seq, GUARD, "the vehicle past the speed item")
+            with peer.lock:  # and the periodic reports are lost for a while: only changes
+                peer.silent = True
+            time.sleep(0.2)  # MAVSDK has handed the reports on
+
+    monkeypatch.setattr(MavsdkVehicle, "set_current_item", descheduled)
+
+    def flown() -> Any:
+        with link.lock:
+            f = link.flown
+            return None if f is None else (f.set_ok, f.confirmed, set(f.reached), list(f.nodes))
+
+    try:
+        fleet.upload(0, [1, 2, 3, inst.source])
+        wait_for(lambda: (f := flown()) is not None and len(f[2]) >= 1, GUARD, "a first node")
+        slow["on"] = True
+        fleet.upload(0, [5, 6, 7, inst.source])
+        wait_for(lambda: (f := flown()) is not None and f[0] and f[3] == [5, 6, 7], GUARD, "set")
+        wait_for(lambda: flown()[1], 5.0, "the new mission's progress confirmed")
+        with peer.lock:
+            peer.silent = False
+        peer.fast_forward(25.0)
+        wait_for(lambda: flown()[2] == {0, 1, 2}, GUARD, "every node of the new mission")
+    finally:
+        fleet.close()
+
+
 def test_a_uav_sent_to_a_sighting_holds_over_it(peers):
     """A route that ends away from home (the engine's loiter) ends in LOITER_UNLIM over
     its last node: the vehicle stays there, as the simulator does, until sent home (the

@@ -678,6 +678,12 @@ class _Link:
         vehicle.set_current_item(flown.first)
         with self.lock:
             flown.set_ok = True
+            # Progress is reported on change only, and the vehicle's index may already have
+            # moved on (to ``first``, then past a speed item to the first waypoint) before
+            # the acknowledgement got here: the latest index decides as a new report would,
+            # or no report until the next waypoint could confirm this mission.
+            if self.state.current is not None:
+                self._progress(*self.state.current)
         armed_here = False
         try:
             if self.fleet.arm and not airborne and not self.state.armed:
@@ -1009,7 +1015,7 @@ class MavlinkFleet:
             else:
                 near = None
             battery = st.battery if st.fresh("battery", now, self.stale_after) else None
-            mode = fleet_mode(st, near)
+            mode: str | None = fleet_mode(st, near)
             if mode == "mission" and link.final_leg(st):
                 # the route's own end: its return home, or holding over the last node
                 mode = "hold" if link.holding_at_end() else "rtl"
@@ -1021,6 +1027,10 @@ class MavlinkFleet:
                 if mode == intent:
                     link.shown(mode)
                 mode = intent
+            elif st.flight_mode is None and st.airborne is None:
+                # just connected (a server restart while it flies): positions can come
+                # before its heartbeat's mode and its landed state; "idle" would be a guess
+                mode = None
             tel = Telemetry(
                 link.uav, x, y, battery, self.capacities[link.uav], mode, reached, notices
             )

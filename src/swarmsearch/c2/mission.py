@@ -54,7 +54,7 @@ logger = logging.getLogger("swarmsearch")
 
 STATES = ("created", "running", "paused", "completed", "aborted")
 AIRBORNE = ("flying", "holding", "rtl")
-_MODE_STATUS = {
+_MODE_STATUS: dict[str | None, str] = {  # None: not known yet (no entry: kept)
     "idle": "idle",
     "mission": "flying",
     "hold": "holding",

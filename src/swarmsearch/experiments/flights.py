@@ -242,7 +242,7 @@ def wait_on_the_ground(fleet: Fleet, n_uavs: int, timeout: float) -> None:
     down: dict[int, str] = {}
     while True:
         for tel in fleet.advance(POLL):
-            down[tel.uav] = tel.mode if not tel.stale else "stale"
+            down[tel.uav] = (tel.mode or "unknown") if not tel.stale else "stale"
         waiting = [k for k in range(n_uavs) if down.get(k) not in ("landed", "idle")]
         if not waiting:
             return

@@ -60,7 +60,10 @@ class Telemetry:
     capacity
         Full battery in seconds of flight per the model (the UAV's budget).
     mode
-        One of :data:`MODES`.
+        One of :data:`MODES`, or ``None`` while the vehicle's flight state is not known
+        (a link just connected has heard neither its flight mode nor whether it is in
+        the air): the engine keeps the status it had. Never ``idle`` for unknown: an
+        engine would take a flying vehicle for one on the ground and end its mission.
     reached
         Nodes reached since the last report, in order, each from evidence (the vehicle
         said so live, or its position came within tolerance of the node).
@@ -84,7 +87,7 @@ class Telemetry:
     y: float | None
     battery: float | None
     capacity: float
-    mode: str
+    mode: str | None
     reached: list[int] = dataclasses.field(default_factory=list)
     notices: list[Notice] = dataclasses.field(default_factory=list)
     velocity: tuple[float, float] | None = None
