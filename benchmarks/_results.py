@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import csv
 import io
+import math
 import tempfile
 from collections.abc import Sequence
 from pathlib import Path
@@ -80,3 +81,38 @@ def write_csv(folder: Path, name: str, rows: list[dict]) -> Path:
     writer.writeheader()
     writer.writerows(rows)
     return write_text(folder, name, buffer.getvalue())
+
+
+def add_limit_options(
+    parser: argparse.ArgumentParser, swarm_limits: Sequence[float], pyvrp_limit: float
+) -> None:
+    """Add ``--limits`` (swarm's, seconds) and ``--pyvrp-limit`` (the baseline's)."""
+    parser.add_argument(
+        "--limits", nargs="+", type=float, default=list(swarm_limits), help="swarm limits (s)"
+    )
+    parser.add_argument("--pyvrp-limit", type=float, default=pyvrp_limit, help="PyVRP's (s)")
+
+
+def checked_limits(parser: argparse.ArgumentParser, args: argparse.Namespace) -> tuple[float, ...]:
+    """``args.limits`` as a tuple, after checking it and ``--pyvrp-limit`` (one line, exit 2)."""
+    limits = tuple(args.limits)
+    if not all(math.isfinite(t) and 0 < t <= 3600 for t in (*limits, args.pyvrp_limit)):
+        parser.error("time limits must be finite, positive and at most 3600 s")
+    return limits
+
+
+def partial_flags(
+    args: argparse.Namespace, swarm_limits: Sequence[float], pyvrp_limit: float
+) -> list[str]:
+    """The options of ``args`` that leave a part of a full run out (``--write`` refuses them):
+    ``--quick``, ``--only``, and limits other than the defaults."""
+    return [
+        flag
+        for flag, on in (
+            ("--quick", args.quick),
+            ("--only", bool(args.only)),
+            ("--limits", tuple(args.limits) != tuple(swarm_limits)),
+            ("--pyvrp-limit", args.pyvrp_limit != pyvrp_limit),
+        )
+        if on
+    ]

@@ -27,7 +27,15 @@ import os
 
 import numpy as np
 
-from _results import add_options, output_dir, write_csv, write_text
+from _results import (
+    add_limit_options,
+    add_options,
+    checked_limits,
+    output_dir,
+    partial_flags,
+    write_csv,
+    write_text,
+)
 from swarmsearch.instance import Instance
 from swarmsearch.planners import plan
 from swarmsearch.planners.swarm import warmup
@@ -191,24 +199,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help=f"only {', '.join(QUICK)}")
     parser.add_argument("--only", nargs="+", metavar="NAME", help="only these instances")
-    parser.add_argument(
-        "--limits", nargs="+", type=float, default=list(SWARM_LIMITS), help="swarm limits (s)"
-    )
-    parser.add_argument("--pyvrp-limit", type=float, default=PYVRP_LIMIT)
+    add_limit_options(parser, SWARM_LIMITS, PYVRP_LIMIT)
     add_options(parser)
     args = parser.parse_args()
     names = args.only or (QUICK if args.quick else [i[0] for i in INSTANCES])
-    limits = tuple(args.limits)
-    skipped = [
-        flag
-        for flag, on in (
-            ("--quick", args.quick),
-            ("--only", bool(args.only)),
-            ("--limits", limits != SWARM_LIMITS),
-            ("--pyvrp-limit", args.pyvrp_limit != PYVRP_LIMIT),
-        )
-        if on
-    ]
+    limits = checked_limits(parser, args)
+    skipped = partial_flags(args, SWARM_LIMITS, PYVRP_LIMIT)
     out = output_dir(parser, args, skipped)
     rows = run(names, limits, args.pyvrp_limit)
     write_csv(out, "clustered.csv", rows)

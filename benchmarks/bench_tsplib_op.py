@@ -48,7 +48,15 @@ from typing import NoReturn
 
 import numpy as np
 
-from _results import add_options, output_dir, write_csv, write_text
+from _results import (
+    add_limit_options,
+    add_options,
+    checked_limits,
+    output_dir,
+    partial_flags,
+    write_csv,
+    write_text,
+)
 from swarmsearch.instance import Instance
 from swarmsearch.plan import Plan
 from swarmsearch.planners import plan
@@ -279,16 +287,11 @@ def main() -> None:
     parser.add_argument(
         "--only", nargs="+", type=parse_instance, metavar="NAME-genG", help="only these"
     )
-    parser.add_argument(
-        "--limits", nargs="+", type=float, default=list(SWARM_LIMITS), help="swarm limits (s)"
-    )
-    parser.add_argument("--pyvrp-limit", type=float, default=PYVRP_LIMIT)
+    add_limit_options(parser, SWARM_LIMITS, PYVRP_LIMIT)
     add_options(parser)
     args = parser.parse_args()
     chosen = args.only or (QUICK if args.quick else INSTANCES)
-    limits = tuple(args.limits)
-    if not all(math.isfinite(t) and 0 < t <= 3600 for t in (*limits, args.pyvrp_limit)):
-        parser.error("time limits must be finite, positive and at most 3600 s")
+    limits = checked_limits(parser, args)
     if not args.tsplib.is_dir():
         fail(f"--tsplib {args.tsplib}: no such folder (TSPLIB's .tsp files are not shipped)")
     missing = [f"{n}.tsp" for n in sorted({n for n, _ in chosen})]
@@ -302,16 +305,7 @@ def main() -> None:
         except (ValueError, KeyError, IndexError, UnicodeDecodeError) as exc:
             fail(f"{args.tsplib / (name + '.tsp')}: not a TSPLIB EUC_2D file ({exc})")
         instances.append((inst, limit, BEST_KNOWN.get((name, generation), 0)))
-    skipped = [
-        flag
-        for flag, on in (
-            ("--quick", args.quick),
-            ("--only", bool(args.only)),
-            ("--limits", limits != SWARM_LIMITS),
-            ("--pyvrp-limit", args.pyvrp_limit != PYVRP_LIMIT),
-        )
-        if on
-    ]
+    skipped = partial_flags(args, SWARM_LIMITS, PYVRP_LIMIT)
     out = output_dir(parser, args, skipped)
     rows = run(instances, limits, args.pyvrp_limit)
     write_csv(out, "tsplib-op.csv", rows)

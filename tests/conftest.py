@@ -9,6 +9,8 @@ import pytest
 from hypothesis import settings
 
 sys.path.insert(0, str(Path(__file__).parent))
+# the benchmark scripts' modules (``_results``, ``bench_*``), for the tests of the benchmarks
+sys.path.insert(1, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 
 from needs import CI
 

@@ -8,28 +8,18 @@ import itertools
 import json
 import math
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
+import bench_latency as bl
+from benchsupport import BENCH, run_bench
 from needs import CI, unavailable
 from reference import independent_violations, leg_time
 
-BENCH = Path(__file__).resolve().parents[1] / "benchmarks"
-sys.path.insert(0, str(BENCH))
-
-import bench_latency as bl  # noqa: E402
-
 
 def _run(*argv: str) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, str(BENCH / "bench_latency.py"), *argv],
-        capture_output=True,
-        text=True,
-        check=False,
-        timeout=600,
-    )
+    return run_bench("bench_latency.py", *argv)
 
 
 def latency(inst, tours) -> float:

@@ -2,16 +2,12 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 
-BENCH = Path(__file__).resolve().parents[1] / "benchmarks"
-sys.path.insert(0, str(BENCH))
-
-import bench_tsplib_op as op  # noqa: E402
+import bench_tsplib_op as op
+from benchsupport import run_bench
 
 TSP = """NAME : tiny5
 COMMENT : five nodes
@@ -63,12 +59,6 @@ def test_the_budget_is_half_the_optimal_tour_rounded_up(tmp_path: Path) -> None:
 
 def test_a_missing_tsplib_folder_is_one_line_and_exit_2(tmp_path: Path) -> None:
     for folder in (tmp_path / "nowhere", tmp_path):
-        done = subprocess.run(
-            [sys.executable, str(BENCH / "bench_tsplib_op.py"), "--tsplib", str(folder)],
-            capture_output=True,
-            text=True,
-            check=False,
-            timeout=120,
-        )
+        done = run_bench("bench_tsplib_op.py", "--tsplib", str(folder), timeout=120)
         assert done.returncode == 2
         assert done.stderr.count("\n") == 1 and done.stderr.startswith("error: --tsplib")

@@ -3,23 +3,13 @@
 from __future__ import annotations
 
 import subprocess
-import sys
-from pathlib import Path
 
-BENCH = Path(__file__).resolve().parents[1] / "benchmarks"
-sys.path.insert(0, str(BENCH))
-
-import _results  # noqa: E402
+import _results
+from benchsupport import BENCH, run_bench
 
 
 def _run(*argv: str) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, str(BENCH / "bench_swarm.py"), *argv],
-        capture_output=True,
-        text=True,
-        check=False,
-        timeout=600,
-    )
+    return run_bench("bench_swarm.py", *argv)
 
 
 def test_a_partial_run_writes_elsewhere_and_refuses_write(tmp_path):
