@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from swarmsearch import generators
+from swarmsearch import Instance, generators
 from swarmsearch.errors import InfeasibleError
 from swarmsearch.planners import _swarm_kernels as kern
 from swarmsearch.planners import plan
@@ -170,3 +170,59 @@ def test_gb_past_its_deadline_flies_every_uav_home_feasibly() -> None:
     cut = greedy_best(inst, deadline=time.perf_counter() - 1.0)
     assert cut.info == {"cut_short": True}
     assert cut.tours == [[0, 0], [5, 0], [9, 0]]  # no step taken: each UAV flies home
+
+
+# -- the cost matrices (issue 14: the last part of the set-up that could not stop) ----------
+def _zoned(n: int, seed: int) -> Instance:
+    """Random nodes around a no-fly square, in wind."""
+    from shapely.geometry import Polygon, box
+
+    from swarmsearch.airspace import Airspace
+
+    gen = np.random.default_rng(seed)
+    pts = gen.uniform(0, 1000, size=(4 * n, 2))
+    pts = pts[~((np.abs(pts - 500) < 160).all(axis=1))][:n]
+    zone = Airspace(
+        zones=(Polygon([(350, 350), (650, 350), (650, 650), (350, 650)]),),
+        region=box(-50, -50, 1050, 1050),
+    )
+    return Instance(pts, 0, 10.0, [900.0], wind=(3.0, -1.0), airspace=zone, waypoint_time=2.0)
+
+
+def test_the_cost_matrix_in_blocks_is_the_one_of_every_leg_at_once(monkeypatch) -> None:
+    from swarmsearch import instance as inst_mod
+
+    inst = _zoned(60, 1)
+    whole = inst.leg_times(inst.coords[:, None, :], inst.coords[None, :, :], 0)
+    whole += inst.waypoint_time
+    whole[:, inst.source] -= inst.waypoint_time
+    np.fill_diagonal(whole, 0.0)
+    monkeypatch.setattr(inst_mod, "MATRIX_BLOCK", 7 * inst.n)  # blocks of 7 rows
+    assert np.isfinite(whole).all() and (whole[1:, 1:] > 0).sum() > 0.9 * 59 * 59
+    np.testing.assert_array_equal(inst.cost_matrix(0), whole)
+
+
+def test_a_cost_matrix_past_its_deadline_is_given_up_and_not_kept() -> None:
+    import time
+
+    inst = _zoned(60, 2)
+    with pytest.raises(TimeoutError, match="0% done"):
+        inst.cost_matrix(0, deadline=time.perf_counter() - 1.0)
+    assert not inst.has_cost_matrix(0)
+    assert inst.cost_matrix(0).shape == (60, 60) and inst.has_cost_matrix(0)
+
+
+def test_a_matrix_slower_than_its_estimate_makes_the_set_up_give_up(monkeypatch) -> None:
+    """The estimate said "in time" (patched to 0 s); the deadline had passed: the set-up
+    stops at the matrix's first block instead of computing it all (the old code built
+    the whole matrix, then found itself late)."""
+    import time
+
+    inst = generators.random(900, 3000, 3000, n_uavs=2, rng=4, budget_min=900, budget_max=900)
+    monkeypatch.setattr(sw, "_matrix_seconds", lambda instance: 0.0)
+    weights = sw._node_weights(inst, every_node=False)
+    budgets = np.array(inst.budgets, dtype=np.float64)
+    assert sw._setup(inst, weights, budgets, time.perf_counter() - 0.01) is None
+    assert not inst.has_cost_matrix(0)
+    # without a deadline the same set-up completes
+    assert sw._setup(inst, weights, budgets, None) is not None and inst.has_cost_matrix(0)

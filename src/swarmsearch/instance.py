@@ -30,6 +30,7 @@ import dataclasses
 import hashlib
 import json
 import math
+import time
 from collections.abc import Mapping, Sequence
 from functools import cached_property
 from pathlib import Path
@@ -45,6 +46,9 @@ from swarmsearch.limits import MAX_SECONDS, MAX_SPEED
 #: Largest instance for which :meth:`Instance.cost_matrix` builds a dense n x n matrix
 #: (8 bytes per entry: 10,000 nodes is 800 MB).
 DENSE_LIMIT = 10_000
+#: The dense matrices are computed in blocks of rows of about this many entries (the
+#: deadline of :meth:`Instance.cost_matrix` is checked between blocks; ~10-50 ms each).
+MATRIX_BLOCK = 1_000_000
 
 #: Relative tolerance on budgets when checking a plan: planners add arc times in
 #: a different order than the checker, which changes the last bits of a sum.
@@ -404,22 +408,27 @@ class Instance:
         first: dict[float, int] = {}
         return tuple(first.setdefault(v, k) for k, v in enumerate(self.speeds))
 
-    def cost_matrix(self, k: int | None = None) -> np.ndarray:
+    def cost_matrix(self, k: int | None = None, *, deadline: float | None = None) -> np.ndarray:
         """UAV ``k``'s dense matrix of planner arc costs, computed once (read-only).
 
         ``c[i, j]`` is the leg time of ``(i, j)`` plus ``waypoint_time`` when ``j`` is
         not the source, and ``c[i, i] = 0``; it is asymmetric in wind. ``k`` may be
-        omitted when every UAV flies at the same speed.
+        omitted when every UAV flies at the same speed. It is computed in blocks of rows
+        (:data:`MATRIX_BLOCK` entries); with a ``deadline`` (a :func:`time.perf_counter`
+        value) the computation checks it between blocks and gives up once it has passed.
 
         Raises
         ------
         TooLargeError
             If the instance has more than :data:`DENSE_LIMIT` nodes.
+        TimeoutError
+            If the ``deadline`` passed before the matrix was complete (nothing is kept:
+            a later call starts again).
         """
         cls = self.uav_classes()[self._uav(k)]
         matrix = self._cost_matrices.get(cls)
         if matrix is None:
-            matrix = self._build_cost_matrix(cls)
+            matrix = self._build_cost_matrix(cls, deadline)
             self._cost_matrices[cls] = matrix
         return matrix
 
@@ -431,13 +440,25 @@ class Instance:
     def _cost_matrices(self) -> dict[int, np.ndarray]:
         return {}
 
-    def _build_cost_matrix(self, k: int) -> np.ndarray:
-        if self.n > DENSE_LIMIT:
+    def _build_cost_matrix(self, k: int, deadline: float | None = None) -> np.ndarray:
+        n = self.n
+        if n > DENSE_LIMIT:
             raise TooLargeError(
-                f"a dense cost matrix of {self.n} nodes would need "
-                f"{self.n**2 * 8 / 2**30:.1f} GiB; this method is limited to {DENSE_LIMIT} nodes"
+                f"a dense cost matrix of {n} nodes would need "
+                f"{n**2 * 8 / 2**30:.1f} GiB; this method is limited to {DENSE_LIMIT} nodes"
             )
-        matrix = self.leg_times(self.coords[:, None, :], self.coords[None, :, :], k)
+        matrix = np.empty((n, n), dtype=np.float64)
+        rows = max(1, MATRIX_BLOCK // max(n, 1))
+        ends = self.coords[None, :, :]
+        # a block of rows stays in the caches: 3-4x faster than all legs in one broadcast
+        # (2,000-5,000 nodes, calm and in wind; the same values)
+        for top in range(0, n, rows):
+            if deadline is not None and time.perf_counter() >= deadline:
+                raise TimeoutError(
+                    f"the cost matrix of {n} nodes was {top / n:.0%} done at its deadline"
+                )
+            block = self.coords[top : top + rows, None, :]
+            matrix[top : top + rows] = self.leg_times(block, ends, k)
         if self.airspace is not None and not np.all(np.isfinite(matrix)):
             i, j = (int(v[0]) for v in np.nonzero(~np.isfinite(matrix)))
             raise InvalidInstanceError(

@@ -126,8 +126,9 @@ the greedy-edge tour or the drop to the budget stops at the deadline with a vali
 and an iteration cut short is dropped. (Before, one uninterruptible call on the long
 single tour of tour-then-drop ran 1-2 s past a 0.2-1 s limit.) The set-up checks the
 clock between its steps and inside the neighbour lists and bridges (blocks of rows, the
-pace measured on the way); the cost matrices cannot be cut short, so their time is
-estimated from a few rows first. When the matrices or the lists would not be ready in
+pace measured on the way); the cost matrices' time is estimated from a few rows first,
+and a matrix (computed in blocks of rows) still not done at ``MATRIX_SHARE`` of the time
+left when it began is given up (the machine slowed down after the estimate). When the matrices or the lists would not be ready in
 time (e.g. 5,000 nodes in 1 s, 2,000 in 0.2 s), the plan is GB's, built with the k-d
 tree, and ``info["set_up"]`` says why (a warning is logged). Between batches the
 iterations are sized to about a fifth of the time left from a cautious per-iteration
@@ -233,6 +234,9 @@ ROW_BLOCK = 1_000_000
 #: MATRIX_SCALE nodes, :func:`_matrix_seconds`); the search falls back to GB's plan when
 #: the estimate is over SETUP_SHARE of the time left.
 SAMPLE_ENTRIES, MATRIX_SCALE, SETUP_SHARE = 50_000, 1500, 0.45
+#: A cost matrix still not done at this share of the time left when it began is given up
+#: (the estimate fell far short: the machine slowed down), and the plan is GB's.
+MATRIX_SHARE = 0.7
 #: The time-limit contract's slack: a call ends within the limit plus this share of it
 #: or these seconds, whichever is larger (the fallback plan may use half of it).
 SLACK_SHARE, SLACK_SECONDS = 0.05, 0.05
@@ -420,16 +424,27 @@ def _confined(label: np.ndarray, k: int) -> bool:
     return len(sizes) > 1 and int(sizes.max()) > k
 
 
-def _cost_stack(instance: Instance) -> tuple[np.ndarray, np.ndarray]:
-    """The arc-cost matrices of the UAV classes, stacked, and each UAV's class index."""
+def _cost_stack(
+    instance: Instance, deadline: float | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """The arc-cost matrices of the UAV classes, stacked, and each UAV's class index.
+
+    The matrices give up at the ``deadline`` (:class:`_OutOfTime`): their time is
+    estimated beforehand (:func:`_setup`), and this stops one that runs far longer
+    (the machine slowed down meanwhile).
+    """
     firsts = instance.uav_classes()
     heads = sorted(set(firsts))
     cls = np.array([heads.index(f) for f in firsts], dtype=np.int64)
+    try:
+        matrices = [instance.cost_matrix(h, deadline=deadline) for h in heads]
+    except TimeoutError as exc:
+        raise _OutOfTime(str(exc)) from None
     if len(heads) == 1:
         # a read-only view of the instance's own matrix: no n x n copy
-        cost = instance.cost_matrix(heads[0])[None]
+        cost = matrices[0][None]
     else:
-        cost = np.stack([instance.cost_matrix(h) for h in heads])
+        cost = np.stack(matrices)
         cost.flags.writeable = False  # the same numba type as the view (one compile)
     return cost, cls
 
@@ -452,7 +467,7 @@ def _context(
         cost, cls, nb, label = base.pb[0], base.cls, base.pb[2], base.pb[9]
         confined = _confined(label, k)
     else:
-        cost, cls = _cost_stack(instance)
+        cost, cls = _cost_stack(instance, _matrix_deadline(deadline))
         _check(deadline)
         # with symmetric legs c + c.T orders every row like c (the waypoint overhead adds the
         # same to every other node but the source), so calm instances keep the one-matrix lists
@@ -523,6 +538,15 @@ def _matrix_seconds(instance: Instance) -> float:
     return float(sample * n / rows * len(missing) * np.clip(n / MATRIX_SCALE, 1.0, 2.0))
 
 
+def _matrix_deadline(deadline: float | None) -> float | None:
+    """When the cost matrices give up: ``MATRIX_SHARE`` of the time left to the ``deadline``,
+    so that GB's plan, the fallback, still has the rest."""
+    if deadline is None:
+        return None
+    now = time.perf_counter()
+    return now + MATRIX_SHARE * max(0.0, deadline - now)
+
+
 def _load_factor() -> float:
     """How many times longer than its CPU time a long computation takes on this machine now.
 
@@ -545,7 +569,8 @@ def _setup(
     """The search's context, or ``None`` if it would not be ready by the ``deadline``.
 
     ``None`` when the cost matrices are estimated (:func:`_matrix_seconds`, times
-    :func:`_load_factor`) to take more than ``SETUP_SHARE`` of the time left, or when
+    :func:`_load_factor`) to take more than ``SETUP_SHARE`` of the time left, when they
+    are still not done at ``MATRIX_SHARE`` of it (:func:`_matrix_deadline`), or when
     the neighbour lists would end after the deadline (they are built in blocks, the
     pace measured on the way).
     """
