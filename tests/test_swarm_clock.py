@@ -203,11 +203,11 @@ def test_the_cost_matrix_in_blocks_is_the_one_of_every_leg_at_once(monkeypatch) 
 
 
 def test_a_cost_matrix_past_its_deadline_is_given_up_and_not_kept() -> None:
-    import time
-
     inst = _zoned(60, 2)
-    with pytest.raises(TimeoutError, match="0% done"):
-        inst.cost_matrix(0, deadline=time.perf_counter() - 1.0)
+    asked = []
+    with pytest.raises(TimeoutError, match="given up 0% done"):
+        inst.cost_matrix(0, give_up=lambda: asked.append(1) or True)
+    assert asked == [1]
     assert not inst.has_cost_matrix(0)
     assert inst.cost_matrix(0).shape == (60, 60) and inst.has_cost_matrix(0)
 

@@ -30,8 +30,7 @@ import dataclasses
 import hashlib
 import json
 import math
-import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from functools import cached_property
 from pathlib import Path
 from typing import Any
@@ -408,27 +407,29 @@ class Instance:
         first: dict[float, int] = {}
         return tuple(first.setdefault(v, k) for k, v in enumerate(self.speeds))
 
-    def cost_matrix(self, k: int | None = None, *, deadline: float | None = None) -> np.ndarray:
+    def cost_matrix(
+        self, k: int | None = None, *, give_up: Callable[[], bool] | None = None
+    ) -> np.ndarray:
         """UAV ``k``'s dense matrix of planner arc costs, computed once (read-only).
 
         ``c[i, j]`` is the leg time of ``(i, j)`` plus ``waypoint_time`` when ``j`` is
         not the source, and ``c[i, i] = 0``; it is asymmetric in wind. ``k`` may be
         omitted when every UAV flies at the same speed. It is computed in blocks of rows
-        (:data:`MATRIX_BLOCK` entries); with a ``deadline`` (a :func:`time.perf_counter`
-        value) the computation checks it between blocks and gives up once it has passed.
+        (:data:`MATRIX_BLOCK` entries); ``give_up`` is asked before each block whether
+        to stop (a deadline on the caller's own clock, say).
 
         Raises
         ------
         TooLargeError
             If the instance has more than :data:`DENSE_LIMIT` nodes.
         TimeoutError
-            If the ``deadline`` passed before the matrix was complete (nothing is kept:
-            a later call starts again).
+            If ``give_up`` said so before the matrix was complete (nothing is kept: a
+            later call starts again).
         """
         cls = self.uav_classes()[self._uav(k)]
         matrix = self._cost_matrices.get(cls)
         if matrix is None:
-            matrix = self._build_cost_matrix(cls, deadline)
+            matrix = self._build_cost_matrix(cls, give_up)
             self._cost_matrices[cls] = matrix
         return matrix
 
@@ -440,7 +441,7 @@ class Instance:
     def _cost_matrices(self) -> dict[int, np.ndarray]:
         return {}
 
-    def _build_cost_matrix(self, k: int, deadline: float | None = None) -> np.ndarray:
+    def _build_cost_matrix(self, k: int, give_up: Callable[[], bool] | None = None) -> np.ndarray:
         n = self.n
         if n > DENSE_LIMIT:
             raise TooLargeError(
@@ -453,10 +454,8 @@ class Instance:
         # a block of rows stays in the caches: 3-4x faster than all legs in one broadcast
         # (2,000-5,000 nodes, calm and in wind; the same values)
         for top in range(0, n, rows):
-            if deadline is not None and time.perf_counter() >= deadline:
-                raise TimeoutError(
-                    f"the cost matrix of {n} nodes was {top / n:.0%} done at its deadline"
-                )
+            if give_up is not None and give_up():
+                raise TimeoutError(f"the cost matrix of {n} nodes was given up {top / n:.0%} done")
             block = self.coords[top : top + rows, None, :]
             matrix[top : top + rows] = self.leg_times(block, ends, k)
         if self.airspace is not None and not np.all(np.isfinite(matrix)):

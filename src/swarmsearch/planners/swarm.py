@@ -436,8 +436,9 @@ def _cost_stack(
     firsts = instance.uav_classes()
     heads = sorted(set(firsts))
     cls = np.array([heads.index(f) for f in firsts], dtype=np.int64)
+    give_up = None if deadline is None else lambda: time.perf_counter() >= deadline
     try:
-        matrices = [instance.cost_matrix(h, deadline=deadline) for h in heads]
+        matrices = [instance.cost_matrix(h, give_up=give_up) for h in heads]
     except TimeoutError as exc:
         raise _OutOfTime(str(exc)) from None
     if len(heads) == 1:
