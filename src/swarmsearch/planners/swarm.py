@@ -105,35 +105,42 @@ to find them): a coverage search until every node a UAV can reach is visited, th
 work is spread (a short makespan bisection at that score) and a latency search keeps the
 score with every tour capped near the spread plan's longest (recreate inserts by added
 score-weighted arrival time, candidates rank by latency), so no UAV idles while another
-flies a long tour. The planner's latency starts at take-off (the front door takes
-take-off times off the budgets; with equal take-off times that is a constant shift). If
-the coverage search never visits every reachable node, the plan is the coverage plan
-(``info["latency_phase"]`` is false). ``coverage`` maximises score, ties broken by total
-time. ``total-time`` and ``makespan`` must cover every node: a coverage search with unit
-scores runs until it visits every node, then ``total-time`` keeps searching on total time
-with full coverage required, and ``makespan`` bisects on a common cap on the tour times
-(each probe warm-starts from the best plan cut down to the cap). If no plan covering
-everything is found — provably impossible when some node is out of every UAV's reach —
-they raise :class:`~swarmsearch.errors.InfeasibleError`, or with ``fallback=True`` return
-the maximum-coverage plan and say so in ``info``.
+flies a long tour. The planner's latency starts at take-off (the front door takes take-off
+times off the budgets; with equal take-off times that is a constant shift). Where the
+budgets are too tight to visit every reachable node (``info["latency_phase"]`` false), the
+coverage search stops at ``COVERAGE_SHARE`` (80 %) of the limit and a latency search at
+its score runs for the rest with the budgets as they are (a plan that scores more is still
+taken). Last, every tour from the source is flown the way round that sees its score sooner
+(``info["reversed"]`` counts them; no search move reverses a whole tour). On 10 tight
+fields of 300-600 nodes, 2 seeds, against ``coverage`` in the same run
+(``benchmarks/bench_latency_tight.py``, load 3-6): mean latency -2.8 % at 1 s and -4.2 %
+at 5 s (per run -16 % to +7 %), the score +0.2 % and -0.6 % (single runs differ by up to
+19 nodes of 600 either way, as two coverage runs do). ``coverage`` maximises score, ties
+broken by total time. ``total-time`` and ``makespan`` must cover every node: a coverage
+search with unit scores runs until it visits every node, then ``total-time`` keeps
+searching on total time with full coverage required, and ``makespan`` bisects on a common
+cap on the tour times (each probe warm-starts from the best plan cut down to the cap). If
+no plan covering everything is found — provably impossible when some node is out of every
+UAV's reach — they raise :class:`~swarmsearch.errors.InfeasibleError`, or with
+``fallback=True`` return the maximum-coverage plan and say so in ``info``.
 
 Time limit: it bounds the whole call, set-up included (kernel compile or cache load, cost
-matrices, neighbour lists, GB/DP, polishing the seeds): wall time at most the limit plus
-5 % or 50 ms (issues 14/19; ``benchmarks/bench_clock.py``). The kernels read the clock
+matrices, neighbour lists, GB/DP, polishing the seeds): wall time at most the limit
+plus 5 % or 50 ms (issues 14/19; ``benchmarks/bench_clock.py``). The kernels read the clock
 themselves, every few thousand units of work (~1-15 ms apart,
 :data:`~swarmsearch.planners._swarm_kernels.CHECK_UNITS`): a local search, an ILS batch,
 the greedy-edge tour or the drop to the budget stops at the deadline with a valid state,
 and an iteration cut short is dropped. (Before, one uninterruptible call on the long
-single tour of tour-then-drop ran 1-2 s past a 0.2-1 s limit.) The set-up checks the
-clock between its steps and inside the neighbour lists and bridges (blocks of rows, the
-pace measured on the way); the cost matrices' time is estimated from a few rows first,
-and a matrix (computed in blocks of rows) still not done at ``MATRIX_SHARE`` of the time
-left when it began is given up (the machine slowed down after the estimate). When the matrices or the lists would not be ready in
-time (e.g. 5,000 nodes in 1 s, 2,000 in 0.2 s), the plan is GB's, built with the k-d
-tree, and ``info["set_up"]`` says why (a warning is logged). Between batches the
-iterations are sized to about a fifth of the time left from a cautious per-iteration
-estimate. The cover-all objectives split the limit between their phases (0.4 for the
-coverage phase; makespan probes share the rest).
+single tour of tour-then-drop ran 1-2 s past a 0.2-1 s limit.) The set-up checks the clock
+between its steps and inside the neighbour lists and bridges (blocks of rows, the pace
+measured on the way); the cost matrices' time is estimated from a few rows first, and a
+matrix (computed in blocks of rows) still not done at ``MATRIX_SHARE`` of the time left
+when it began is given up (the machine slowed down after the estimate). When the matrices
+or the lists would not be ready in time (e.g. 5,000 nodes in 1 s, 2,000 in 0.2 s), the
+plan is GB's, built with the k-d tree, and ``info["set_up"]`` says why (a warning is
+logged). Between batches the iterations are sized to about a fifth of the time left from a
+cautious per-iteration estimate. The cover-all objectives split the limit between their
+phases (0.4 for the coverage phase; makespan probes share the rest).
 
 Determinism: with ``iterations`` the search runs exactly that many iterations (per search
 phase) in fixed batches whose random seeds come from ``rng``, so the plan depends only on
@@ -227,6 +234,10 @@ MAKESPAN_PROBES = 8
 #: many iterations each, and the cap on every tour of its latency search (times the
 #: longest tour of the plan it starts from).
 LATENCY_PROBES, PROBE_ITERATIONS, LATENCY_SLACK = 4, 25, 1.15
+#: The latency objective's coverage search stops at this share of the time limit when it
+#: has not visited every reachable node by then: the rest goes to a latency search at
+#: its score (:func:`_latency_at_score`; with ``iterations``, each phase runs them all).
+COVERAGE_SHARE = 0.8
 #: Set-up in blocks of about this many matrix entries between two looks at the clock
 #: (:func:`_neighbours`: ~10-30 ms a block).
 ROW_BLOCK = 1_000_000
@@ -424,9 +435,7 @@ def _confined(label: np.ndarray, k: int) -> bool:
     return len(sizes) > 1 and int(sizes.max()) > k
 
 
-def _cost_stack(
-    instance: Instance, deadline: float | None = None
-) -> tuple[np.ndarray, np.ndarray]:
+def _cost_stack(instance: Instance, deadline: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The arc-cost matrices of the UAV classes, stacked, and each UAV's class index.
 
     The matrices give up at the ``deadline`` (:class:`_OutOfTime`): their time is
@@ -1035,14 +1044,19 @@ def _solve(
         stop = _Budget(iterations, run.deadline())
         best, seed = _seeded(ctx, rng, stop, run)
         info: dict[str, Any] = {"objective": objective, "seed": seed}
-        info["iterations"] = _improve(ctx, best, rng, stop, run, target=reach)
-        if objective == "latency":
-            score = kern.score_of(best, ctx.pb)
-            info["latency_phase"] = bool(score >= reach - 1e-9 * max(1.0, reach))
-            if info["latency_phase"]:
-                tours, info["latency_iterations"] = _latency_phase(ctx, best, rng, run, iterations)
-                return Output(tours, info)
-        return Output(_tours(best), info)
+        if objective == "coverage":
+            info["iterations"] = _improve(ctx, best, rng, stop, run, target=reach)
+            return Output(_tours(best), info)
+        cover = _Budget(iterations, run.deadline(COVERAGE_SHARE))
+        info["iterations"] = _improve(ctx, best, rng, cover, run, target=reach)
+        score = kern.score_of(best, ctx.pb)
+        info["latency_phase"] = bool(score >= reach - 1e-9 * max(1.0, reach))
+        if info["latency_phase"]:
+            tours, info["latency_iterations"] = _latency_phase(ctx, best, rng, run, iterations)
+        else:
+            tours, info["latency_iterations"] = _latency_at_score(ctx, best, rng, run, iterations)
+        tours, info["reversed"] = _orient(ctx, tours)
+        return Output(tours, info)
     return _cover_all(instance, rng, run, objective, iterations, fallback)
 
 
@@ -1081,6 +1095,58 @@ def _latency_phase(
     done = _improve(capped, st, rng, stop, run, need=need, mode=1)
     candidates.append(_tours(st))
     return min(candidates, key=key), done
+
+
+def _latency_at_score(
+    ctx: _Context, best: State, rng: np.random.Generator, run: _Run, iterations: int | None
+) -> tuple[list[list[int]], int]:
+    """Where the budgets are too tight to visit everything: less latency at the best score.
+
+    The latency search (mode 1) runs from the coverage plan with the budgets as they are
+    and the plan's score required; it still takes a plan that scores more (the ranking
+    is by score first), so the rest of the time is not lost to coverage.
+    """
+    score = kern.score_of(best, ctx.pb)
+    st = _state(ctx, _orient(ctx, _tours(best))[0])
+    stop = _Budget(iterations, run.deadline())
+    done = _improve(ctx, st, rng, stop, run, need=score - 1e-9 * max(1.0, score), mode=1)
+    return _tours(st), done
+
+
+def _orient(ctx: _Context, tours: list[list[int]]) -> tuple[list[list[int]], int]:
+    """Fly each tour from the source the way round that sees its score sooner.
+
+    A closed tour flown backwards visits the same nodes in the same total time, in a
+    uniform wind too (a leg's time is ``(sqrt(v^2 - (w x u)^2) - w.u) L / (v^2 - |w|^2)``
+    and the ``w.u L`` terms sum to ``w`` dot the tour's displacement, 0), though not over
+    terrain (climbs and descents take different times), so the budget is checked: where
+    most of its score lies near its end, backwards sees it sooner. No search move reverses
+    a whole tour. Returns the tours and how many were reversed.
+    """
+    s = ctx.instance.source
+    score, overhead = ctx.pb[3], ctx.params[16]
+    out, turned = [], 0
+    for k, tour in enumerate(tours):
+        if len(tour) < 4 or tour[0] != s:
+            out.append(tour)  # a tour from a start node must begin there
+            continue
+        back = tour[::-1]
+        if ctx.arc_time(k, back) <= ctx.budgets[k] and _sighted(ctx, k, back, score, overhead) < (
+            _sighted(ctx, k, tour, score, overhead) - 1e-9
+        ):
+            out.append(back)
+            turned += 1
+        else:
+            out.append(tour)
+    return out, turned
+
+
+def _sighted(ctx: _Context, k: int, tour: list[int], score: np.ndarray, overhead: float) -> float:
+    """Sum over the tour's nodes of score times arrival time (as :func:`kern.latency_of`)."""
+    idx = np.asarray(tour, dtype=np.intp)
+    arrive = np.cumsum(ctx.pb[0][ctx.cls[k]][idx[:-1], idx[1:]]) - overhead
+    inner = idx[1:-1]
+    return float(np.dot(score[inner], arrive[:-1]))
 
 
 def _cover_all(
