@@ -154,8 +154,9 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 
 from swarmsearch.errors import InfeasibleError, UnsupportedError
-from swarmsearch.instance import DENSE_LIMIT, Instance
+from swarmsearch.instance import Instance
 from swarmsearch.planners import _swarm_kernels as kern
+from swarmsearch.planners import _swarm_large as large
 from swarmsearch.planners.greedy import dual_path, greedy_best
 from swarmsearch.planners.registry import Output, register
 
@@ -920,7 +921,7 @@ def warmup() -> float:
     scores=True,
     time_limit=True,
     default_time_limit=0.5,
-    max_nodes=DENSE_LIMIT,
+    max_nodes=large.MAX_NODES,
     options=("objective", "iterations", "fallback", "progress"),
     asymmetric=True,
     mixed_speeds=True,
@@ -979,9 +980,13 @@ def swarm(
     if progress is not None and not callable(progress):
         raise UnsupportedError("progress: must be a callable (seconds, score, latency)")
     iterations = None if iterations is None else int(iterations)
+    large.check_objective(instance, objective)
     compile_info = _ensure_compiled()
     run = _Run(began, time_limit, progress, counted=iterations is not None)
-    out = _solve(instance, rng, run, objective, iterations, bool(fallback))
+    if instance.n > large.LARGE_NODES:
+        out = _solve_large(instance, rng, run, objective, iterations)
+    else:
+        out = _solve(instance, rng, run, objective, iterations, bool(fallback))
     info = dict(out.info or {})
     if compile_info is not None:
         info["compile_time"] = round(compile_info[0], 3)
@@ -1018,6 +1023,44 @@ def _solve(
                 return Output(tours, info)
         return Output(_tours(best), info)
     return _cover_all(instance, rng, run, objective, iterations, fallback)
+
+
+def _solve_large(
+    instance: Instance,
+    rng: np.random.Generator,
+    run: _Run,
+    objective: str,
+    iterations: int | None,
+) -> Output:
+    """Above ``LARGE_NODES`` nodes: one search per region (:mod:`._swarm_large`)."""
+
+    def solve(
+        sub: Instance,
+        gen: np.random.Generator,
+        limit: float | None,
+        goal: str,
+        count: int | None,
+    ) -> Output:
+        sub_run = _Run(time.perf_counter(), limit, None, counted=count is not None)
+        return _solve(sub, gen, sub_run, goal, count, False)
+
+    def record(score: float, arrival: float) -> None:
+        point = [time.perf_counter() - run.began, score, arrival / score if score > 0 else 0.0]
+        run.trace.append(point)
+        if run.progress is not None:
+            run.progress(*point)
+
+    return large.plan_large(
+        instance,
+        rng,
+        began=run.began,
+        time_limit=run.time_limit,
+        objective=objective,
+        iterations=iterations,
+        solve=solve,
+        weights=_node_weights(instance, every_node=False),
+        record=record,
+    )
 
 
 def _latency_phase(

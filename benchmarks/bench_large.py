@@ -1,0 +1,236 @@
+"""Benchmark of ``swarm`` at 20,000 to 100,000 waypoints (issue 14, "Scale to 100,000").
+
+Above :data:`~swarmsearch.planners._swarm_large.LARGE_NODES` nodes ``swarm`` plans region
+by region (:mod:`swarmsearch.planners._swarm_large`). Target: at 50,000 and 100,000
+nodes with 50 UAVs, a feasible plan within the limit, coverage >= 1.15 x GB's, peak
+memory < 4 GiB.
+
+Fields: uniform, and clustered (Gaussian clusters of ~500 nodes, sigma 2 % of the side,
+centres uniform), in a square of side ``20 m x sqrt(n)``; the source at the bottom-left
+corner; speed 10 m/s; unit scores. Budget rule: every UAV gets ``FRACTION`` x the
+estimated length of a tour through every node (Beardwood-Halton-Hammersley,
+``0.7124 sqrt(n A)``) / (UAVs x speed); for the uniform fields that puts GB at 40-65 %.
+
+Every run (GB, and swarm at each limit, objective ``coverage``) is its own subprocess,
+so its peak RSS (``ru_maxrss``) is its own (it includes Python, numpy, numba and the
+kernels' warm-up). Every plan is checked by ``Plan.violations()`` and for duplicate
+visits across UAVs; an infeasible plan counts as 0. The load average is recorded.
+
+Writes ``large.md`` and ``large.csv`` into a new temporary folder or ``--out DIR``;
+``--write`` replaces the committed ones (a full run only)::
+
+    nice -n 10 python benchmarks/bench_large.py --out /tmp/large
+    nice -n 10 python benchmarks/bench_large.py --write
+    python benchmarks/bench_large.py --quick --out /tmp/q   # 12,000 nodes, 3 s (a test)
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import resource
+import subprocess
+import sys
+import time
+from typing import Any
+
+import numpy as np
+
+from _results import add_options, output_dir, write_csv, write_text
+
+#: (field, nodes, UAVs) of a full run.
+CASES = [
+    ("uniform", 20_000, 10),
+    ("uniform", 20_000, 50),
+    ("clustered", 20_000, 50),
+    ("uniform", 50_000, 50),
+    ("clustered", 50_000, 50),
+    ("uniform", 100_000, 50),
+    ("clustered", 100_000, 50),
+]
+LIMITS = (30.0, 60.0)
+#: 20,000-node cases run at the first limit only (to keep the run short).
+SMALL_LIMITS = (30.0,)
+QUICK_CASES, QUICK_LIMITS = [("uniform", 12_000, 8), ("clustered", 12_000, 8)], (3.0,)
+SPEED, SPACING, FRACTION = 10.0, 20.0, {"uniform": 1.0, "clustered": 0.6}
+#: The issue's target: swarm's coverage at least this many times GB's.
+TARGET = 1.15
+
+
+def make_instance(field: str, n: int, uavs: int, seed: int = 0) -> Any:
+    """One benchmark field (see the module docstring)."""
+    from swarmsearch.instance import Instance
+
+    rng = np.random.default_rng(seed)
+    side = SPACING * math.sqrt(n)
+    if field == "uniform":
+        pts = rng.uniform(0.0, side, size=(n - 1, 2))
+    else:
+        centres = rng.uniform(0.0, side, size=(max(1, n // 500), 2))
+        which = rng.integers(0, len(centres), size=n - 1)
+        pts = np.clip(centres[which] + rng.normal(0.0, 0.02 * side, size=(n - 1, 2)), 0.0, side)
+    coords = np.vstack([[0.0, 0.0], pts])
+    budget = FRACTION[field] * 0.7124 * math.sqrt(n) * side / (uavs * SPEED)
+    return Instance(coords, source=0, speed=SPEED, budgets=[budget] * uavs, name=f"{field}-{n}")
+
+
+def one_run(spec: dict[str, Any]) -> dict[str, Any]:
+    """Plan one case in this process (the child's side) and measure it."""
+    from swarmsearch.planners import plan
+    from swarmsearch.planners.swarm import warmup
+
+    inst = make_instance(spec["field"], spec["nodes"], spec["uavs"])
+    if spec["method"] == "swarm":
+        warmup()
+        options: dict[str, Any] = {"time_limit": spec["limit"], "objective": "coverage"}
+    else:
+        options = {}
+    began = time.perf_counter()
+    p = plan(inst, spec["method"], rng=0, **options)
+    wall = time.perf_counter() - began
+    bad = p.violations()
+    inner = [v for t in p.tours for v in t[1:-1]]
+    if len(inner) != len(set(inner)):
+        bad.append("a node is visited twice")
+    if bad:
+        print(f"{spec}: infeasible plan, counted as 0: {bad[0]}", file=sys.stderr)
+    info = p.info
+    return {
+        "covered": 0 if bad else len(p.visited) - 1,
+        "wall_s": round(wall, 2),
+        "rss_gib": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20, 3),
+        "feasible": not bad,
+        "regions": int(info.get("decomposed", 0)),
+        "kept_gb": int(info.get("kept_gb", 0)),
+        "gb_s": float(info.get("gb_seconds", float("nan"))),
+        "load": round(os.getloadavg()[0], 2),
+    }
+
+
+def spawn(spec: dict[str, Any]) -> dict[str, Any]:
+    """Run :func:`one_run` in a fresh interpreter (its own peak RSS)."""
+    env = dict(os.environ)
+    out = subprocess.run(
+        [sys.executable, __file__, "--child", json.dumps(spec)],
+        capture_output=True,
+        text=True,
+        check=False,
+        env=env,
+    )
+    if out.returncode != 0:
+        raise RuntimeError(f"{spec}: the run failed:\n{out.stderr[-2000:]}")
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def run(cases: list[tuple[str, int, int]], limits: tuple[float, ...], quick: bool) -> list[dict]:
+    rows = []
+    for field, n, uavs in cases:
+        base = {"field": field, "nodes": n, "uavs": uavs}
+        gb = spawn({**base, "method": "gb"})
+        case_limits = limits if quick or n > 20_000 else SMALL_LIMITS
+        for limit in case_limits:
+            sw = spawn({**base, "method": "swarm", "limit": limit})
+            ratio = sw["covered"] / gb["covered"] if gb["covered"] else float("nan")
+            row = {
+                **base,
+                "gb_covered": gb["covered"],
+                "gb_coverage": round(gb["covered"] / (n - 1), 4),
+                "gb_s": gb["wall_s"],
+                "gb_rss_gib": gb["rss_gib"],
+                "limit_s": limit,
+                "swarm_covered": sw["covered"],
+                "swarm_coverage": round(sw["covered"] / (n - 1), 4),
+                "ratio": round(ratio, 4),
+                "wall_s": sw["wall_s"],
+                "wall_over_limit": round(sw["wall_s"] / limit, 4),
+                "rss_gib": sw["rss_gib"],
+                "feasible": gb["feasible"] and sw["feasible"],
+                "regions": sw["regions"],
+                "kept_gb": sw["kept_gb"],
+                "gb_in_swarm_s": sw["gb_s"],
+                "load": sw["load"],
+            }
+            rows.append(row)
+            print(row, flush=True)
+    return rows
+
+
+def allowed(limit: float) -> float:
+    """The longest wall time the contract allows for ``limit``."""
+    return limit + max(0.05 * limit, 0.05)
+
+
+def report(rows: list[dict], command: str, minutes: float) -> str:
+    lines = [
+        "# swarm at 20,000-100,000 waypoints (issue 14)",
+        "",
+        f"Command: `{command}` ({minutes:.1f} min wall, 2 shared cores). Fields: uniform and "
+        "clustered (Gaussian clusters of ~500 nodes), side 20 m x sqrt(n), source at a "
+        "corner, 10 m/s, unit scores; budget per UAV = "
+        f"{FRACTION['uniform']:g} (uniform) or {FRACTION['clustered']:g} (clustered) x "
+        "0.7124 sqrt(n A) / (UAVs x 10 m/s). Objective `coverage`; covered = nodes visited "
+        "(source excluded), 0 if the plan fails `Plan.violations()` or visits a node twice. "
+        "Each run in its own process: RSS = its peak `ru_maxrss` (Python, numpy, numba "
+        "included); load = 1-minute load average after the run. regions = searched "
+        "regions (kept = regions whose search did not beat GB's tours, or had no time); "
+        "gb in swarm = seconds of the call spent in GB before the regions.",
+        "",
+        "| field | nodes | UAVs | GB covered (%, s) | limit | swarm covered (%) | swarm / GB "
+        "| wall s (/ limit) | RSS GiB | regions (kept) | gb in swarm s | load |",
+        "|---" * 12 + "|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['field']} | {r['nodes']:,} | {r['uavs']} | {r['gb_covered']:,} "
+            f"({r['gb_coverage']:.1%}, {r['gb_s']:.1f}) | {r['limit_s']:g} | "
+            f"{r['swarm_covered']:,} ({r['swarm_coverage']:.1%}) | **{r['ratio']:.3f}** | "
+            f"{r['wall_s']:.2f} ({r['wall_over_limit']:.3f}) | {r['rss_gib']:.2f} | "
+            f"{r['regions']} ({r['kept_gb']}) | {r['gb_in_swarm_s']:.1f} | {r['load']} |"
+        )
+    big = [r for r in rows if r["nodes"] >= 50_000]
+    on_time = all(r["wall_s"] <= allowed(r["limit_s"]) for r in rows)
+    lines += [
+        "",
+        f"- every plan feasible: **{'yes' if all(r['feasible'] for r in rows) else 'no'}**",
+        f"- every swarm call within limit + max(5 %, 50 ms): **{'yes' if on_time else 'no'}**",
+        f"- peak RSS: **{max(r['rss_gib'] for r in rows):.2f} GiB** (target < 4 GiB)",
+    ]
+    if big:
+        met = [r for r in big if r["ratio"] >= TARGET]
+        lines.append(
+            f"- swarm >= {TARGET} x GB at 50,000 and 100,000 nodes: {len(met)} of {len(big)} "
+            "runs ("
+            + ", ".join(
+                f"{r['field']} {r['nodes']:,} @{r['limit_s']:g} s: {r['ratio']:.3f}" for r in big
+            )
+            + ")"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    add_options(parser)
+    parser.add_argument(
+        "--quick", action="store_true", help="two 12,000-node fields at 3 s (for the test)"
+    )
+    parser.add_argument("--child", help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    if args.child is not None:
+        print(json.dumps(one_run(json.loads(args.child))))
+        return 0
+    folder = output_dir(parser, args, ["--quick"] if args.quick else [])
+    began = time.perf_counter()
+    cases, limits = (QUICK_CASES, QUICK_LIMITS) if args.quick else (CASES, LIMITS)
+    rows = run(cases, limits, args.quick)
+    command = "python benchmarks/bench_large.py " + " ".join(argv or sys.argv[1:])
+    minutes = (time.perf_counter() - began) / 60
+    write_text(folder, "large.md", report(rows, command.strip(), minutes))
+    write_csv(folder, "large.csv", rows)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,352 @@
+"""``swarm`` above :data:`LARGE_NODES` nodes: decomposition into one dense search per UAV.
+
+The search of :mod:`swarmsearch.planners.swarm` works on n x n cost matrices, which at
+100,000 nodes would need 80 GB. Above ``LARGE_NODES`` it runs instead on regions small
+enough for them, one per UAV (or per group of ``group`` UAVs):
+
+1. **GB** on the whole instance, with the k-d tree (:class:`~swarmsearch.planners.
+   _nearest.SpatialNearest`: no n x n anything). It is the floor, so it may take the whole
+   time limit (past it GB's tours fly home, still within their budgets:
+   ``info["gb_cut_short"]``); the regions get what it leaves.
+2. **Regions.** Every node on a GB tour belongs to that tour's UAV; every other node
+   that counts goes to the UAV whose GB tour passes nearest (a k-d tree over the visited
+   nodes), if that UAV can reach it and fly home. A region keeps at most
+   ``REGION_NODES`` nodes: its GB tour's and then the nearest others. So every UAV's
+   region holds its GB tour, and the regions are disjoint.
+3. **Searches.** Each region is a sub-instance (the source, the group's start nodes and
+   the region's nodes; the same flight model: speeds, wind, airspace, terrain, waypoint
+   time) planned by the dense search with the objective asked for, on a share of the time
+   left proportional to the region's size (each sub-search has its own clock; what one
+   leaves unused goes to the next). A region whose search does not beat its GB tours
+   (score, then time or latency) keeps them: the plan is never below GB's.
+4. The union of the regions' tours, mapped back to the instance's node ids, is the plan
+   (feasible: disjoint regions, each tour within its UAV's budget).
+
+What it cannot do: move nodes between regions (two UAVs whose regions touch never trade
+their borders), and a GB tour longer than ``REGION_NODES`` nodes is kept as it is (a
+fleet of very few UAVs at 100,000 nodes). The cover-all objectives (``total-time``,
+``makespan``) need the whole instance in one search: they are refused above
+``LARGE_NODES`` (:class:`~swarmsearch.errors.UnsupportedError`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from swarmsearch.errors import UnsupportedError
+from swarmsearch.instance import Instance
+from swarmsearch.planners.greedy import greedy_best
+from swarmsearch.planners.registry import Output
+
+logger = logging.getLogger("swarmsearch")
+
+#: Above this many nodes ``swarm`` decomposes (at most, it plans on n x n matrices).
+LARGE_NODES = 10_000
+#: Largest instance ``swarm`` accepts (measured: 100,000 nodes and 50 UAVs peak at ~0.5 GiB).
+MAX_NODES = 100_000
+#: Objectives the decomposition supports.
+LARGE_OBJECTIVES = ("latency", "coverage")
+#: Most nodes in one region (its dense search needs 8 bytes x REGION_NODES^2 per UAV speed).
+REGION_NODES = 3200
+#: UAVs per region (their GB tours neighbours by angle from the source); ``None``: as
+#: many as fit in REGION_TARGET nodes.
+GROUP: int | None = None
+#: A group takes UAVs while their nodes stay within this many. Larger regions search
+#: better, smaller ones are quicker to set up (O(m^2)): uniform 20,000 nodes, 50 UAVs
+#: @30 s, groups of 1, 5 and 10 UAVs (~400, ~1,700, ~3,200 nodes): 1.12, 1.24, 1.28 x GB,
+#: 3,000 nodes: 1.29; at 100,000 nodes @60 s (load 3-5) 3,000 nodes gave 1.05 (a third of
+#: the regions too short for their set-up), 1,500 gave 1.10.
+REGION_TARGET = 2000
+#: A sub-search gets this share of its slice of the time left (the rest absorbs the
+#: contract's slack of each sub-search); a slice shorter than MIN_SLICE s is not searched.
+SLICE_SHARE, MIN_SLICE = 0.92, 0.02
+#: Seconds (or a share of the limit, whichever is larger) kept back for putting the plan
+#: together after the last region.
+FINISH_SECONDS, FINISH_SHARE = 0.05, 0.01
+
+#: ``solve(sub_instance, rng, time_limit, objective, iterations) -> Output``: the dense
+#: search on one region (its own clock starts when it is called).
+SubSolve = Callable[[Instance, np.random.Generator, float | None, str, int | None], Output]
+
+
+def check_objective(instance: Instance, objective: str) -> None:
+    """Refuse a cover-all objective above :data:`LARGE_NODES` nodes, naming those that work."""
+    if instance.n > LARGE_NODES and objective not in LARGE_OBJECTIVES:
+        raise UnsupportedError(
+            f"swarm: objective {objective!r} needs one search over every node, which swarm "
+            f"does on n x n cost matrices up to {LARGE_NODES} nodes; this instance has "
+            f"{instance.n}: use objective {' or '.join(LARGE_OBJECTIVES)} (regions searched "
+            "one by one)"
+        )
+
+
+@dataclasses.dataclass
+class _Marks:
+    """What a set of tours scores, flies and weighs in arrival times (planner's view)."""
+
+    score: float
+    time: float
+    arrival: float  # sum of weight x arrival time over the counted visits
+
+    def better_than(self, other: _Marks, objective: str) -> bool:
+        """Ranked by score, then by time (coverage) or weighted arrivals (latency)."""
+        tol = 1e-9 * max(1.0, abs(other.score))
+        if self.score > other.score + tol:
+            return True
+        if self.score < other.score - tol:
+            return False
+        second = self.arrival if objective == "latency" else self.time
+        first = other.arrival if objective == "latency" else other.time
+        return second < first
+
+
+def _marks(inst: Instance, uavs: list[int], tours: list[list[int]], weights: np.ndarray) -> _Marks:
+    """:class:`_Marks` of UAV ``uavs[q]`` flying ``tours[q]`` in ``inst`` (global ids)."""
+    score = total = arrival = 0.0
+    seen: set[int] = set()
+    for k, tour in zip(uavs, tours):
+        idx = np.asarray(tour, dtype=np.intp)
+        if len(idx) < 2:
+            continue
+        legs = inst.leg_times(inst.coords[idx[:-1]], inst.coords[idx[1:]], k)
+        later = idx[1:]
+        counts = (later != inst.source) & (later != idx[:-1])
+        # reached after the legs and the waypoint time of every earlier arrival
+        reach = np.cumsum(legs) + inst.waypoint_time * (np.cumsum(counts) - counts)
+        total += float(legs.sum() + inst.waypoint_time * counts.sum())
+        for v, t in zip(later.tolist(), reach.tolist()):
+            if v not in seen and weights[v] > 0:
+                seen.add(v)
+                score += float(weights[v])
+                arrival += float(weights[v]) * t
+    return _Marks(score, total, arrival)
+
+
+def _owners(
+    instance: Instance, gb: list[list[int]], weights: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Each node's UAV (-1: none) and its distance to that UAV's GB tour's nodes.
+
+    A node on a GB tour is its UAV's (distance 0); an unvisited node that counts goes to
+    the UAV whose GB tour passes nearest (a k-d tree over the visited nodes) if that UAV
+    can reach it and fly home. The source and the start nodes are nobody's.
+    """
+    n, s = instance.n, instance.source
+    owner = np.full(n, -1, dtype=np.int64)
+    for k, tour in enumerate(gb):
+        owner[np.asarray(tour[1:-1], dtype=np.intp)] = k
+    fixed = np.zeros(n, dtype=bool)
+    fixed[s] = True
+    fixed[list(instance.starts)] = True
+    owner[fixed] = -1
+    visited = np.flatnonzero(owner >= 0)
+    free = np.flatnonzero((owner < 0) & ~fixed & (weights > 0))
+    near = np.full(n, np.inf)
+    near[visited] = 0.0
+    if len(visited) and len(free):
+        dist, nearest = cKDTree(instance.coords[visited]).query(instance.coords[free])
+        who = owner[visited[nearest]]
+        ok = np.zeros(len(free), dtype=bool)
+        for k in np.unique(who).tolist():
+            mine = np.flatnonzero(who == k)
+            v = free[mine]
+            there = instance.leg_times(instance.coords[instance.starts[k]], instance.coords[v], k)
+            back = instance.leg_times(instance.coords[v], instance.coords[s], k)
+            ok[mine] = there + instance.waypoint_time + back <= instance.budgets[k]
+        owner[free[ok]] = who[ok]
+        near[free[ok]] = dist[ok]
+    return owner, near
+
+
+def _groups(
+    instance: Instance, gb: list[list[int]], owner: np.ndarray, size: int | None
+) -> list[list[int]]:
+    """The UAVs in groups with neighbouring GB tours (by the angle of each tour's centroid
+    seen from the source): ``size`` UAVs each, or (``None``) as many as fit in
+    ``REGION_TARGET`` nodes."""
+    count = np.bincount(owner[owner >= 0], minlength=instance.n_uavs)
+    s = instance.coords[instance.source]
+    angle = []
+    for tour in gb:
+        d = instance.coords[np.asarray(tour, dtype=np.intp)].mean(axis=0) - s
+        angle.append(float(np.arctan2(d[1], d[0])))
+    order = sorted(range(instance.n_uavs), key=lambda k: (angle[k], k))
+    groups: list[list[int]] = []
+    nodes = 0
+    for k in order:
+        if not groups or (
+            len(groups[-1]) >= size if size is not None else nodes + count[k] > REGION_TARGET
+        ):
+            groups.append([])
+            nodes = 0
+        groups[-1].append(k)
+        nodes += int(count[k])
+    return groups
+
+
+def _regions(owner: np.ndarray, near: np.ndarray, groups: list[list[int]]) -> list[np.ndarray]:
+    """Each group's nodes, cut to ``REGION_NODES`` by dropping the farthest unvisited ones
+    (never its GB tours' nodes). Disjoint, without the source or any start node."""
+    group_of = np.full(sum(map(len, groups)), -1)
+    for g, members in enumerate(groups):
+        group_of[members] = g
+    label = np.where(owner >= 0, group_of[np.maximum(owner, 0)], -1)
+    order = np.argsort(label, kind="stable")
+    bounds = np.searchsorted(label[order], np.arange(len(groups) + 1))
+    out = []
+    for g in range(len(groups)):
+        nodes = order[bounds[g] : bounds[g + 1]]
+        if len(nodes) > REGION_NODES:
+            keep = max(REGION_NODES, int(np.count_nonzero(near[nodes] == 0)))
+            nodes = nodes[np.argsort(near[nodes], kind="stable")[:keep]]
+        out.append(np.sort(nodes))
+    return out
+
+
+def _sub_instance(
+    instance: Instance, uavs: list[int], nodes: np.ndarray
+) -> tuple[Instance, np.ndarray]:
+    """The instance of one region: the source (node 0), the UAVs' start nodes, ``nodes``.
+
+    Returns the sub-instance and its node ids in ``instance``.
+    """
+    s = instance.source
+    own_starts = [instance.starts[k] for k in uavs if instance.starts[k] != s]
+    ids = np.concatenate([[s], np.unique(np.asarray(own_starts, dtype=np.int64)), nodes]).astype(
+        np.int64
+    )
+    local = {int(v): q for q, v in enumerate(ids.tolist())}
+    sub = instance.replace(
+        coords=instance.coords[ids],
+        source=0,
+        budgets=[instance.budgets[k] for k in uavs],
+        scores=instance.scores[ids],
+        starts=[local[instance.starts[k]] for k in uavs],
+        speeds=[instance.speeds[k] for k in uavs],
+        takeoff_time=[instance.takeoff_time[k] for k in uavs],
+        landing_time=[instance.landing_time[k] for k in uavs],
+        name=f"{instance.name} (region)".strip(),
+        meta=None,
+    )
+    return sub, ids
+
+
+def plan_large(
+    instance: Instance,
+    rng: np.random.Generator,
+    *,
+    began: float,
+    time_limit: float | None,
+    objective: str,
+    iterations: int | None,
+    solve: SubSolve,
+    weights: np.ndarray,
+    group: int | None = None,
+    record: Callable[[float, float], None] | None = None,
+) -> Output:
+    """Plan a large instance region by region (the module docstring).
+
+    Parameters
+    ----------
+    instance
+        The planner's instance (budgets less take-off, landing and reserve).
+    rng
+        Seeds the sub-searches.
+    began
+        ``time.perf_counter()`` when the call began: ``time_limit`` counts from it.
+    time_limit
+        Seconds for the whole call (ignored with ``iterations``: each region's search
+        then runs exactly that many iterations, and GB runs to its end).
+    objective
+        ``latency`` or ``coverage``.
+    iterations
+        Iterations of each region's search phases, or ``None``.
+    solve
+        The dense search on one region.
+    weights
+        What each node counts for (0 at the source and the start nodes).
+    group
+        UAVs per region.
+    record
+        Called with (score, weighted arrival sum) of the plan so far after each region.
+    """
+    timed = time_limit is not None and iterations is None
+    limit = float(time_limit) if time_limit is not None else 0.0
+    end = began + limit
+    finish = max(FINISH_SECONDS, FINISH_SHARE * limit)
+    # GB is the floor: it may take the whole limit (only then are its tours cut short)
+    gb_deadline = end - finish if timed else None
+    gb_out = greedy_best(instance, rng=rng, time_limit=None, dense=False, deadline=gb_deadline)
+    gb = [list(t) for t in gb_out.tours]
+    gb_seconds = time.perf_counter() - began
+    owner, near = _owners(instance, gb, weights)
+    groups = _groups(instance, gb, owner, GROUP if group is None else group)
+    regions = _regions(owner, near, groups)
+    tours = [list(t) for t in gb]
+    sizes = [len(r) for r in regions]
+    info: dict[str, Any] = {
+        "objective": objective,
+        "seed": "gb",
+        "decomposed": len(groups),
+        "gb_seconds": round(gb_seconds, 3),
+        "regions": [],
+    }
+    if gb_out.info and gb_out.info.get("cut_short"):
+        info["gb_cut_short"] = True
+    kept = 0
+    total = _marks(instance, list(range(instance.n_uavs)), tours, weights)
+    if record is not None:
+        record(total.score, total.arrival)
+    for g, (uavs, nodes) in enumerate(zip(groups, regions)):
+        entry: dict[str, Any] = {"uavs": [k + 1 for k in uavs], "nodes": len(nodes)}
+        info["regions"].append(entry)
+        gb_tours = [gb[k] for k in uavs]
+        if not len(nodes) or sum(len(t) - 2 for t in gb_tours) > REGION_NODES:
+            entry["kept"] = "gb"
+            kept += 1
+            continue
+        share: float | None = None
+        if timed:
+            left = end - finish - time.perf_counter()
+            share = SLICE_SHARE * left * len(nodes) / max(1, sum(sizes[g:]))
+            if share < MIN_SLICE:
+                entry["kept"] = "gb"
+                entry["limit"] = 0.0
+                kept += 1
+                continue
+            entry["limit"] = round(share, 4)
+        sub, ids = _sub_instance(instance, uavs, nodes)
+        out = solve(sub, rng, share, objective, iterations)
+        found = [ids[np.asarray(t, dtype=np.intp)].tolist() for t in out.tours]
+        before = _marks(instance, uavs, gb_tours, weights)
+        after = _marks(instance, uavs, found, weights)
+        sub_info = out.info or {}
+        entry["iterations"] = int(sub_info.get("iterations", 0))
+        if "set_up" in sub_info:
+            entry["set_up"] = sub_info["set_up"]
+        if after.better_than(before, objective):
+            for k, t in zip(uavs, found):
+                tours[k] = t
+            entry["gain"] = after.score - before.score
+            total = _Marks(
+                total.score + after.score - before.score,
+                total.time + after.time - before.time,
+                total.arrival + after.arrival - before.arrival,
+            )
+            if record is not None:
+                record(total.score, total.arrival)
+        else:
+            entry["kept"] = "gb"
+            kept += 1
+    info["kept_gb"] = kept
+    info["iterations"] = sum(int(e.get("iterations", 0)) for e in info["regions"])
+    if objective == "latency":
+        info["latency_phase"] = "per region"
+    return Output(tours, info)
