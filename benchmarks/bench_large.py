@@ -9,7 +9,8 @@ Fields: uniform, and clustered (Gaussian clusters of ~500 nodes, sigma 2 % of th
 centres uniform), in a square of side ``20 m x sqrt(n)``; the source at the bottom-left
 corner; speed 10 m/s; unit scores. Budget rule: every UAV gets ``FRACTION`` x the
 estimated length of a tour through every node (Beardwood-Halton-Hammersley,
-``0.7124 sqrt(n A)``) / (UAVs x speed); for the uniform fields that puts GB at 40-65 %.
+``0.7124 sqrt(n A)``) / (UAVs x speed), ``FRACTION`` 1.0 (uniform) and 1.1 (clustered):
+GB covers ~40 % at 20,000 nodes and 50 UAVs to ~65-75 % at 100,000 (calibrated on GB).
 
 Every run (GB, and swarm at each limit, objective ``coverage``) is its own subprocess,
 so its peak RSS (``ru_maxrss``) is its own (it includes Python, numpy, numba and the
@@ -54,7 +55,7 @@ LIMITS = (30.0, 60.0)
 #: 20,000-node cases run at the first limit only (to keep the run short).
 SMALL_LIMITS = (30.0,)
 QUICK_CASES, QUICK_LIMITS = [("uniform", 12_000, 8), ("clustered", 12_000, 8)], (3.0,)
-SPEED, SPACING, FRACTION = 10.0, 20.0, {"uniform": 1.0, "clustered": 0.6}
+SPEED, SPACING, FRACTION = 10.0, 20.0, {"uniform": 1.0, "clustered": 1.1}
 #: The issue's target: swarm's coverage at least this many times GB's.
 TARGET = 1.15
 

@@ -10,9 +10,11 @@ enough for them, one per UAV (or per group of ``group`` UAVs):
    ``info["gb_cut_short"]``); the regions get what it leaves.
 2. **Regions.** Every node on a GB tour belongs to that tour's UAV; every other node
    that counts goes to the UAV whose GB tour passes nearest (a k-d tree over the visited
-   nodes), if that UAV can reach it and fly home. A region keeps at most
-   ``REGION_NODES`` nodes: its GB tour's and then the nearest others. So every UAV's
-   region holds its GB tour, and the regions are disjoint.
+   nodes), if that UAV can reach it and fly home. UAVs whose tours neighbour (by angle
+   from the source) are grouped while their nodes stay within a target size (smaller when
+   the time per node is short, ``REGION_RATE``); a region keeps at most ``REGION_CAP``
+   times that: its GB tours' nodes, then the nearest others. So every group's region
+   holds its GB tours, and the regions are disjoint.
 3. **Searches.** Each region is a sub-instance (the source, the group's start nodes and
    the region's nodes; the same flight model: speeds, wind, airspace, terrain, waypoint
    time) planned by the dense search with the objective asked for, on a share of the time
@@ -23,8 +25,8 @@ enough for them, one per UAV (or per group of ``group`` UAVs):
    (feasible: disjoint regions, each tour within its UAV's budget).
 
 What it cannot do: move nodes between regions (two UAVs whose regions touch never trade
-their borders), and a GB tour longer than ``REGION_NODES`` nodes is kept as it is (a
-fleet of very few UAVs at 100,000 nodes). The cover-all objectives (``total-time``,
+their borders), and a GB tour longer than a region's cap is kept as it is (a fleet of very
+few UAVs at 100,000 nodes). The cover-all objectives (``total-time``,
 ``makespan``) need the whole instance in one search: they are refused above
 ``LARGE_NODES`` (:class:`~swarmsearch.errors.UnsupportedError`).
 """
@@ -53,17 +55,18 @@ LARGE_NODES = 10_000
 MAX_NODES = 100_000
 #: Objectives the decomposition supports.
 LARGE_OBJECTIVES = ("latency", "coverage")
-#: Most nodes in one region (its dense search needs 8 bytes x REGION_NODES^2 per UAV speed).
-REGION_NODES = 3200
 #: UAVs per region (their GB tours neighbours by angle from the source); ``None``: as
 #: many as fit in REGION_TARGET nodes.
 GROUP: int | None = None
-#: A group takes UAVs while their nodes stay within this many. Larger regions search
-#: better, smaller ones are quicker to set up (O(m^2)): uniform 20,000 nodes, 50 UAVs
-#: @30 s, groups of 1, 5 and 10 UAVs (~400, ~1,700, ~3,200 nodes): 1.12, 1.24, 1.28 x GB,
-#: 3,000 nodes: 1.29; at 100,000 nodes @60 s (load 3-5) 3,000 nodes gave 1.05 (a third of
-#: the regions too short for their set-up), 1,500 gave 1.10.
-REGION_TARGET = 2000
+#: A group takes UAVs while their nodes stay within a target: REGION_TARGET nodes (with
+#: ``iterations``), or with a time limit REGION_RATE x (seconds left after GB) / (nodes in
+#: all regions), between REGION_TARGET / 6 and REGION_TARGET; a region holds at most
+#: REGION_CAP x its target. Larger regions search better, smaller ones are quicker to
+#: set up (O(m^2) in a slice of the time O(m)): uniform 20,000 nodes, 50 UAVs @30 s,
+#: groups of 1, 5 and 10 UAVs (~400, ~1,700, ~3,200 nodes): 1.12, 1.24, 1.28 x GB, a
+#: target of 3,000: 1.29; at 100,000 nodes @60 s (load 3-5) 3,000 gave 1.05 (a third
+#: of the regions too short for their set-up, kept GB's), 1,500 gave 1.10.
+REGION_TARGET, REGION_RATE, REGION_CAP = 3000, 2.0e6, 1.6
 #: A sub-search gets this share of its slice of the time left (the rest absorbs the
 #: contract's slack of each sub-search); a slice shorter than MIN_SLICE s is not searched.
 SLICE_SHARE, MIN_SLICE = 0.92, 0.02
@@ -166,11 +169,11 @@ def _owners(
 
 
 def _groups(
-    instance: Instance, gb: list[list[int]], owner: np.ndarray, size: int | None
+    instance: Instance, gb: list[list[int]], owner: np.ndarray, size: int | None, target: int
 ) -> list[list[int]]:
     """The UAVs in groups with neighbouring GB tours (by the angle of each tour's centroid
-    seen from the source): ``size`` UAVs each, or (``None``) as many as fit in
-    ``REGION_TARGET`` nodes."""
+    seen from the source): ``size`` UAVs each, or (``None``) as many as fit in ``target``
+    nodes."""
     count = np.bincount(owner[owner >= 0], minlength=instance.n_uavs)
     s = instance.coords[instance.source]
     angle = []
@@ -182,7 +185,7 @@ def _groups(
     nodes = 0
     for k in order:
         if not groups or (
-            len(groups[-1]) >= size if size is not None else nodes + count[k] > REGION_TARGET
+            len(groups[-1]) >= size if size is not None else nodes + count[k] > target
         ):
             groups.append([])
             nodes = 0
@@ -191,9 +194,11 @@ def _groups(
     return groups
 
 
-def _regions(owner: np.ndarray, near: np.ndarray, groups: list[list[int]]) -> list[np.ndarray]:
-    """Each group's nodes, cut to ``REGION_NODES`` by dropping the farthest unvisited ones
-    (never its GB tours' nodes). Disjoint, without the source or any start node."""
+def _regions(
+    owner: np.ndarray, near: np.ndarray, groups: list[list[int]], cap: int
+) -> list[np.ndarray]:
+    """Each group's nodes, cut to ``cap`` by dropping the farthest unvisited ones (never
+    its GB tours' nodes). Disjoint, without the source or any start node."""
     group_of = np.full(sum(map(len, groups)), -1)
     for g, members in enumerate(groups):
         group_of[members] = g
@@ -203,8 +208,8 @@ def _regions(owner: np.ndarray, near: np.ndarray, groups: list[list[int]]) -> li
     out = []
     for g in range(len(groups)):
         nodes = order[bounds[g] : bounds[g + 1]]
-        if len(nodes) > REGION_NODES:
-            keep = max(REGION_NODES, int(np.count_nonzero(near[nodes] == 0)))
+        if len(nodes) > cap:
+            keep = max(cap, int(np.count_nonzero(near[nodes] == 0)))
             nodes = nodes[np.argsort(near[nodes], kind="stable")[:keep]]
         out.append(np.sort(nodes))
     return out
@@ -287,8 +292,14 @@ def plan_large(
     gb = [list(t) for t in gb_out.tours]
     gb_seconds = time.perf_counter() - began
     owner, near = _owners(instance, gb, weights)
-    groups = _groups(instance, gb, owner, GROUP if group is None else group)
-    regions = _regions(owner, near, groups)
+    target = REGION_TARGET
+    if timed:
+        left = end - finish - time.perf_counter()
+        assigned = max(1, int(np.count_nonzero(owner >= 0)))
+        target = int(np.clip(REGION_RATE * left / assigned, REGION_TARGET // 6, REGION_TARGET))
+    cap = int(REGION_CAP * target)
+    groups = _groups(instance, gb, owner, GROUP if group is None else group, target)
+    regions = _regions(owner, near, groups, cap)
     tours = [list(t) for t in gb]
     sizes = [len(r) for r in regions]
     info: dict[str, Any] = {
@@ -296,6 +307,7 @@ def plan_large(
         "seed": "gb",
         "decomposed": len(groups),
         "gb_seconds": round(gb_seconds, 3),
+        "region_target": target,
         "regions": [],
     }
     if gb_out.info and gb_out.info.get("cut_short"):
@@ -308,14 +320,16 @@ def plan_large(
         entry: dict[str, Any] = {"uavs": [k + 1 for k in uavs], "nodes": len(nodes)}
         info["regions"].append(entry)
         gb_tours = [gb[k] for k in uavs]
-        if not len(nodes) or sum(len(t) - 2 for t in gb_tours) > REGION_NODES:
+        if not len(nodes) or sum(len(t) - 2 for t in gb_tours) > cap:
             entry["kept"] = "gb"
             kept += 1
             continue
         share: float | None = None
         if timed:
-            left = end - finish - time.perf_counter()
+            now = time.perf_counter()
+            left = end - finish - now
             share = SLICE_SHARE * left * len(nodes) / max(1, sum(sizes[g:]))
+            entry["at"] = round(now - began, 4)  # when its slice began (s into the call)
             if share < MIN_SLICE:
                 entry["kept"] = "gb"
                 entry["limit"] = 0.0
