@@ -51,10 +51,14 @@ CASES = [
     ("uniform", 100_000, 50),
     ("clustered", 100_000, 50),
 ]
-LIMITS = (30.0, 60.0)
-#: 20,000-node cases run at the first limit only (to keep the run short).
-SMALL_LIMITS = (30.0,)
-QUICK_CASES, QUICK_LIMITS = [("uniform", 12_000, 8), ("clustered", 12_000, 8)], (3.0,)
+#: swarm's time limits by size (s): 20,000-node cases at 30 s only, to keep the run short.
+LIMITS: dict[int, tuple[float, ...]] = {
+    20_000: (30.0,),
+    50_000: (30.0, 60.0),
+    100_000: (30.0, 60.0, 120.0),
+}
+QUICK_CASES = [("uniform", 12_000, 8), ("clustered", 12_000, 8)]
+QUICK_LIMITS: dict[int, tuple[float, ...]] = {12_000: (3.0,)}
 SPEED, SPACING, FRACTION = 10.0, 20.0, {"uniform": 1.0, "clustered": 1.1}
 #: The issue's target: swarm's coverage at least this many times GB's.
 TARGET = 1.15
@@ -125,13 +129,12 @@ def spawn(spec: dict[str, Any]) -> dict[str, Any]:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def run(cases: list[tuple[str, int, int]], limits: tuple[float, ...], quick: bool) -> list[dict]:
+def run(cases: list[tuple[str, int, int]], limits: dict[int, tuple[float, ...]]) -> list[dict]:
     rows = []
     for field, n, uavs in cases:
         base = {"field": field, "nodes": n, "uavs": uavs}
         gb = spawn({**base, "method": "gb"})
-        case_limits = limits if quick or n > 20_000 else SMALL_LIMITS
-        for limit in case_limits:
+        for limit in limits[n]:
             sw = spawn({**base, "method": "swarm", "limit": limit})
             ratio = sw["covered"] / gb["covered"] if gb["covered"] else float("nan")
             row = {
@@ -225,7 +228,7 @@ def main(argv: list[str] | None = None) -> int:
     folder = output_dir(parser, args, ["--quick"] if args.quick else [])
     began = time.perf_counter()
     cases, limits = (QUICK_CASES, QUICK_LIMITS) if args.quick else (CASES, LIMITS)
-    rows = run(cases, limits, args.quick)
+    rows = run(cases, limits)
     command = "python benchmarks/bench_large.py " + " ".join(argv or sys.argv[1:])
     minutes = (time.perf_counter() - began) / 60
     write_text(folder, "large.md", report(rows, command.strip(), minutes))

@@ -34,6 +34,7 @@ few UAVs at 100,000 nodes). The cover-all objectives (``total-time``,
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import logging
 import time
 from collections.abc import Callable
@@ -65,8 +66,16 @@ GROUP: int | None = None
 #: set up (O(m^2) in a slice of the time O(m)): uniform 20,000 nodes, 50 UAVs @30 s,
 #: groups of 1, 5 and 10 UAVs (~400, ~1,700, ~3,200 nodes): 1.12, 1.24, 1.28 x GB, a
 #: target of 3,000: 1.29; at 100,000 nodes @60 s (load 3-5) 3,000 gave 1.05 (a third
-#: of the regions too short for their set-up, kept GB's), 1,500 gave 1.10.
-REGION_TARGET, REGION_RATE, REGION_CAP = 3000, 2.0e6, 1.6
+#: of the regions too short for their set-up, kept GB's), 1,500 gave 1.10; uniform 50,000
+#: nodes, 50 UAVs @30 s (load 5-8): REGION_RATE 4e6, 2e6, 1e6: 1.095, 1.118, 1.138 x GB.
+REGION_TARGET, REGION_RATE, REGION_CAP = 3000, 1.0e6, 1.6
+#: A region always holds its GB tours' nodes and up to a quarter more, but never more
+#: than MAX_REGION nodes (a group whose GB tours have more keeps them: 8 bytes x
+#: MAX_REGION^2 = 288 MB a matrix).
+MAX_REGION = 6000
+#: How the nodes off the GB tours are shared: to the UAV whose tour passes nearest
+#: ("nearest"), or to the group whose angular sector holds them ("angle").
+ASSIGN = "angle"
 #: A sub-search gets this share of its slice of the time left (the rest absorbs the
 #: contract's slack of each sub-search); a slice shorter than MIN_SLICE s is not searched.
 SLICE_SHARE, MIN_SLICE = 0.92, 0.02
@@ -164,8 +173,52 @@ def _owners(
             back = instance.leg_times(instance.coords[v], instance.coords[s], k)
             ok[mine] = there + instance.waypoint_time + back <= instance.budgets[k]
         owner[free[ok]] = who[ok]
-        near[free[ok]] = dist[ok]
+        near[free] = dist
     return owner, near
+
+
+def _centroid_angles(instance: Instance, gb: list[list[int]]) -> list[float]:
+    """The angle of each GB tour's centroid seen from the source."""
+    s = instance.coords[instance.source]
+    out = []
+    for tour in gb:
+        d = instance.coords[np.asarray(tour, dtype=np.intp)].mean(axis=0) - s
+        out.append(float(np.arctan2(d[1], d[0])))
+    return out
+
+
+def _by_angle(
+    instance: Instance,
+    gb: list[list[int]],
+    groups: list[list[int]],
+    owner: np.ndarray,
+    near: np.ndarray,
+) -> np.ndarray:
+    """The owners with every node off the GB tours given to the group whose angular
+    sector (seen from the source, between its tours' centroids) holds it, to a UAV of
+    the group that can reach it and fly home (else to nobody)."""
+    s = instance.source
+    angle = _centroid_angles(instance, gb)
+    bounds = [
+        0.5 * (max(angle[k] for k in a) + min(angle[k] for k in b))
+        for a, b in itertools.pairwise(groups)
+    ]
+    out = owner.copy()
+    free = np.flatnonzero((near > 0) & np.isfinite(near))
+    out[free] = -1
+    d = instance.coords[free] - instance.coords[s]
+    sector = np.searchsorted(np.asarray(bounds), np.arctan2(d[:, 1], d[:, 0]))
+    for g, members in enumerate(groups):
+        v = free[sector == g]
+        for k in members:
+            if not len(v):
+                break
+            there = instance.leg_times(instance.coords[instance.starts[k]], instance.coords[v], k)
+            back = instance.leg_times(instance.coords[v], instance.coords[s], k)
+            ok = there + instance.waypoint_time + back <= instance.budgets[k]
+            out[v[ok]] = k
+            v = v[~ok]
+    return out
 
 
 def _groups(
@@ -175,11 +228,7 @@ def _groups(
     seen from the source): ``size`` UAVs each, or (``None``) as many as fit in ``target``
     nodes."""
     count = np.bincount(owner[owner >= 0], minlength=instance.n_uavs)
-    s = instance.coords[instance.source]
-    angle = []
-    for tour in gb:
-        d = instance.coords[np.asarray(tour, dtype=np.intp)].mean(axis=0) - s
-        angle.append(float(np.arctan2(d[1], d[0])))
+    angle = _centroid_angles(instance, gb)
     order = sorted(range(instance.n_uavs), key=lambda k: (angle[k], k))
     groups: list[list[int]] = []
     nodes = 0
@@ -197,8 +246,9 @@ def _groups(
 def _regions(
     owner: np.ndarray, near: np.ndarray, groups: list[list[int]], cap: int
 ) -> list[np.ndarray]:
-    """Each group's nodes, cut to ``cap`` by dropping the farthest unvisited ones (never
-    its GB tours' nodes). Disjoint, without the source or any start node."""
+    """Each group's nodes, cut to ``cap`` (or its GB tours' nodes and a quarter more) by
+    dropping the unvisited ones farthest from the GB tours (never the tours' own nodes).
+    Disjoint, without the source or any start node."""
     group_of = np.full(sum(map(len, groups)), -1)
     for g, members in enumerate(groups):
         group_of[members] = g
@@ -208,8 +258,9 @@ def _regions(
     out = []
     for g in range(len(groups)):
         nodes = order[bounds[g] : bounds[g + 1]]
-        if len(nodes) > cap:
-            keep = max(cap, int(np.count_nonzero(near[nodes] == 0)))
+        own = int(np.count_nonzero(near[nodes] == 0))
+        keep = max(cap, own + own // 4)
+        if len(nodes) > keep:
             nodes = nodes[np.argsort(near[nodes], kind="stable")[:keep]]
         out.append(np.sort(nodes))
     return out
@@ -299,6 +350,8 @@ def plan_large(
         target = int(np.clip(REGION_RATE * left / assigned, REGION_TARGET // 6, REGION_TARGET))
     cap = int(REGION_CAP * target)
     groups = _groups(instance, gb, owner, GROUP if group is None else group, target)
+    if ASSIGN == "angle":
+        owner = _by_angle(instance, gb, groups, owner, near)
     regions = _regions(owner, near, groups, cap)
     tours = [list(t) for t in gb]
     sizes = [len(r) for r in regions]
@@ -316,11 +369,17 @@ def plan_large(
     total = _marks(instance, list(range(instance.n_uavs)), tours, weights)
     if record is not None:
         record(total.score, total.arrival)
+    # the regions with the fewest nodes off their GB tours first: they are the likeliest
+    # to visit all they can before their slice ends, and what they leave goes to the others
+    own = [sum(len(gb[k]) - 2 for k in uavs) for uavs in groups]
+    order = sorted(range(len(groups)), key=lambda g: ((sizes[g] - own[g]) / max(1, sizes[g]), g))
+    groups, regions = [groups[g] for g in order], [regions[g] for g in order]
+    sizes = [sizes[g] for g in order]
     for g, (uavs, nodes) in enumerate(zip(groups, regions)):
         entry: dict[str, Any] = {"uavs": [k + 1 for k in uavs], "nodes": len(nodes)}
         info["regions"].append(entry)
         gb_tours = [gb[k] for k in uavs]
-        if not len(nodes) or sum(len(t) - 2 for t in gb_tours) > cap:
+        if not len(nodes) or len(nodes) > MAX_REGION:
             entry["kept"] = "gb"
             kept += 1
             continue

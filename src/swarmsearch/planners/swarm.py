@@ -134,6 +134,19 @@ iterations are sized to about a fifth of the time left from a cautious per-itera
 estimate. The cover-all objectives split the limit between their phases (0.4 for the
 coverage phase; makespan probes share the rest).
 
+Large instances: above :data:`~swarmsearch.planners._swarm_large.LARGE_NODES` (10,000)
+nodes, where n x n matrices would not fit (80 GB at 100,000), the plan is made region by
+region (:mod:`swarmsearch.planners._swarm_large`): GB on the whole instance with the k-d
+tree, every other node to the UAV whose GB tour passes nearest, UAVs with neighbouring
+tours grouped into regions of up to a few thousand nodes, and the dense search above on
+each region in turn, on a share of the time left; a region keeps its GB tours unless its
+search beats them, so the plan is never below GB's. ``info["decomposed"]`` is the number
+of regions, ``info["regions"]`` says per region its UAVs (from 1), nodes, time slice,
+iterations and whether it kept GB's tours. Objectives ``coverage`` and ``latency`` (each
+region searched with it); the cover-all ones raise
+:class:`~swarmsearch.errors.UnsupportedError` there. The registry takes up to
+:data:`~swarmsearch.planners._swarm_large.MAX_NODES` (100,000) nodes. LARGE_RESULTS
+
 Determinism: with ``iterations`` the search runs exactly that many iterations (per search
 phase) in fixed batches whose random seeds come from ``rng``, so the plan depends only on
 the seed; with a time limit alone it depends on the machine's speed.
