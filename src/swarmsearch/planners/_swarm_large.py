@@ -1,34 +1,40 @@
-"""``swarm`` above :data:`LARGE_NODES` nodes: decomposition into one dense search per UAV.
+"""``swarm`` above :data:`LARGE_NODES` nodes: one dense search per region of a few UAVs.
 
 The search of :mod:`swarmsearch.planners.swarm` works on n x n cost matrices, which at
 100,000 nodes would need 80 GB. Above ``LARGE_NODES`` it runs instead on regions small
-enough for them, one per UAV (or per group of ``group`` UAVs):
+enough for them, one per group of UAVs:
 
 1. **GB** on the whole instance, with the k-d tree (:class:`~swarmsearch.planners.
    _nearest.SpatialNearest`: no n x n anything). It is the floor, so it may take the whole
    time limit (past it GB's tours fly home, still within their budgets:
-   ``info["gb_cut_short"]``); the regions get what it leaves.
-2. **Regions.** Every node on a GB tour belongs to that tour's UAV; every other node
-   that counts goes to the UAV whose GB tour passes nearest (a k-d tree over the visited
-   nodes), if that UAV can reach it and fly home. UAVs whose tours neighbour (by angle
-   from the source) are grouped while their nodes stay within a target size (smaller when
-   the time per node is short, ``REGION_RATE``); a region keeps at most ``REGION_CAP``
-   times that: its GB tours' nodes, then the nearest others. So every group's region
-   holds its GB tours, and the regions are disjoint.
-3. **Searches.** Each region is a sub-instance (the source, the group's start nodes and
+   ``info["gb_cut_short"]``); the regions get what it leaves (at 100,000 nodes and 50
+   UAVs GB takes 6-10 s on a loaded machine).
+2. **Groups.** UAVs whose GB tours neighbour (by the angle of the tour's centroid from
+   the source) are grouped while their nodes stay within a target size: ``REGION_TARGET``
+   with ``iterations``, else from the time per node (``REGION_RATE``: smaller regions when
+   it is short, since a region's set-up is O(m^2) and its slice O(m)).
+3. **Regions.** Every node on a GB tour belongs to its group; every other node that
+   counts goes to the group whose angular sector holds it (``ASSIGN = "angle"``; or to
+   the UAV whose tour passes nearest, ``"nearest"``: the same coverage, measured), if one
+   of its UAVs can reach it and fly home. A region holds all its GB tours' nodes and, of
+   the others, those nearest the visited nodes, up to ``REGION_CAP`` x the target or
+   ``EXTRA`` x its GB nodes more, whichever is more. The regions are disjoint.
+4. **Searches.** Each region is a sub-instance (the source, the group's start nodes and
    the region's nodes; the same flight model: speeds, wind, airspace, terrain, waypoint
    time) planned by the dense search with the objective asked for, on a share of the time
    left proportional to the region's size (each sub-search has its own clock; what one
-   leaves unused goes to the next). A region whose search does not beat its GB tours
-   (score, then time or latency) keeps them: the plan is never below GB's.
-4. The union of the regions' tours, mapped back to the instance's node ids, is the plan
+   leaves unused goes to the next, and the regions with the least to gain go first). A
+   region whose search does not beat its GB tours (score, then time or latency) keeps
+   them: the plan is never below GB's.
+5. The union of the regions' tours, mapped back to the instance's node ids, is the plan
    (feasible: disjoint regions, each tour within its UAV's budget).
 
-What it cannot do: move nodes between regions (two UAVs whose regions touch never trade
-their borders), and a GB tour longer than a region's cap is kept as it is (a fleet of very
-few UAVs at 100,000 nodes). The cover-all objectives (``total-time``,
-``makespan``) need the whole instance in one search: they are refused above
-``LARGE_NODES`` (:class:`~swarmsearch.errors.UnsupportedError`).
+What it cannot do: move nodes between regions (two groups whose regions touch never trade
+their borders; nodes no region took stay unvisited), and a group whose GB tours hold more
+than ``MAX_REGION`` nodes keeps them as they are (a fleet of very few UAVs at 100,000
+nodes). The cover-all objectives (``total-time``, ``makespan``) need the whole instance in
+one search: they are refused above ``LARGE_NODES``
+(:class:`~swarmsearch.errors.UnsupportedError`).
 """
 
 from __future__ import annotations
@@ -69,10 +75,10 @@ GROUP: int | None = None
 #: of the regions too short for their set-up, kept GB's), 1,500 gave 1.10; uniform 50,000
 #: nodes, 50 UAVs @30 s (load 5-8): REGION_RATE 4e6, 2e6, 1e6: 1.095, 1.118, 1.138 x GB.
 REGION_TARGET, REGION_RATE, REGION_CAP = 3000, 1.0e6, 1.6
-#: A region always holds its GB tours' nodes and up to a quarter more, but never more
+#: A region always holds its GB tours' nodes and up to EXTRA x as many more, but never more
 #: than MAX_REGION nodes (a group whose GB tours have more keeps them: 8 bytes x
 #: MAX_REGION^2 = 288 MB a matrix).
-MAX_REGION = 6000
+MAX_REGION, EXTRA = 6000, 0.25
 #: How the nodes off the GB tours are shared: to the UAV whose tour passes nearest
 #: ("nearest"), or to the group whose angular sector holds them ("angle").
 ASSIGN = "angle"
@@ -259,7 +265,7 @@ def _regions(
     for g in range(len(groups)):
         nodes = order[bounds[g] : bounds[g + 1]]
         own = int(np.count_nonzero(near[nodes] == 0))
-        keep = max(cap, own + own // 4)
+        keep = max(cap, int(own * (1.0 + EXTRA)))
         if len(nodes) > keep:
             nodes = nodes[np.argsort(near[nodes], kind="stable")[:keep]]
         out.append(np.sort(nodes))
