@@ -87,6 +87,8 @@ def test_large_path_is_feasible_and_never_below_gb(
     covered = _check(inst, p.tours)
     assert covered >= _check(inst, gb.tours)
     assert p.is_feasible()
+    if objective == "latency":  # says how many regions got to their latency phase
+        assert 0 <= p.info["latency_phase"] <= p.info["decomposed"]
     # the regions are disjoint and hold every visited node
     assert sum(r["nodes"] for r in p.info["regions"]) <= n - 1
 

@@ -408,6 +408,8 @@ def plan_large(
         after = _marks(instance, uavs, found, weights)
         sub_info = out.info or {}
         entry["iterations"] = int(sub_info.get("iterations", 0))
+        if objective == "latency":
+            entry["latency_phase"] = bool(sub_info.get("latency_phase"))
         if "set_up" in sub_info:
             entry["set_up"] = sub_info["set_up"]
         if after.better_than(before, objective):
@@ -427,5 +429,7 @@ def plan_large(
     info["kept_gb"] = kept
     info["iterations"] = sum(int(e.get("iterations", 0)) for e in info["regions"])
     if objective == "latency":
-        info["latency_phase"] = "per region"
+        # each region's search ran with objective latency: how many reached its latency
+        # phase (every node its UAVs can reach visited, then the arrival times shortened)
+        info["latency_phase"] = sum(bool(e.get("latency_phase")) for e in info["regions"])
     return Output(tours, info)
