@@ -56,7 +56,9 @@ from swarmsearch.planners.registry import Output
 
 logger = logging.getLogger("swarmsearch")
 
-#: Above this many nodes ``swarm`` decomposes (at most, it plans on n x n matrices).
+#: Above this many nodes ``swarm`` decomposes (up to it, it plans on n x n matrices, as
+#: before). At the boundary the two are level: uniform 10,000 nodes, 50 UAVs @30 s (GB
+#: 28 %), dense 1.246 x GB (peak RSS 2.43 GiB), decomposed (2 regions) 1.272 (0.40 GiB).
 LARGE_NODES = 10_000
 #: Largest instance ``swarm`` accepts (measured: 100,000 nodes and 50 UAVs peak at ~0.5 GiB).
 MAX_NODES = 100_000
@@ -77,7 +79,8 @@ GROUP: int | None = None
 REGION_TARGET, REGION_RATE, REGION_CAP = 3000, 1.0e6, 1.6
 #: A region always holds its GB tours' nodes and up to EXTRA x as many more, but never more
 #: than MAX_REGION nodes (a group whose GB tours have more keeps them: 8 bytes x
-#: MAX_REGION^2 = 288 MB a matrix).
+#: MAX_REGION^2 = 288 MB a matrix). EXTRA 0.25 or 0.6: clustered 100,000 nodes @60 s,
+#: 1.080 or 1.086 x GB (noise).
 MAX_REGION, EXTRA = 6000, 0.25
 #: How the nodes off the GB tours are shared: to the UAV whose tour passes nearest
 #: ("nearest"), or to the group whose angular sector holds them ("angle").
