@@ -142,6 +142,25 @@ logged). Between batches the iterations are sized to about a fifth of the time l
 cautious per-iteration estimate. The cover-all objectives split the limit between their
 phases (0.4 for the coverage phase; makespan probes share the rest).
 
+Large instances: above :data:`~swarmsearch.planners._swarm_large.LARGE_NODES` (10,000)
+nodes, where n x n matrices would not fit (80 GB at 100,000), the plan is made region by
+region (:mod:`swarmsearch.planners._swarm_large`): GB on the whole instance with the k-d
+tree, every other node to the UAV whose GB tour passes nearest, UAVs with neighbouring
+tours grouped into regions of up to a few thousand nodes, and the dense search above on
+each region in turn, on a share of the time left; a region keeps its GB tours unless its
+search beats them, so the plan is never below GB's. ``info["decomposed"]`` is the number
+of regions, ``info["regions"]`` says per region its UAVs (from 1), nodes, time slice,
+iterations and whether it kept GB's tours. Objectives ``coverage`` and ``latency`` (each
+region searched with it); the cover-all ones raise
+:class:`~swarmsearch.errors.UnsupportedError` there. The registry takes up to
+:data:`~swarmsearch.planners._swarm_large.MAX_NODES` (100,000) nodes. Measured
+(``benchmarks/bench_large.py``, 50 UAVs, source at a corner, GB covering 37-70 %, load
+4-9 on 2 cores; ``benchmarks/results/large.md``): swarm / GB coverage 1.25 and 1.21
+(uniform, clustered) at 20,000 nodes @30 s; 1.14 / 1.17 (uniform @30 / 60 s) and 1.10 /
+1.17 (clustered) at 50,000; 1.08 / 1.14 / 1.16 (uniform @30 / 60 / 120 s) and 1.04 /
+1.07 / 1.09 (clustered) at 100,000, where GB alone takes 6-8 s of the limit. Every plan
+feasible, every call within its limit (wall / limit <= 0.991), peak RSS 0.4 GiB.
+
 Determinism: with ``iterations`` the search runs exactly that many iterations (per search
 phase) in fixed batches whose random seeds come from ``rng``, so the plan depends only on
 the seed; with a time limit alone it depends on the machine's speed.
@@ -162,8 +181,9 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 
 from swarmsearch.errors import InfeasibleError, UnsupportedError
-from swarmsearch.instance import DENSE_LIMIT, Instance
+from swarmsearch.instance import Instance
 from swarmsearch.planners import _swarm_kernels as kern
+from swarmsearch.planners import _swarm_large as large
 from swarmsearch.planners.greedy import dual_path, greedy_best
 from swarmsearch.planners.registry import Output, register
 
@@ -955,7 +975,7 @@ def warmup() -> float:
     scores=True,
     time_limit=True,
     default_time_limit=0.5,
-    max_nodes=DENSE_LIMIT,
+    max_nodes=large.MAX_NODES,
     options=("objective", "iterations", "fallback", "progress"),
     asymmetric=True,
     mixed_speeds=True,
@@ -1014,9 +1034,13 @@ def swarm(
     if progress is not None and not callable(progress):
         raise UnsupportedError("progress: must be a callable (seconds, score, latency)")
     iterations = None if iterations is None else int(iterations)
+    large.check_objective(instance, objective)
     compile_info = _ensure_compiled()
     run = _Run(began, time_limit, progress, counted=iterations is not None)
-    out = _solve(instance, rng, run, objective, iterations, bool(fallback))
+    if instance.n > large.LARGE_NODES:
+        out = _solve_large(instance, rng, run, objective, iterations)
+    else:
+        out = _solve(instance, rng, run, objective, iterations, bool(fallback))
     info = dict(out.info or {})
     if compile_info is not None:
         info["compile_time"] = round(compile_info[0], 3)
@@ -1058,6 +1082,44 @@ def _solve(
         tours, info["reversed"] = _orient(ctx, tours)
         return Output(tours, info)
     return _cover_all(instance, rng, run, objective, iterations, fallback)
+
+
+def _solve_large(
+    instance: Instance,
+    rng: np.random.Generator,
+    run: _Run,
+    objective: str,
+    iterations: int | None,
+) -> Output:
+    """Above ``LARGE_NODES`` nodes: one search per region (:mod:`._swarm_large`)."""
+
+    def solve(
+        sub: Instance,
+        gen: np.random.Generator,
+        limit: float | None,
+        goal: str,
+        count: int | None,
+    ) -> Output:
+        sub_run = _Run(time.perf_counter(), limit, None, counted=count is not None)
+        return _solve(sub, gen, sub_run, goal, count, False)
+
+    def record(score: float, arrival: float) -> None:
+        point = [time.perf_counter() - run.began, score, arrival / score if score > 0 else 0.0]
+        run.trace.append(point)
+        if run.progress is not None:
+            run.progress(*point)
+
+    return large.plan_large(
+        instance,
+        rng,
+        began=run.began,
+        time_limit=run.time_limit,
+        objective=objective,
+        iterations=iterations,
+        solve=solve,
+        weights=_node_weights(instance, every_node=False),
+        record=record,
+    )
 
 
 def _latency_phase(
