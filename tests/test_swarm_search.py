@@ -111,3 +111,96 @@ def test_repair_drops_the_worst_nodes_until_every_tour_fits(seed: int) -> None:
     assert all(st[2][k] <= inst.budgets[k] for k in range(inst.n_uavs))
     if inst.n_uavs > 1:
         assert sw._tours(st)[0] == overfull[0]
+
+
+def brute_force_orienteering(inst: Instance) -> float:
+    """Best score of one UAV's tour from the source back to it, over every node order."""
+    import itertools
+
+    cost = inst.cost_matrix(0)
+    others = [v for v in range(inst.n) if v != inst.source]
+    best = 0.0
+    for r in range(1, len(others) + 1):
+        for subset in itertools.combinations(others, r):
+            gain = sum(inst.scores[v] for v in subset)
+            if gain <= best:
+                continue
+            for order in itertools.permutations(subset):
+                tour = [inst.source, *order, inst.source]
+                if cost[tour[:-1], tour[1:]].sum() <= inst.budgets[0]:
+                    best = gain
+                    break
+    return best
+
+
+def test_exchange_takes_two_nodes_for_one_where_no_other_move_applies() -> None:
+    """One UAV flies to a far node A (score 3) with no time to spare; B and C (score 2
+    each) near the source fit together in place of A, neither fits beside A and neither
+    replaces A (it scores less). Only the 2-for-1 exchange reaches the optimum (brute
+    force: 4)."""
+    xy = np.array([[0.0, 0.0], [100.0, 0.0], [0.0, 45.0], [0.0, -45.0], [900.0, 900.0]])
+    inst = Instance(xy, source=0, speed=10.0, budgets=[20.0], scores=[0, 3, 2, 2, 1])
+    assert brute_force_orienteering(inst) == 4.0
+    ctx = sw._context(inst, sw._node_weights(inst, every_node=False), np.array(inst.budgets))
+    st = sw._state(ctx, [[0, 1, 0]])
+    kern.mark_all(ctx.pb)
+    assert kern.insert_all(st, ctx.pb, 0.0, ctx.params[3]) == 0
+    assert kern.replace_pass(st, ctx.pb) == 0
+    assert kern.local_search(st, ctx.pb, ctx.buf, ctx.params[3], 50) == 0
+    assert sw._tours(st) == [[0, 1, 0]]
+    assert kern.exchange_pass(st, ctx.pb, kern.EXCHANGE_IN, kern.EXCHANGE_OUT) == 1
+    assert sorted(sw._tours(st)[0][1:-1]) == [2, 3]
+    assert kern.score_of(st, ctx.pb) == 4.0
+    assert st[2][0] <= inst.budgets[0]
+    # and the local search with the exchange gets there by itself
+    st = sw._state(ctx, [[0, 1, 0]])
+    kern.mark_all(ctx.pb)
+    kern.local_search(st, ctx.pb, ctx.buf, ctx.params[3], 50, False, True)
+    assert kern.score_of(st, ctx.pb) == 4.0
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_exchange_gains_score_and_keeps_every_tour_within_its_budget(seed: int) -> None:
+    """From a local optimum of the other moves (random fields, 1-3 UAVs of different
+    budgets, wind on odd seeds, unit scores on even ones), each exchange drops one node
+    and adds two to the same tour, gains score, and every tour stays within its budget in
+    the instance's own costs; the state's bookkeeping matches the tours."""
+    inst = field(seed, n_uavs=1 + seed % 3, wind=seed % 2 == 1)
+    weights = sw._node_weights(inst, every_node=seed % 2 == 0)
+    ctx = sw._context(inst, weights, np.array(inst.budgets))
+    applied = 0
+    for trial in range(4):
+        st = sw._state(ctx, sw._empty_tours(inst))
+        kern.insert_all(st, ctx.pb, 0.5 * trial / 3, ctx.params[3], 1.0 + trial / 3)
+        kern.mark_all(ctx.pb)
+        kern.local_search(st, ctx.pb, ctx.buf, ctx.params[3], 50)
+        before = sw._tours(st)
+        score0 = kern.score_of(st, ctx.pb)
+        count = kern.exchange_pass(st, ctx.pb, kern.EXCHANGE_IN, kern.EXCHANGE_OUT)
+        after = sw._tours(st)
+        applied += count
+        changed = 0
+        for k in range(inst.n_uavs):
+            cost = inst.cost_matrix(k)
+            tour = after[k]
+            assert tour[0] == inst.starts[k] and tour[-1] == inst.source
+            assert cost[tour[:-1], tour[1:]].sum() <= inst.budgets[k] + 1e-9
+            assert st[2][k] == pytest.approx(cost[tour[:-1], tour[1:]].sum(), abs=1e-6)
+            old, new = set(before[k][1:-1]), set(tour[1:-1])
+            if old != new:
+                changed += 1
+                assert len(old - new) == 1 and len(new - old) == 2
+                gained = sum(weights[v] for v in new - old) - sum(weights[v] for v in old - new)
+                assert gained > 0
+                assert all(st[4][v] == -1 for v in old - new)
+                assert all(v not in set().union(*map(set, before)) for v in new - old)
+        assert changed == count
+        visited = [v for tour in after for v in tour[1:-1]]
+        assert len(visited) == len(set(visited))
+        for v in visited:
+            k = st[4][v]
+            assert after[k][st[5][v]] == v
+        assert (kern.score_of(st, ctx.pb) > score0) == (count > 0)
+        assert kern.score_of(st, ctx.pb) == pytest.approx(sum(weights[v] for v in visited))
+    if seed % 2 == 0:
+        assert applied > 0  # unit scores at tight budgets: there are exchanges to make

@@ -59,6 +59,10 @@ EPS = 1e-9
 #: Hard 600-node fields, 8 instances x 2 seeds @3 s: 3,538 -> 3,592 nodes (25 % more
 #: iterations); TOP p4.3/p4.4 and the clustered fields level.
 SEGMENT_NEIGHBOURS, LIST_NEIGHBOURS = 12, 30
+#: The 2-for-1 exchange (:func:`exchange_pass`) pairs the EXCHANGE_IN unvisited nodes of
+#: most score per second of detour into a tour and drops one of its EXCHANGE_OUT visited
+#: nodes of least score per second saved.
+EXCHANGE_IN, EXCHANGE_OUT = 8, 6
 #: Work units between two reads of the clock (a unit is about one node examined by a
 #: move pass; the most CPU time measured between two reads: 3-16 ms on 200-5,000 nodes,
 #: ``benchmarks/results/clock.md``).
@@ -494,6 +498,163 @@ def replace_pass(st, pb):
     return count
 
 
+@njit(cache=True)
+def _exchange_in_tour(st, pb, k, free, d, at, n_in, n_out):
+    """The best 2-for-1 exchange in tour ``k``: (gain, time change, i, j, q, pi, pj).
+
+    ``free`` are the unvisited nodes, ``d[idx]`` / ``at[idx]`` the cheapest detour of
+    ``free[idx]`` into tour ``k`` next to a neighbour and its position (``inf``: none).
+    The ``n_in`` unvisited nodes of most score per second of detour are paired, and each
+    pair tried against the ``n_out`` visited nodes of least score per second saved: drop
+    the visited node at position ``q``, insert ``free[i]`` before position ``pi`` and
+    ``free[j]`` before ``pj`` of the tour without it (a node whose place was next to the
+    dropped one goes between its two neighbours; both at one place in the better order,
+    ``free[i]`` first). The best by score gained, then by time, among those within the
+    budget; ``i < 0`` if none.
+    """
+    tours, lens, times = st[0], st[1], st[2]
+    cost, budgets, score = pb[0], pb[1], pb[3]
+    g = pb[8][k]
+    best = (0.0, 0.0, -1, -1, -1, -1, -1)
+    if lens[k] < 3:
+        return best
+    ratio = np.empty(len(free))
+    for idx in range(len(free)):
+        ratio[idx] = -1.0 if d[idx] == np.inf else score[free[idx]] / (max(d[idx], 0.0) + 1e-9)
+    cand = np.argsort(-ratio)[:n_in]
+    cand = cand[ratio[cand] >= 0.0]
+    if len(cand) < 2:
+        return best
+    inner = lens[k] - 2
+    saved = np.empty(inner)
+    worst = np.empty(inner)
+    for q in range(1, lens[k] - 1):
+        a, v, b = tours[k, q - 1], tours[k, q], tours[k, q + 1]
+        saved[q - 1] = cost[g, a, v] + cost[g, v, b] - cost[g, a, b]
+        worst[q - 1] = score[v] / (max(saved[q - 1], 0.0) + 1e-9)
+    outs = np.argsort(worst)[:n_out] + 1
+    tol = 1e-9 * max(1.0, score.max())
+    slack = budgets[k] - times[k]
+    n_c = len(cand)
+    place = np.empty(n_c, dtype=np.int64)  # position in the tour without the dropped node
+    price = np.empty(n_c)
+    end_a = np.empty(n_c, dtype=np.int64)  # the arc (end_a, end_b) it goes into
+    end_b = np.empty(n_c, dtype=np.int64)
+    for q in outs:
+        # dropping position q rewrites arcs q and q + 1 into one: (a, b)
+        a, b = tours[k, q - 1], tours[k, q + 1]
+        drop = score[tours[k, q]]
+        for x in range(n_c):
+            i = cand[x]
+            u = free[i]
+            if at[i] == q or at[i] == q + 1:
+                place[x], end_a[x], end_b[x] = q, a, b
+                price[x] = cost[g, a, u] + cost[g, u, b] - cost[g, a, b]
+            else:
+                place[x] = at[i] - 1 if at[i] > q else at[i]
+                end_a[x], end_b[x] = tours[k, at[i] - 1], tours[k, at[i]]
+                price[x] = d[i]
+        for x in range(n_c):
+            for y in range(x + 1, n_c):
+                u, w = free[cand[x]], free[cand[y]]
+                gain = score[u] + score[w] - drop
+                if gain <= tol or gain < best[0] - tol:
+                    continue
+                first, second = x, y
+                if place[x] != place[y]:
+                    add = price[x] + price[y]
+                else:  # both into one arc (e, f): e-u-w-f or e-w-u-f
+                    e, f = end_a[x], end_b[x]
+                    uw = cost[g, e, u] + cost[g, u, w] + cost[g, w, f]
+                    wu = cost[g, e, w] + cost[g, w, u] + cost[g, u, f]
+                    if wu < uw:
+                        first, second = y, x
+                    add = min(uw, wu) - cost[g, e, f]
+                delta = add - saved[q - 1]
+                if delta > slack:
+                    continue
+                if gain > best[0] + tol or delta < best[1]:
+                    best = (gain, delta, cand[first], cand[second], q, place[first], place[second])
+    return best
+
+
+@njit(cache=True)
+def exchange_pass(st, pb, n_in, n_out):
+    """2-for-1 exchange: a tour drops one visited node and takes two unvisited ones.
+
+    Stronger than :func:`replace_pass` where every budget is full (tight budgets): the
+    two insertions together may cost more than the tour's slack, which the dropped
+    node's saving pays for, so no single insertion or replacement finds them. Each
+    tour applies its best exchange (:func:`_exchange_in_tour`) that gains score within
+    its budget. Returns the number of exchanges applied.
+    """
+    tours, lens, times, tour_of, pos = st[0], st[1], st[2], st[4], st[5]
+    cost, budgets, nb, score, starts, s, cls = pb[0], pb[1], pb[2], pb[3], pb[4], pb[5], pb[8]
+    n_tours = len(lens)
+    free = np.flatnonzero((tour_of == -1) & (score > 0.0))
+    m = len(free)
+    if m < 2:
+        return 0
+    # each unvisited node's cheapest detour into each tour, next to a neighbour
+    d = np.full((n_tours, m), np.inf)
+    at = np.zeros((n_tours, m), dtype=np.int64)
+    for idx in range(m):
+        if out_of_time(pb[10], 1.0):
+            return 0
+        u = free[idx]
+        for w in nb[u]:
+            k = tour_of[w]
+            if k >= 0:
+                g = cls[k]
+                for p in (pos[w], pos[w] + 1):
+                    a, b = tours[k, p - 1], tours[k, p]
+                    c = cost[g, a, u] + cost[g, u, b] - cost[g, a, b]
+                    if c < d[k, idx]:
+                        d[k, idx], at[k, idx] = c, p
+            elif k == -2:
+                for q in range(n_tours):
+                    if lens[q] < 3:
+                        continue
+                    g = cls[q]
+                    p = lens[q] - 1 if w == s else (1 if w == starts[q] else -1)
+                    if p < 0:
+                        continue
+                    a, b = tours[q, p - 1], tours[q, p]
+                    c = cost[g, a, u] + cost[g, u, b] - cost[g, a, b]
+                    if c < d[q, idx]:
+                        d[q, idx], at[q, idx] = c, p
+    count = 0
+    for k in range(n_tours):
+        tick(pb[10], n_in * n_in * n_out / 4.0)
+        _, _, i, j, q, pi, pj = _exchange_in_tour(st, pb, k, free, d[k], at[k], n_in, n_out)
+        if i < 0:
+            continue
+        u, w = free[i], free[j]
+        length = lens[k]
+        saved_row = tours[k, :length].copy()
+        _remove_span(st, pb, k, q, q)
+        # the later place first (the earlier one keeps its position); at one place, u
+        # goes first
+        if pi > pj:
+            _insert_node(st, pb, k, pi, u)
+            _insert_node(st, pb, k, pj, w)
+        else:
+            _insert_node(st, pb, k, pj, w)
+            _insert_node(st, pb, k, pi, u)
+        if times[k] > budgets[k]:
+            # (only by rounding: the move was priced within the budget) undo it
+            tour_of[u] = -1
+            tour_of[w] = -1
+            tours[k, :length] = saved_row
+            lens[k] = length
+            refresh(st, pb, k)
+            continue
+        d[:, i] = np.inf
+        d[:, j] = np.inf
+        count += 1
+    return count
+
+
 # -- moves that shorten tours -------------------------------------------------------------
 @njit(cache=True)
 def _reverse(st, pb, k, lo, hi):
@@ -802,8 +963,11 @@ def two_opt_star(st, pb, buf):
 
 
 @njit(cache=True)
-def local_search(st, pb, buf, ratio_eps, max_rounds, filled=False):
+def local_search(st, pb, buf, ratio_eps, max_rounds, filled=False, exchange=False):
     """Insert, replace and shorten until no move improves (or ``max_rounds`` rounds).
+
+    With ``exchange``, a round in which no move applied ends with the 2-for-1 exchange
+    (:func:`exchange_pass`); if it applies, the rounds go on.
 
     The first round examines the nodes marked so far (see :func:`mark_all` to examine all).
     With ``filled`` (the caller has just run :func:`insert_all`: no unvisited node fits
@@ -832,6 +996,10 @@ def local_search(st, pb, buf, ratio_eps, max_rounds, filled=False):
                 if dirty[v]:
                     mark[v] = 1
             return max(count, 1)
+        if count == 0 and exchange:
+            count = exchange_pass(st, pb, EXCHANGE_IN, EXCHANGE_OUT)
+            if clock[STOPPED] != 0.0:
+                return max(count, 1)
         if count == 0:
             return 0
     return count
@@ -1333,11 +1501,12 @@ def ils_batch(cur, best, cand, pb, buf, n_iter, seed, temp0, weight, need, param
         if over:
             budgets[:] = true_budgets * (1.0 + params[22] * np.random.random())
         insert_all(cand, pb, noise, ratio_eps, alpha, lat)
-        local_search(cand, pb, buf, ratio_eps, max_rounds, True)
+        exchange = params[23] > 0.0
+        local_search(cand, pb, buf, ratio_eps, max_rounds, True, exchange and not over)
         if over:
             budgets[:] = true_budgets
             if repair(cand, pb) > 0:
-                local_search(cand, pb, buf, ratio_eps, max_rounds)
+                local_search(cand, pb, buf, ratio_eps, max_rounds, False, exchange)
         if clock[STOPPED] != 0.0:
             # the deadline cut this iteration short: it is dropped (not counted)
             budgets[:] = true_budgets

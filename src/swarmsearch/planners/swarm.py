@@ -195,6 +195,9 @@ CLUSTER_LINKS, CLUSTER_GAP = 10, 2.5
 #: largest overfill (a share of the budgets), and at most this many nearest-neighbour
 #: flights of the longest budget (a long tour is not overfilled by hundreds of nodes).
 P_OVERFILL, OVERFILL, OVERFILL_FLIGHTS = 0.5, 0.1, 20.0
+#: Whether the local search of an iteration ends with the 2-for-1 exchange
+#: (:func:`~swarmsearch.planners._swarm_kernels.exchange_pass`).
+EXCHANGE = True
 #: Iterations without a new best after which the search restarts from the best.
 RESTART = 300
 #: Probability that recreate starts by inserting a random unvisited node (equal scores,
@@ -483,7 +486,8 @@ def _context(
          RESTART, ALPHA[0], ALPHA[1], P_TOUR[weighted], TOUR_RUIN * max_remove,
          P_SEED[weighted], CYCLE, 0, instance.waypoint_time, 1.0 / mean_weight, RUIN_SCALE,
          P_CLUSTER[weighted] if confined else 0.0, CLUSTER_RUIN, P_OVERFILL,
-         min(OVERFILL, OVERFILL_FLIGHTS * nn / max(float(budgets.max()), 1e-9))],
+         min(OVERFILL, OVERFILL_FLIGHTS * nn / max(float(budgets.max()), 1e-9)),
+         float(EXCHANGE)],
         dtype=np.float64,
     )  # fmt: skip
     m = instance.n + 2
