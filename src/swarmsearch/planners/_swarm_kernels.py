@@ -54,11 +54,12 @@ from numba import njit, objmode
 #: Smallest time change counted as an improvement (seconds).
 EPS = 1e-9
 #: Or-opt of segments of 2-3 nodes tries only the first SEGMENT_NEIGHBOURS of the
-#: neighbour list (and what follows the first LIST_NEIGHBOURS: the bridges between
-#: clusters, or the rest of the longer lists of small instances); single nodes try all.
+#: neighbour list (and what follows the first LIST_NEIGHBOURS, which is swarm.NEIGHBOURS:
+#: the bridges between clusters, or the rest of the longer lists of small instances);
+#: single nodes try all.
 #: Hard 600-node fields, 8 instances x 2 seeds @3 s: 3,538 -> 3,592 nodes (25 % more
 #: iterations); TOP p4.3/p4.4 and the clustered fields level.
-SEGMENT_NEIGHBOURS, LIST_NEIGHBOURS = 12, 30
+SEGMENT_NEIGHBOURS, LIST_NEIGHBOURS = 12, 20
 #: The 2-for-1 exchange (:func:`exchange_pass`) pairs the EXCHANGE_IN unvisited nodes of
 #: most score per second of detour into a tour and drops one of its EXCHANGE_OUT visited
 #: nodes of least score per second saved.

@@ -76,13 +76,17 @@ Design
    new best (seconds since the call began; latency as below, in the planner's view), and
    the ``progress`` option, a callable, is called with the same three numbers.
 5. **Neighbour lists.** Every move joins a node to one of its ``k`` nearest neighbours
-   (``k = 30``; 60 up to 200 nodes; by the round-trip cost ``c(i, j) + c(j, i)`` of the
+   (``k = 20``; 60 up to 200 nodes; by the round-trip cost ``c(i, j) + c(j, i)`` of the
    first UAV class), and every move is evaluated in O(1) from prefix times, so a pass
-   costs O(n k). The kernels (:mod:`swarmsearch.planners._swarm_kernels`) are
-   numba-compiled with ``cache=True``: the first call in a fresh environment compiles
-   them (tens of seconds, once); ``swarmsearch warmup`` does it ahead of use. A call that
-   has to compile logs a warning and reports ``info["compile_time"]``; that time counts
-   against its ``time_limit`` like any other set-up.
+   costs O(n k). (``k = 30`` before: 20 gives 25-35 % more iterations at about the same
+   quality per iteration; 10 extra 600-node fields x 3 seeds @1 s, interleaved, load
+   3.7-4.3: 12,831 -> 12,884 nodes; with the 2-for-1 exchange too, x 6 seeds: 25,628 ->
+   25,738; 15 was no better than 20 and worse on some fields.) The kernels
+   (:mod:`swarmsearch.planners._swarm_kernels`) are numba-compiled with ``cache=True``:
+   the first call in a fresh environment compiles them (tens of seconds, once);
+   ``swarmsearch warmup`` does it ahead of use. A call that has to compile logs a
+   warning and reports ``info["compile_time"]``; that time counts against its
+   ``time_limit`` like any other set-up.
 6. **Clusters.** The nodes' clusters are the components of the neighbour graph (10
    nearest) cut at arcs longer than 2.5 times the shorter local spacing of their two
    ends (the cost to the 3rd nearest neighbour). Where some cluster is larger than the
@@ -164,7 +168,7 @@ logger = logging.getLogger("swarmsearch")
 OBJECTIVES = ("latency", "coverage", "total-time", "makespan")
 
 #: Neighbour-list length, and on instances of at most ``INSERTION_SEED_NODES`` nodes.
-NEIGHBOURS, SMALL_NEIGHBOURS = 30, 60
+NEIGHBOURS, SMALL_NEIGHBOURS = 20, 60
 #: Iterations per numba call when ``iterations`` is given (the determinism unit).
 BATCH = 8
 #: Largest number of nodes removed by one ruin step, and the longest removed string.
