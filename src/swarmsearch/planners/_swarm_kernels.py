@@ -1439,7 +1439,8 @@ def ils_batch(cur, best, cand, pb, buf, n_iter, seed, temp0, weight, need, param
     p_random, p_worst, restart, alpha_lo, alpha_hi, p_tour, max_tour, p_seed, cycle, mode,
     waypoint overhead, latency insertion scale, ruin scale, p_cluster, largest cluster
     dropped in multiples of the longest tour, p_overfill, largest overfill as a share of
-    the budgets): recreate ranks insertions by
+    the budgets, whether the local search ends with the 2-for-1 exchange (not while
+    overfilled): :func:`exchange_pass`): recreate ranks insertions by
     ``score ** alpha / added cost``, ``alpha`` uniform in [alpha_lo, alpha_hi], the cost
     being added time, or in mode 1 added score-weighted arrival times times the scale.
     ``stats[0]`` counts the iterations since the last new best or restart (it carries over

@@ -31,13 +31,24 @@ Design
    of 2-3 nodes next to their 12 nearest neighbours only: 25 % more iterations);
    inter-tour swap; and 2-opt* (two tours exchange their tails, which is always valid
    since all tours end at the source). The shortening moves minimise total flight time,
-   which frees budget for the next insertions. Every move is priced in the costs of the
+   which frees budget for the next insertions. In the search's iterations (3. below) a
+   local optimum of these moves is followed by the *2-for-1 exchange*
+   (:func:`~swarmsearch.planners._swarm_kernels.exchange_pass`): a tour drops one of its
+   6 nodes of least score per second saved and takes two of the 8 unvisited nodes that
+   are cheapest to insert into it, when they gain score and fit only together (every
+   budget full: neither fits alone, and neither replaces the dropped node at its place);
+   if it applies, the moves run again. 10 extra 600-node fields x 2 seeds @300
+   iterations: 8,598 -> 8,637 nodes, at 9 % more CPU. (An *ejection* too, a tour taking
+   an unvisited node by passing one of its own to a tour with time to spare, gave 8,623
+   at 7 % more CPU, and less @1 s: not kept.) Every move is priced in the costs of the
    UAV that flies the result, with reversed segments flown backwards (prefix sums of the
    forward and of the backward arc costs keep that O(1) in wind).
 3. **Iterated local search.** Each iteration ruins the current solution and recreates
-   it, then runs the local search. Ruin (1 to ``min(max(30, longest tour / 10),
+   it, then runs the local search. Ruin (1 to ``min(max(40, longest tour / 10),
    max(8, n/4))`` nodes, at most 40 % of the visited ones, at least 8: a long tour is
-   ruined in proportion to its length): strings of consecutive nodes near a random node
+   ruined in proportion to its length; 40 rather than 30: 10 extra 600-node fields x 6
+   seeds @1 s, interleaved, load 2.6-4.9: 25,795 -> 25,949 nodes, 15 was worse, 55 level
+   with 40): strings of consecutive nodes near a random node
    (SISR-style), random nodes, the worst nodes (least score per second saved, noisy), or
    a whole tour. Recreate: on weighted instances often first one random unvisited node
    at its cheapest position on any tour (which leads tours into regions the greedy
@@ -172,7 +183,7 @@ NEIGHBOURS, SMALL_NEIGHBOURS = 20, 60
 #: Iterations per numba call when ``iterations`` is given (the determinism unit).
 BATCH = 8
 #: Largest number of nodes removed by one ruin step, and the longest removed string.
-MAX_REMOVE, MAX_STRING = 30, 10
+MAX_REMOVE, MAX_STRING = 40, 10
 #: Largest share of the visited nodes removed by one ruin step.
 RUIN_FRACTION = 0.4
 #: Probabilities of random and of worst removal (else string removal) in a ruin step.
