@@ -31,13 +31,24 @@ Design
    of 2-3 nodes next to their 12 nearest neighbours only: 25 % more iterations);
    inter-tour swap; and 2-opt* (two tours exchange their tails, which is always valid
    since all tours end at the source). The shortening moves minimise total flight time,
-   which frees budget for the next insertions. Every move is priced in the costs of the
+   which frees budget for the next insertions. In the search's iterations (3. below) a
+   local optimum of these moves is followed by the *2-for-1 exchange*
+   (:func:`~swarmsearch.planners._swarm_kernels.exchange_pass`): a tour drops one of its
+   6 nodes of least score per second saved and takes two of the 8 unvisited nodes that
+   are cheapest to insert into it, when they gain score and fit only together (every
+   budget full: neither fits alone, and neither replaces the dropped node at its place);
+   if it applies, the moves run again. 10 extra 600-node fields x 2 seeds @300
+   iterations: 8,598 -> 8,637 nodes, at 9 % more CPU. (An *ejection* too, a tour taking
+   an unvisited node by passing one of its own to a tour with time to spare, gave 8,623
+   at 7 % more CPU, and less @1 s: not kept.) Every move is priced in the costs of the
    UAV that flies the result, with reversed segments flown backwards (prefix sums of the
    forward and of the backward arc costs keep that O(1) in wind).
 3. **Iterated local search.** Each iteration ruins the current solution and recreates
-   it, then runs the local search. Ruin (1 to ``min(max(30, longest tour / 10),
+   it, then runs the local search. Ruin (1 to ``min(max(40, longest tour / 10),
    max(8, n/4))`` nodes, at most 40 % of the visited ones, at least 8: a long tour is
-   ruined in proportion to its length): strings of consecutive nodes near a random node
+   ruined in proportion to its length; 40 rather than 30: 10 extra 600-node fields x 6
+   seeds @1 s, interleaved, load 2.6-4.9: 25,795 -> 25,949 nodes, 15 was worse, 55 level
+   with 40): strings of consecutive nodes near a random node
    (SISR-style), random nodes, the worst nodes (least score per second saved, noisy), or
    a whole tour. Recreate: on weighted instances often first one random unvisited node
    at its cheapest position on any tour (which leads tours into regions the greedy
@@ -76,13 +87,17 @@ Design
    new best (seconds since the call began; latency as below, in the planner's view), and
    the ``progress`` option, a callable, is called with the same three numbers.
 5. **Neighbour lists.** Every move joins a node to one of its ``k`` nearest neighbours
-   (``k = 30``; 60 up to 200 nodes; by the round-trip cost ``c(i, j) + c(j, i)`` of the
+   (``k = 20``; 60 up to 200 nodes; by the round-trip cost ``c(i, j) + c(j, i)`` of the
    first UAV class), and every move is evaluated in O(1) from prefix times, so a pass
-   costs O(n k). The kernels (:mod:`swarmsearch.planners._swarm_kernels`) are
-   numba-compiled with ``cache=True``: the first call in a fresh environment compiles
-   them (tens of seconds, once); ``swarmsearch warmup`` does it ahead of use. A call that
-   has to compile logs a warning and reports ``info["compile_time"]``; that time counts
-   against its ``time_limit`` like any other set-up.
+   costs O(n k). (``k = 30`` before: 20 gives 25-35 % more iterations at about the same
+   quality per iteration; 10 extra 600-node fields x 3 seeds @1 s, interleaved, load
+   3.7-4.3: 12,831 -> 12,884 nodes; with the 2-for-1 exchange too, x 6 seeds: 25,628 ->
+   25,738; 15 was no better than 20 and worse on some fields.) The kernels
+   (:mod:`swarmsearch.planners._swarm_kernels`) are numba-compiled with ``cache=True``:
+   the first call in a fresh environment compiles them (tens of seconds, once);
+   ``swarmsearch warmup`` does it ahead of use. A call that has to compile logs a
+   warning and reports ``info["compile_time"]``; that time counts against its
+   ``time_limit`` like any other set-up.
 6. **Clusters.** The nodes' clusters are the components of the neighbour graph (10
    nearest) cut at arcs longer than 2.5 times the shorter local spacing of their two
    ends (the cost to the 3rd nearest neighbour). Where some cluster is larger than the
@@ -192,11 +207,11 @@ logger = logging.getLogger("swarmsearch")
 OBJECTIVES = ("latency", "coverage", "total-time", "makespan")
 
 #: Neighbour-list length, and on instances of at most ``INSERTION_SEED_NODES`` nodes.
-NEIGHBOURS, SMALL_NEIGHBOURS = 30, 60
+NEIGHBOURS, SMALL_NEIGHBOURS = 20, 60
 #: Iterations per numba call when ``iterations`` is given (the determinism unit).
 BATCH = 8
 #: Largest number of nodes removed by one ruin step, and the longest removed string.
-MAX_REMOVE, MAX_STRING = 30, 10
+MAX_REMOVE, MAX_STRING = 40, 10
 #: Largest share of the visited nodes removed by one ruin step.
 RUIN_FRACTION = 0.4
 #: Probabilities of random and of worst removal (else string removal) in a ruin step.
@@ -223,6 +238,9 @@ CLUSTER_LINKS, CLUSTER_GAP = 10, 2.5
 #: largest overfill (a share of the budgets), and at most this many nearest-neighbour
 #: flights of the longest budget (a long tour is not overfilled by hundreds of nodes).
 P_OVERFILL, OVERFILL, OVERFILL_FLIGHTS = 0.5, 0.1, 20.0
+#: Whether the local search of an iteration ends with the 2-for-1 exchange
+#: (:func:`~swarmsearch.planners._swarm_kernels.exchange_pass`).
+EXCHANGE = True
 #: Iterations without a new best after which the search restarts from the best.
 RESTART = 300
 #: Probability that recreate starts by inserting a random unvisited node (equal scores,
@@ -528,7 +546,8 @@ def _context(
          RESTART, ALPHA[0], ALPHA[1], P_TOUR[weighted], TOUR_RUIN * max_remove,
          P_SEED[weighted], CYCLE, 0, instance.waypoint_time, 1.0 / mean_weight, RUIN_SCALE,
          P_CLUSTER[weighted] if confined else 0.0, CLUSTER_RUIN, P_OVERFILL,
-         min(OVERFILL, OVERFILL_FLIGHTS * nn / max(float(budgets.max()), 1e-9))],
+         min(OVERFILL, OVERFILL_FLIGHTS * nn / max(float(budgets.max()), 1e-9)),
+         float(EXCHANGE)],
         dtype=np.float64,
     )  # fmt: skip
     m = instance.n + 2
