@@ -34,8 +34,8 @@ Design
    which frees budget for the next insertions. In the search's iterations (3. below) a
    local optimum of these moves is followed by the *2-for-1 exchange*
    (:func:`~swarmsearch.planners._swarm_kernels.exchange_pass`): a tour drops one of its
-   6 nodes of least score per second saved and takes two of the 8 unvisited nodes that
-   are cheapest to insert into it, when they gain score and fit only together (every
+   6 nodes of least score per second saved and takes two of the 8 unvisited nodes of
+   most score per second of detour into it, when they gain score and fit only together (every
    budget full: neither fits alone, and neither replaces the dropped node at its place);
    if it applies, the moves run again. 10 extra 600-node fields x 2 seeds @300
    iterations: 8,598 -> 8,637 nodes, at 9 % more CPU. (An *ejection* too, a tour taking
