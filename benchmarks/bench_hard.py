@@ -112,10 +112,13 @@ def grid_field(n: int, rng: np.random.Generator) -> np.ndarray:
     return pts[np.sort(rng.choice(len(pts), size=n, replace=False))]
 
 
-def make_instance(layout: str, uavs: int, fraction: float, seed: int) -> Instance:
-    """One benchmark field: the source 100 m off the bottom-left corner, unit scores."""
+def make_instance(
+    layout: str, uavs: int, fraction: float, seed: int, nodes: int = NODES
+) -> Instance:
+    """One benchmark field of ``nodes`` nodes: the source 100 m off the bottom-left corner,
+    unit scores (``bench_scale.py`` uses it with more nodes, in the same square)."""
     rng = np.random.default_rng(seed)
-    n = NODES - 1
+    n = nodes - 1
     if layout == "uniform":
         field = uniform_field(n, rng)
     elif layout == "gauss":
@@ -127,7 +130,7 @@ def make_instance(layout: str, uavs: int, fraction: float, seed: int) -> Instanc
     else:
         field = grid_field(n, rng)
     xy = np.vstack([field.min(axis=0) - 100.0, field])
-    scores = np.ones(NODES)
+    scores = np.ones(nodes)
     scores[0] = 0.0
     full = nn_tour_length(xy, 0) / SPEED
     budgets = [fraction * full / uavs] * uavs
