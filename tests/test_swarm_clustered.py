@@ -43,8 +43,9 @@ def test_plans_on_clustered_fields_are_feasible(n_uavs: int, seed: int, wind: bo
 
 
 def _labels(inst: Instance) -> tuple[np.ndarray, int]:
-    ctx = sw._context(inst, sw._node_weights(inst, every_node=False), np.array(inst.budgets))
-    return ctx.pb[9], sw.SMALL_NEIGHBOURS if inst.n <= sw.INSERTION_SEED_NODES else sw.NEIGHBOURS
+    weights = sw._node_weights(inst, every_node=False)
+    ctx = sw._context(inst, weights, np.array(inst.budgets))
+    return ctx.pb[9], sw._neighbour_count(inst, weights)
 
 
 def three_clusters() -> Instance:

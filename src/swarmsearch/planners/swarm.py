@@ -76,13 +76,16 @@ Design
    new best (seconds since the call began; latency as below, in the planner's view), and
    the ``progress`` option, a callable, is called with the same three numbers.
 5. **Neighbour lists.** Every move joins a node to one of its ``k`` nearest neighbours
-   (``k = 30``; 60 up to 200 nodes; by the round-trip cost ``c(i, j) + c(j, i)`` of the
-   first UAV class), and every move is evaluated in O(1) from prefix times, so a pass
-   costs O(n k). The kernels (:mod:`swarmsearch.planners._swarm_kernels`) are
-   numba-compiled with ``cache=True``: the first call in a fresh environment compiles
-   them (tens of seconds, once); ``swarmsearch warmup`` does it ahead of use. A call that
-   has to compile logs a warning and reports ``info["compile_time"]``; that time counts
-   against its ``time_limit`` like any other set-up.
+   (``k = 30``; 60 up to 200 nodes, 20 with equal scores above 1,000 nodes; by the
+   round-trip cost ``c(i, j) + c(j, i)`` of the first UAV class), and every move is
+   evaluated in O(1) from prefix times, so a pass costs O(n k) (so does an iteration:
+   recreate and the replace move look at every unvisited node; on 2,000-10,000 nodes the
+   search is short of iterations, :func:`_large_even`). The kernels
+   (:mod:`swarmsearch.planners._swarm_kernels`) are numba-compiled with ``cache=True``:
+   the first call in a fresh environment compiles them (tens of seconds, once);
+   ``swarmsearch warmup`` does it ahead of use. A call that has to compile logs a
+   warning and reports ``info["compile_time"]``; that time counts against its
+   ``time_limit`` like any other set-up.
 6. **Clusters.** The nodes' clusters are the components of the neighbour graph (10
    nearest) cut at arcs longer than 2.5 times the shorter local spacing of their two
    ends (the cost to the 3rd nearest neighbour). Where some cluster is larger than the
@@ -97,7 +100,8 @@ Design
    emptied whatever its length and rebuilt around the others (two UAVs crowding the
    same clusters was a trap: 2,000 Gaussian nodes @20 s, seeds 1 and 3: 36,689 and
    35,804 without, 42,180 and 44,328 with). Elsewhere (a uniform field is one cluster)
-   none of this applies and the search is the one it was.
+   none of this applies and the search is the one it was, but for the kick with equal
+   scores above 1,000 nodes (:func:`_large_even`).
 
 Objectives: ``latency`` (default) maximises score, then minimises the score-weighted mean
 arrival time (with scores as the probability that the person is there, the expected time
@@ -165,6 +169,11 @@ OBJECTIVES = ("latency", "coverage", "total-time", "makespan")
 
 #: Neighbour-list length, and on instances of at most ``INSERTION_SEED_NODES`` nodes.
 NEIGHBOURS, SMALL_NEIGHBOURS = 30, 60
+#: Equal scores on more than LARGE_NODES nodes (:func:`_large_even`): neighbour lists of
+#: LARGE_NEIGHBOURS, and the restart is the kick of clustered fields (issue 14,
+#: ``benchmarks/bench_scale.py``: an iteration costs O(n k) there, not O(ruin), and the
+#: search was short of iterations and stuck in the arrangement of its seed's tours).
+LARGE_NODES, LARGE_NEIGHBOURS = 1000, 20
 #: Iterations per numba call when ``iterations`` is given (the determinism unit).
 BATCH = 8
 #: Largest number of nodes removed by one ruin step, and the longest removed string.
@@ -447,7 +456,8 @@ def _context(
     lists are shared (they do not depend on the budgets or weights' values). The set-up
     checks ``deadline`` (:class:`_OutOfTime`).
     """
-    k = min(SMALL_NEIGHBOURS if instance.n <= INSERTION_SEED_NODES else NEIGHBOURS, instance.n - 1)
+    large = _large_even(instance, weights)
+    k = _neighbour_count(instance, weights)
     if base is not None:
         cost, cls, nb, label = base.pb[0], base.cls, base.pb[2], base.pb[9]
         confined = _confined(label, k)
@@ -482,7 +492,7 @@ def _context(
         [max_remove, MAX_STRING, NOISE, 1e-3 * nn, MAX_ROUNDS, RUIN_FRACTION, P_RANDOM, P_WORST,
          RESTART, ALPHA[0], ALPHA[1], P_TOUR[weighted], TOUR_RUIN * max_remove,
          P_SEED[weighted], CYCLE, 0, instance.waypoint_time, 1.0 / mean_weight, RUIN_SCALE,
-         P_CLUSTER[weighted] if confined else 0.0, CLUSTER_RUIN, P_OVERFILL,
+         P_CLUSTER[weighted] if confined or large else 0.0, CLUSTER_RUIN, P_OVERFILL,
          min(OVERFILL, OVERFILL_FLIGHTS * nn / max(float(budgets.max()), 1e-9))],
         dtype=np.float64,
     )  # fmt: skip
@@ -499,6 +509,33 @@ def _context(
         stats=np.zeros(2, dtype=np.int64),
         cls=cls,
     )
+
+
+def _large_even(instance: Instance, weights: np.ndarray) -> bool:
+    """Whether the nodes that count have equal scores and there are more than LARGE_NODES.
+
+    There the neighbour lists are shorter (LARGE_NEIGHBOURS: iterations cost O(n k), and
+    the search at 2,000 nodes and 30 s was short of them) and the restart is the kick
+    (one tour emptied and rebuilt, as on clustered fields: the search kept its seed's
+    arrangement of the tours). ``benchmarks/bench_scale.py``'s 2,000-node fields (4 UAVs,
+    unit scores, ~60 % coverage) at 30 s, same machine and load: holes from 1,255 to
+    1,277 nodes on average (9 and 7 runs, seeds 0-5), uniform from 1,218 to 1,235 (7
+    runs each, seeds 0-5; it was a clustered field already, the kick was on); PyVRP@30 s
+    1,291 and 1,202. With a probability above 0 the cluster move is tried too, but where
+    no cluster confines the lists it finds no cluster to drop but a tour of at most
+    ``max(TOUR_RUIN * max_remove, CLUSTER_RUIN * longest tour)`` visits (emptied).
+    """
+    counted = weights[weights > 0]
+    return instance.n > LARGE_NODES and bool(counted.size) and counted.min() == counted.max()
+
+
+def _neighbour_count(instance: Instance, weights: np.ndarray) -> int:
+    """Length of the neighbour lists of ``instance`` with these weights."""
+    if instance.n <= INSERTION_SEED_NODES:
+        k = SMALL_NEIGHBOURS
+    else:
+        k = LARGE_NEIGHBOURS if _large_even(instance, weights) else NEIGHBOURS
+    return min(k, instance.n - 1)
 
 
 def _matrix_seconds(instance: Instance) -> float:
