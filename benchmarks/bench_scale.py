@@ -93,7 +93,7 @@ def _peak_gib() -> float:
 def run_one(inst: Instance, method: str, limit: float) -> tuple[dict[str, Any], list[list[int]]]:
     """One planner call on a fresh copy of ``inst`` (no cost matrix yet): its row cells."""
     fresh = inst.replace()  # a new object: its own, empty, cost-matrix cache
-    options = {"objective": "coverage"} if method == "swarm" else {}
+    options: dict[str, Any] = {"objective": "coverage"} if method == "swarm" else {}
     began = time.perf_counter()
     p = plan(fresh, method, rng=0, time_limit=limit, **options)
     wall = time.perf_counter() - began
