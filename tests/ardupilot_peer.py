@@ -141,7 +141,10 @@ class ArduCopterPeer(threading.Thread):
         self.uploaded_raw: list[Any] = []  # the MISSION_ITEM_INT messages of the last upload
         self.refused_uploads = 0
         self.set_current: list[tuple[int, int]] = []  # (seq, uploads before it)
-        self.track: list[tuple[float, float]] = []  # (north, east) once per 0.5 sim s
+        # (north, east) once per 0.5 sim s, and where each mission item is reached: the
+        # turns are on it (under load a loop's step is up to 2.5 sim s, and a track of
+        # samples alone cut a waypoint's corner by 5.3 m)
+        self.track: list[tuple[float, float]] = []
         self._upload: dict[str, Any] | None = None
         self._booted = time.monotonic()
         self._peer = (255, 190)
@@ -499,6 +502,7 @@ class ArduCopterPeer(threading.Thread):
 
     def _next_item(self) -> None:
         self.reached.append(self.current)
+        self.track.append((self.north, self.east))
         if self.items[self.current].command == 16:
             self.waypoints_reached.append(self.items[self.current].seq)
         self.send(self.mav.mission_item_reached_encode(self.current))
