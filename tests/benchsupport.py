@@ -20,3 +20,10 @@ def run_bench(script: str, *argv: str, timeout: float = 600) -> subprocess.Compl
         check=False,
         timeout=timeout,
     )
+
+
+def committed_results(*names: str) -> dict[str, bytes]:
+    """The bytes of the committed result files ``names`` that exist (to check that a refused
+    ``--write`` left them alone)."""
+    folder = BENCH / "results"
+    return {name: (folder / name).read_bytes() for name in names if (folder / name).exists()}

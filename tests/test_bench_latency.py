@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 import bench_latency as bl
-from benchsupport import BENCH, run_bench
+from benchsupport import committed_results, run_bench
 from needs import CI, unavailable
 from reference import independent_violations, leg_time
 
@@ -120,18 +120,10 @@ def test_the_latency_row_is_swarms_default_objective():
 
 
 def test_write_is_refused_for_the_quick_run():
-    committed = {
-        name: (BENCH / "results" / name).read_bytes()
-        for name in ("latency.md", "latency.csv", "latency-tours.json")
-        if (BENCH / "results" / name).exists()
-    }
+    committed = committed_results("latency.md", "latency.csv", "latency-tours.json")
     proc = _run("--quick", "--write")
     assert proc.returncode == 2 and "--quick leaves a part out" in proc.stderr
     assert "Traceback" not in proc.stderr
     assert proc.stderr.strip().splitlines()[-1].startswith("bench_latency.py: error: --write")
-    after = {
-        name: (BENCH / "results" / name).read_bytes()
-        for name in ("latency.md", "latency.csv", "latency-tours.json")
-        if (BENCH / "results" / name).exists()
-    }
+    after = committed_results("latency.md", "latency.csv", "latency-tours.json")
     assert after == committed

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 import bench_scale as bs
-from benchsupport import BENCH, run_bench
+from benchsupport import committed_results, run_bench
 from needs import need_module
 from reference import independent_violations
 
@@ -86,20 +86,12 @@ def test_the_instances_follow_the_budget_rule():
 
 
 def test_write_is_refused_for_the_quick_run_and_unknown_names_in_one_line():
-    committed = {
-        name: (BENCH / "results" / name).read_bytes()
-        for name in ("scale.md", "scale.csv", "scale-tours.json")
-        if (BENCH / "results" / name).exists()
-    }
+    committed = committed_results("scale.md", "scale.csv", "scale-tours.json")
     proc = _run("--quick", "--write")
     assert proc.returncode == 2 and "--quick leaves a part out" in proc.stderr
     assert "Traceback" not in proc.stderr
     proc = _run("--only", "nowhere-1", "--out", "/nonexistent/never")
     assert proc.returncode == 2 and "unknown instance nowhere-1" in proc.stderr
     assert "Traceback" not in proc.stderr
-    after = {
-        name: (BENCH / "results" / name).read_bytes()
-        for name in ("scale.md", "scale.csv", "scale-tours.json")
-        if (BENCH / "results" / name).exists()
-    }
+    after = committed_results("scale.md", "scale.csv", "scale-tours.json")
     assert after == committed
