@@ -116,3 +116,26 @@ def partial_flags(
         )
         if on
     ]
+
+
+def add_selection_options(parser: argparse.ArgumentParser, quick_help: str) -> None:
+    """Add ``--quick`` (a small run, ``quick_help`` says which) and ``--only NAME ...``."""
+    parser.add_argument("--quick", action="store_true", help=quick_help)
+    parser.add_argument("--only", nargs="+", metavar="NAME", help="only these instances")
+
+
+def selected(
+    parser: argparse.ArgumentParser,
+    args: argparse.Namespace,
+    known: Sequence[str],
+    quick: Sequence[str],
+) -> list[str]:
+    """The instances a run plans: ``--only``'s, else ``--quick``'s, else all ``known``.
+
+    A name ``--only`` gives that is not ``known`` is refused in one line (exit 2) before
+    anything runs.
+    """
+    unknown = sorted(set(args.only or ()) - set(known))
+    if unknown:
+        parser.error(f"--only: unknown instance {unknown[0]} (known: {', '.join(known)})")
+    return list(args.only or (quick if args.quick else known))

@@ -30,9 +30,11 @@ import numpy as np
 from _results import (
     add_limit_options,
     add_options,
+    add_selection_options,
     checked_limits,
     output_dir,
     partial_flags,
+    selected,
     write_csv,
     write_text,
 )
@@ -197,12 +199,11 @@ def table(rows: list[dict], limits: tuple[float, ...], pyvrp_limit: float) -> st
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help=f"only {', '.join(QUICK)}")
-    parser.add_argument("--only", nargs="+", metavar="NAME", help="only these instances")
+    add_selection_options(parser, f"only {', '.join(QUICK)}")
     add_limit_options(parser, SWARM_LIMITS, PYVRP_LIMIT)
     add_options(parser)
     args = parser.parse_args()
-    names = args.only or (QUICK if args.quick else [i[0] for i in INSTANCES])
+    names = selected(parser, args, [i[0] for i in INSTANCES], QUICK)
     limits = checked_limits(parser, args)
     skipped = partial_flags(args, SWARM_LIMITS, PYVRP_LIMIT)
     out = output_dir(parser, args, skipped)

@@ -29,7 +29,7 @@ from statistics import mean
 
 import numpy as np
 
-from _results import add_options, output_dir, write_csv, write_text
+from _results import add_options, add_selection_options, output_dir, selected, write_csv, write_text
 from bench_clustered import nn_tour_length  # one nearest-neighbour tour for both benchmarks
 from swarmsearch.instance import Instance
 from swarmsearch.planners import plan
@@ -210,15 +210,10 @@ def table(rows: list[dict]) -> str:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help=f"only {', '.join(QUICK)}")
-    parser.add_argument("--only", nargs="+", metavar="NAME", help="only these instances")
+    add_selection_options(parser, f"only {', '.join(QUICK)}")
     add_options(parser)
     args = parser.parse_args()
-    known = [i[0] for i in INSTANCES]
-    unknown = sorted(set(args.only or ()) - set(known))
-    if unknown:
-        parser.error(f"--only: unknown instance {unknown[0]} (known: {', '.join(known)})")
-    names = args.only or (QUICK if args.quick else known)
+    names = selected(parser, args, [i[0] for i in INSTANCES], QUICK)
     skipped = [f for f, on in (("--quick", args.quick), ("--only", bool(args.only))) if on]
     out = output_dir(parser, args, skipped)
     rows = run(names)

@@ -49,7 +49,7 @@ from typing import Any
 
 import numpy as np
 
-from _results import add_options, output_dir, write_csv, write_text
+from _results import add_options, add_selection_options, output_dir, selected, write_csv, write_text
 from bench_clustered import nn_tour_length
 from bench_hard import corridor_field, gaussian_field, holes_field
 from swarmsearch import generators
@@ -344,10 +344,7 @@ def table(specs: list[Spec], load: dict, rows: list[dict], limit: float, wall: f
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument(
-        "--quick", action="store_true", help=f"2 small instances at {QUICK_LIMIT:g} s"
-    )
-    parser.add_argument("--only", nargs="+", metavar="NAME", help="only these instances")
+    add_selection_options(parser, f"2 small instances at {QUICK_LIMIT:g} s")
     parser.add_argument(
         "--limit", type=float, default=None, help=f"seconds per plan (default {LIMIT:g})"
     )
@@ -365,13 +362,9 @@ def main() -> None:
             parser.error(f"--{name}: must be a number in (0, 600], got {value}")
     if args.long < 1:
         parser.error(f"--long: must be at least 1, got {args.long}")
-    specs = QUICK if args.quick else INSTANCES
-    if args.only:
-        known = [s.name for s in specs]
-        unknown = sorted(set(args.only) - set(known))
-        if unknown:
-            parser.error(f"--only: unknown instance {unknown[0]} (known: {', '.join(known)})")
-        specs = [s for s in specs if s.name in args.only]
+    pool = QUICK if args.quick else INSTANCES  # --only picks among --quick's with it
+    names = selected(parser, args, [s.name for s in pool], [s.name for s in pool])
+    specs = [s for s in pool if s.name in names]
     limit = args.limit if args.limit is not None else (QUICK_LIMIT if args.quick else LIMIT)
     skipped = [
         flag

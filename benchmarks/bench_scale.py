@@ -42,9 +42,11 @@ from typing import Any
 from _results import (
     add_limit_options,
     add_options,
+    add_selection_options,
     checked_limits,
     output_dir,
     partial_flags,
+    selected,
     write_csv,
     write_text,
 )
@@ -199,18 +201,12 @@ def table(rows: list[dict], limits: tuple[float, ...], pyvrp_limit: float) -> st
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument(
-        "--quick", action="store_true", help=f"only {', '.join(QUICK)}, at {QUICK_LIMIT:g} s"
-    )
-    parser.add_argument("--only", nargs="+", metavar="NAME", help="only these instances")
+    add_selection_options(parser, f"only {', '.join(QUICK)}, at {QUICK_LIMIT:g} s")
     add_options(parser)
     add_limit_options(parser, SWARM_LIMITS, PYVRP_LIMIT)
     args = parser.parse_args()
     limits = checked_limits(parser, args)
-    known = [i[0] for i in INSTANCES]
-    unknown = sorted(set(args.only or ()) - set(known))
-    if unknown:
-        parser.error(f"--only: unknown instance {unknown[0]} (known: {', '.join(known)})")
+    names = selected(parser, args, [i[0] for i in INSTANCES], QUICK)
     skipped = partial_flags(args, SWARM_LIMITS, PYVRP_LIMIT)
     out = output_dir(parser, args, skipped)
     pyvrp_limit = args.pyvrp_limit
@@ -219,7 +215,6 @@ def main() -> None:
             limits = (QUICK_LIMIT,)
         if pyvrp_limit == PYVRP_LIMIT:
             pyvrp_limit = QUICK_LIMIT
-    names = args.only or (QUICK if args.quick else known)
     rows, tours = run(names, limits, pyvrp_limit)
     write_csv(out, "scale.csv", rows)
     path = out / "scale-tours.json"
