@@ -119,3 +119,43 @@ def test_a_restored_mission_goes_on_while_the_new_link_knows_only_positions(link
     ap.say("landed_state", "IN_AIR")
     wait_for(lambda: (engine.step(0.1), engine.tracks[0].status == "flying")[1], 5.0, "flying")
     assert engine.state == "running"
+
+
+def test_the_route_end_comes_with_every_visit_before_it(link, monkeypatch):
+    """The last node reached and the RTL item made current on MAVSDK's thread between a
+    report and the check of the route's end: the engine must not hear "returning" before
+    that node's visit (it took the UAV for one returning early on its own, under load)."""
+    inst, fleet, ap = link
+    ap.say("armed", True)
+    ap.say("landed_state", "IN_AIR")
+    ap.say("flight_mode", "MISSION")
+    ap.say("position", position_of(inst, 3))
+    ap.say("battery", 0.9)
+    nodes = [v for v in range(inst.n) if v != inst.source][:2]
+    lnk = fleet.links[0]
+    fleet.upload(0, [inst.source, *nodes, inst.source])
+    wait_for(lambda: lnk.flown is not None and lnk.flown.set_ok, 5.0, "the upload")
+    flown = lnk.flown
+    assert flown is not None
+    ap.say("current", (flown.seqs[0], flown.total))  # flying to the first node
+    ap.say("current", (flown.seqs[1], flown.total))  # the first reached, on to the last
+    wait_for(lambda: lnk.busy is None and lnk.pending is None, 5.0, "the mission started")
+    (tel,) = fleet.advance(0.1)  # shows the mission flown: the command has taken effect
+    assert tel.mode == "mission" and lnk.intent is None
+    reported = list(tel.reached)
+    report = lnk.report
+
+    def racing(now: float) -> Any:
+        got = report(now)
+        ap.say("current", (flown.rtl, flown.total))  # the last reached, the RTL item current
+        return got
+
+    monkeypatch.setattr(lnk, "report", racing)
+    modes = []
+    for _ in range(3):
+        (tel,) = fleet.advance(0.1)
+        reported += tel.reached
+        modes.append(tel.mode)
+        if tel.mode == "rtl":
+            assert reported == nodes, (modes, reported)
+    assert modes[0] == "mission" and modes[-1] == "rtl", modes

@@ -790,9 +790,17 @@ class _Link:
         self.notices.append(Notice("autopilot", f"{self.name}: {text}"))
 
     # -- reading -------------------------------------------------------------------------------
-    def report(self, now: float) -> tuple[VehicleState, list[int], list[Notice], str | None] | None:
-        """The latest state, the nodes reached and the notices since the last report and
-        the commanded mode still to be shown (if any).
+    def report(
+        self, now: float
+    ) -> tuple[VehicleState, list[int], list[Notice], str | None, str | None] | None:
+        """The latest state, the nodes reached and the notices since the last report, the
+        commanded mode still to be shown (if any) and, on the route's own last item, the
+        mode its end means (``rtl``, or ``hold`` over the last node; else ``None``).
+
+        The end is judged with the nodes reached taken at the same moment, under the
+        lock: judged after it, progress from MAVSDK's thread in between (the last node
+        reached, the RTL item current) said "returning" while that node's visit was still
+        to be reported, and the engine took it for a UAV returning early on its own.
 
         ``None`` if nothing was heard for ``stale_after`` s, unless the link, connected,
         has a command under way (its mode is what the command leads to: the engine must
@@ -809,20 +817,18 @@ class _Link:
             notices, self.notices = self.notices, []
             if self.intent is not None and now > self.intent_until:
                 self.intent = None
-            return dataclasses.replace(st, at=dict(st.at)), reached, notices, self.intent
+            f = self.flown
+            end = ("hold" if f.hold else "rtl") if f is not None and self._final_leg(st) else None
+            return dataclasses.replace(st, at=dict(st.at)), reached, notices, self.intent, end
 
-    def final_leg(self, st: VehicleState) -> bool:
+    def _final_leg(self, st: VehicleState) -> bool:
         """Whether the vehicle is flying the route's own last item (its RTL, or the
-        loiter over the last node of a route that holds at its end)."""
+        loiter over the last node of a route that holds at its end); under the lock."""
         f = self.flown
         if f is None or FLIGHT_MODES.get(st.flight_mode or "") != "mission":
             return False
         on_rtl = f.confirmed and st.current is not None and st.current[0] >= f.rtl
         return on_rtl or (bool(f.nodes) and len(f.reached) == len(f.nodes))
-
-    def holding_at_end(self) -> bool:
-        """Whether the mission flown ends holding over its last node (not at home)."""
-        return self.flown is not None and self.flown.hold
 
     def shown(self, mode: str) -> None:
         """The vehicle reports ``mode``: a command leading to it has taken effect."""
@@ -1003,7 +1009,7 @@ class MavlinkFleet:
             got = link.report(now)
             if got is None:
                 continue
-            st, reached, notices, intent = got
+            st, reached, notices, intent, end = got
             x: float | None = None
             y: float | None = None
             if st.lat is not None and st.lon is not None:
@@ -1016,9 +1022,8 @@ class MavlinkFleet:
                 near = None
             battery = st.battery if st.fresh("battery", now, self.stale_after) else None
             mode: str | None = fleet_mode(st, near)
-            if mode == "mission" and link.final_leg(st):
-                # the route's own end: its return home, or holding over the last node
-                mode = "hold" if link.holding_at_end() else "rtl"
+            if mode == "mission" and end is not None:
+                mode = end  # the route's own end: its return home, or holding over the last node
             # down only because it sits disarmed in a mission or return mode (a flight
             # before this link's time, e.g. the last mission): a command just given to it
             # (a new mission's start) is what counts, not that old flight's end
