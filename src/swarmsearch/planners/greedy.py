@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from swarmsearch.instance import Instance
-from swarmsearch.planners._nearest import nearest_oracle
+from swarmsearch.planners._nearest import GridNearest, nearest_oracle
 from swarmsearch.planners.registry import Output, register
 
 
@@ -40,6 +40,9 @@ def greedy_best(
     """
     s = instance.source
     oracle = nearest_oracle(instance, _initially_visited(instance), dense)
+    if isinstance(oracle, GridNearest):  # the same rounds, in numba
+        grown, cut = oracle.greedy(np.asarray(instance.budgets), deadline)
+        return Output([path + [s] for path in grown], {"cut_short": True} if cut else None)
     paths = [[start] for start in instance.starts]
     times = [0.0] * instance.n_uavs
     active = list(range(instance.n_uavs))

@@ -1016,6 +1016,10 @@ def _warm() -> None:
     _tour_then_drop(_context(one, _node_weights(one, every_node=False), np.array([3.0])), None)
     # the first read of the clock inside a kernel (object mode) took ~40 ms once
     kern.out_of_time(kern.new_clock(-1.0), 0.0)
+    # GB and DP on the grid (the floor of the decomposition above large.LARGE_NODES)
+    greedy_best(inst, rng=np.random.default_rng(0), time_limit=None, dense=False)
+    windy = inst.replace(wind=(0.1, 0.0))
+    dual_path(windy, rng=np.random.default_rng(0), time_limit=None, dense=False)
 
 
 def warmup() -> float:
