@@ -181,3 +181,21 @@ def test_bench_large_quick_runs_end_to_end(tmp_path):
     text = (tmp_path / "large.md").read_text()
     assert "every plan feasible: **yes**" in text
     assert (tmp_path / "large.csv").read_text().count("\n") == 3  # header + two rows
+
+
+@pytest.mark.parametrize("objective", ["coverage", "latency"])
+def test_regions_with_nothing_to_add_are_not_searched_for_coverage(small_threshold, objective):
+    # budgets for ~3 x the field's tour: GB visits every node, no region has a node to add
+    inst = _field("uniform", 400, 4, 3.0, 7)
+    gb = swarmsearch.plan(inst, "gb")
+    assert len(gb.visited) == inst.n
+    p = swarmsearch.plan(inst, "swarm", rng=0, iterations=5, objective=objective)
+    regions = p.info["regions"]
+    assert p.info["decomposed"] == len(regions) >= 2
+    assert _check(inst, p.tours) == inst.n - 1
+    searched = [r for r in regions if "iterations" in r]
+    if objective == "coverage":  # nothing to gain: no set-up, no search
+        assert searched == [] and p.info["kept_gb"] == len(regions)
+        assert [list(t) for t in p.tours] == [list(t) for t in gb.tours]
+    else:  # the arrival times can still be shortened
+        assert len(searched) == len(regions)

@@ -4,11 +4,12 @@ The search of :mod:`swarmsearch.planners.swarm` works on n x n cost matrices, wh
 100,000 nodes would need 80 GB. Above ``LARGE_NODES`` it runs instead on regions small
 enough for them, one per group of UAVs:
 
-1. **GB** on the whole instance, with the k-d tree (:class:`~swarmsearch.planners.
-   _nearest.SpatialNearest`: no n x n anything). It is the floor, so it may take the whole
-   time limit (past it GB's tours fly home, still within their budgets:
-   ``info["gb_cut_short"]``); the regions get what it leaves (at 100,000 nodes and 50
-   UAVs GB takes 6-10 s on a loaded machine).
+1. **GB** on the whole instance, without any n x n matrix: on the numba grid
+   (:class:`~swarmsearch.planners._nearest.GridNearest`, straight legs) or the k-d tree
+   (:class:`~swarmsearch.planners._nearest.SpatialNearest`, airspace or terrain). It is
+   the floor, so it may take the whole time limit (past it GB's tours fly home, still
+   within their budgets: ``info["gb_cut_short"]``); the regions get what it leaves (at
+   100,000 nodes and 50 UAVs GB takes 0.1-0.4 s on the grid, 7-16 s on the k-d tree).
 2. **Groups.** UAVs whose GB tours neighbour (by the angle of the tour's centroid from
    the source) are grouped while their nodes stay within a target size: ``REGION_TARGET``
    with ``iterations``, else from the time per node (``REGION_RATE``: smaller regions when
@@ -23,7 +24,9 @@ enough for them, one per group of UAVs:
    the region's nodes; the same flight model: speeds, wind, airspace, terrain, waypoint
    time) planned by the dense search with the objective asked for, on a share of the time
    left proportional to the region's size (each sub-search has its own clock; what one
-   leaves unused goes to the next, and the regions with the least to gain go first). A
+   leaves unused goes to the next, and the regions with the least to gain go first; with
+   the objective ``coverage`` a region with no node off its GB tours is not searched: it
+   could add nothing, and its set-up, O(m^2), would take time from the others). A
    region whose search does not beat its GB tours (score, then time or latency) keeps
    them: the plan is never below GB's.
 5. The union of the regions' tours, mapped back to the instance's node ids, is the plan
@@ -383,12 +386,19 @@ def plan_large(
     own = [sum(len(gb[k]) - 2 for k in uavs) for uavs in groups]
     order = sorted(range(len(groups)), key=lambda g: ((sizes[g] - own[g]) / max(1, sizes[g]), g))
     groups, regions = [groups[g] for g in order], [regions[g] for g in order]
-    sizes = [sizes[g] for g in order]
+    # what a region's slice is in proportion to: its size, or 0 where it is not searched
+    # (too large; or, for coverage, no node off its GB tours: nothing it could add)
+    sizes = [
+        sizes[g]
+        if 0 < sizes[g] <= MAX_REGION and (objective != "coverage" or sizes[g] > own[g])
+        else 0
+        for g in order
+    ]
     for g, (uavs, nodes) in enumerate(zip(groups, regions)):
         entry: dict[str, Any] = {"uavs": [k + 1 for k in uavs], "nodes": len(nodes)}
         info["regions"].append(entry)
         gb_tours = [gb[k] for k in uavs]
-        if not len(nodes) or len(nodes) > MAX_REGION:
+        if not sizes[g]:
             entry["kept"] = "gb"
             kept += 1
             continue
@@ -411,6 +421,7 @@ def plan_large(
         after = _marks(instance, uavs, found, weights)
         sub_info = out.info or {}
         entry["iterations"] = int(sub_info.get("iterations", 0))
+        entry["seed"] = str(sub_info.get("seed", ""))
         if objective == "latency":
             entry["latency_phase"] = bool(sub_info.get("latency_phase"))
         if "set_up" in sub_info:
