@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from reference import reference_dp, reference_gb
 from strategies import instances
@@ -147,3 +148,19 @@ def test_grid_gb_stops_at_its_deadline_within_budgets():
     out = greedy_best(inst, dense=False, deadline=0.0)  # long past
     assert out.info == {"cut_short": True}
     assert [list(t) for t in out.tours] == [[0, 0]] * inst.n_uavs
+
+
+@settings(max_examples=150, deadline=None)
+@given(instances(max_nodes=30), st.integers(0, 2**32 - 1))
+def test_grid_gb_and_dp_equal_the_matrix_in_any_flight_model(inst, seed):
+    rng = np.random.default_rng(seed)
+    speeds = [float(inst.speed * rng.choice([0.5, 1.0, 1.5])) for _ in range(inst.n_uavs)]
+    angle = rng.uniform(0, 2 * np.pi)
+    gust = 0.9 * min(speeds) * float(rng.choice([0.0, 0.3, 0.9]))
+    model = inst.replace(
+        speeds=speeds,
+        wind=(gust * np.cos(angle), gust * np.sin(angle)),
+        waypoint_time=float(rng.choice([0.0, 0.5, 3.0])),
+    )
+    for method in (greedy_best, dual_path):
+        assert method(model, dense=False).tours == method(model, dense=True).tours
