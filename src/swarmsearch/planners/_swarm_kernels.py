@@ -17,7 +17,8 @@ The search state is a tuple ``st = (tours, lens, times, cum, tour_of, pos, rcum,
   costs).
 
 The problem is a tuple
-``pb = (cost, budgets, nb, score, starts, source, dirty, mark, cls, label, clock)``:
+``pb = (cost, budgets, nb, score, starts, source, dirty, mark, cls, label, clock, rptr,
+ridx, changed, freed, slot)``:
 the stack of dense arc-cost matrices, one per UAV class (``cost[cls[k], i, j]`` is UAV
 ``k``'s cost of arc ``(i, j)``, asymmetric in wind), the budgets, the ``k`` nearest
 neighbours of every node (sorted), the score that is maximised (0 for nodes that do not
@@ -25,7 +26,11 @@ count), the start node of each UAV, the source, two scratch flag arrays for the 
 bits (a local-search round only examines the ``dirty`` nodes, and every applied move
 ``mark``s the nodes whose tour neighbours changed, which become the dirty nodes of the
 next round), each UAV's class, each node's cluster label (:func:`ruin_cluster`,
-:func:`seed_insert`) and the deadline's clock (:func:`new_clock`).
+:func:`seed_insert`), the deadline's clock (:func:`new_clock`), and the granular
+candidate sets' bookkeeping (:func:`candidates`; empty ``rptr``: off, every unvisited node
+is examined): the reverse neighbour lists (``ridx[rptr[v]:rptr[v + 1]]`` are the nodes
+with ``v`` in their list), per pass (:data:`INS`, :data:`REP`, :data:`EXC`) the tours
+changed and the nodes freed since that pass last ran, and a scratch array of -1.
 
 The deadline: the kernels count their work in units (about one node examined by a
 move pass, or 16 positions of a tour rewritten) and read the clock every
@@ -74,6 +79,9 @@ CHECK_UNITS = 2000.0
 #: thread's CPU time at the last read and the most of it between two reads (the work of
 #: the longest stretch, whatever the load: ``benchmarks/bench_clock.py``).
 DEADLINE, LEFT, STOPPED, LAST, GAP, READS, UNITS, CPU_LAST, CPU_GAP = range(9)
+#: The passes that keep granular candidate sets (rows of ``pb[13]`` and ``pb[14]``):
+#: insertion, replacement, the 2-for-1 exchange.
+INS, REP, EXC = range(3)
 
 
 def new_clock(left: float | None = None) -> np.ndarray:
@@ -138,6 +146,7 @@ def refresh(st, pb, k):
     g = pb[8][k]
     length = lens[k]
     tick(pb[10], length * cost.shape[0] / 16.0)
+    pb[13][:, k] = 1  # changed, for the granular candidate sets
     t = 0.0
     r = 0.0
     sc = score[tours[k, 0]]
@@ -181,16 +190,24 @@ def mark_around(st, pb, k, p):
 
 @njit(cache=True)
 def copy_state(src, dst):
-    """Copy every array of state ``src`` into state ``dst``."""
-    dst[0][...] = src[0]
-    dst[1][...] = src[1]
+    """Copy state ``src`` into state ``dst``.
+
+    The per-position arrays only up to each tour's length (nothing reads past it): on
+    10,000 nodes and 10 tours a whole copy moved 3.4 MB per iteration.
+    """
+    lens = src[1]
+    dst[1][...] = lens
     dst[2][...] = src[2]
-    dst[3][...] = src[3]
     dst[4][...] = src[4]
     dst[5][...] = src[5]
-    dst[6][...] = src[6]
-    dst[7][...] = src[7]
-    dst[8][...] = src[8]
+    for k in range(len(lens)):
+        m = lens[k]
+        dst[0][k, :m] = src[0][k, :m]
+        dst[3][k, :m] = src[3][k, :m]
+        dst[6][k, :m] = src[6][k, :m]
+        dst[7][k, :m] = src[7][k, :m]
+        for h in range(src[8].shape[0]):
+            dst[8][h, k, :m] = src[8][h, k, :m]
 
 
 @njit(cache=True)
@@ -254,8 +271,10 @@ def _remove_span(st, pb, k, lo, hi):
     """Remove positions ``lo..hi`` (inclusive) of tour ``k``; their nodes become unvisited."""
     tours, lens, tour_of = st[0], st[1], st[4]
     width = hi - lo + 1
+    freed = pb[14]
     for p in range(lo, hi + 1):
         tour_of[tours[k, p]] = -1
+        freed[:, tours[k, p]] = 1
     for p in range(lo, lens[k] - width):
         tours[k, p] = tours[k, p + width]
     lens[k] -= width
@@ -319,7 +338,11 @@ def best_insertion(st, pb, u, lat=0.0):
         for k in range(n_tours):
             if lens[k] == 2:
                 bd, bk, bp = _try_insert_latency(st, pb, u, k, 1, bd, bk, bp, lat)
+        prev = -1
         for w in nb[u]:
+            if w == prev:
+                continue  # a repeated bridge: the same places
+            prev = w
             k = tour_of[w]
             if k >= 0:
                 bd, bk, bp = _try_insert_latency(st, pb, u, k, pos[w], bd, bk, bp, lat)
@@ -344,7 +367,11 @@ def _best_insertion_time(tours, lens, times, tour_of, pos, cost, budgets, nb, st
     for k in range(n_tours):
         if lens[k] == 2:
             bd, bk, bp = _try_insert(tours, times, cost, budgets, cls, u, k, 1, bd, bk, bp)
+    prev = -1
     for w in nb[u]:
+        if w == prev:
+            continue  # a repeated bridge (:func:`swarm._bridges`): the same places
+        prev = w
         k = tour_of[w]
         if k >= 0:
             bd, bk, bp = _try_insert(tours, times, cost, budgets, cls, u, k, pos[w], bd, bk, bp)
@@ -373,6 +400,160 @@ def _best_of(st, pb, u, lat):
 
 
 @njit(cache=True)
+def candidates(st, pb, which, tours_on, empty_takes_all):
+    """The unvisited nodes that count which pass ``which`` may move now (granular).
+
+    The reference is the state at the last :func:`clear_changes` (or the pass's last run,
+    which clears its own row of flags): a local optimum, where no unvisited node fits
+    anywhere, and no replacement or exchange applies. A move of an unvisited node ``u``
+    puts it next to one of its neighbours, and is priced from the neighbour's tour
+    alone: if no neighbour of ``u`` lies on a tour with ``tours_on`` set (changed since),
+    and ``u`` was unvisited then, its moves are what they were, none. So the candidates
+    are the unvisited nodes in the reverse neighbour lists of the visits of those tours,
+    and the nodes freed since; with ``empty_takes_all`` and an empty tour, which takes
+    any node, every unvisited node. The source and the start nodes are left out: they
+    are on every tour and, where the source is a cluster of its own, in every node's
+    list (its bridges, ``swarm._bridges``), which would make every unvisited node a
+    candidate of every change; so a tour's first and last places are examined for the
+    nodes near its first and last visits only (granular, as the moves are).
+    Returns them sorted (the full scan's order) and their count; ``pb[15][v]`` is ``v``'s
+    index among them (-1 for the others: :func:`release` restores it).
+    """
+    tours, lens, tour_of = st[0], st[1], st[4]
+    score, rptr, ridx, freed, slot = pb[3], pb[11], pb[12], pb[14], pb[15]
+    n = len(tour_of)
+    out = np.empty(n, dtype=np.int64)
+    m = 0
+    full = False
+    if empty_takes_all:
+        for k in range(len(lens)):
+            if lens[k] == 2:
+                full = True
+    if full:
+        for v in range(n):
+            if tour_of[v] == -1 and score[v] > 0.0:
+                out[m] = v
+                m += 1
+    else:
+        for v in range(n):
+            if freed[which, v] and tour_of[v] == -1 and score[v] > 0.0:
+                slot[v] = m
+                out[m] = v
+                m += 1
+        for k in range(len(lens)):
+            if not tours_on[k]:
+                continue
+            for p in range(1, lens[k] - 1):
+                v = tours[k, p]
+                for e in range(rptr[v], rptr[v + 1]):
+                    u = ridx[e]
+                    if tour_of[u] == -1 and score[u] > 0.0 and slot[u] < 0:
+                        slot[u] = m
+                        out[m] = u
+                        m += 1
+        out[:m].sort()
+    tick(pb[10], (n + m) / 64.0)
+    for idx in range(m):
+        slot[out[idx]] = idx
+    return out, m
+
+
+@njit(cache=True)
+def release(pb, nodes, m):
+    """Reset ``pb[15]`` of the first ``m`` ``nodes`` (a candidate list) to -1."""
+    slot = pb[15]
+    for idx in range(m):
+        slot[nodes[idx]] = -1
+
+
+@njit(cache=True)
+def _insert_granular(st, pb, noise, ratio_eps, alpha, lat):
+    """:func:`insert_all` over the granular candidates (:func:`candidates`) only.
+
+    The same greedy as the full scan (with ``noise`` 0: the same insertions, ties to the
+    lower node index), at O(candidates) per pick instead of O(unvisited x list length):
+    the nodes an insertion between ``a`` and ``b`` gives new places are found in the
+    reverse lists of ``a``, ``u`` and ``b`` (added to the candidates when they were not
+    among them; the source and start nodes left out, as there); the rest as in
+    :func:`insert_all`. A complete run clears the insertion
+    flags: no unvisited node fits anywhere.
+    """
+    tours, times, tour_of = st[0], st[2], st[4]
+    budgets, score, rptr, ridx, slot = pb[1], pb[3], pb[11], pb[12], pb[15]
+    changed, freed = pb[13], pb[14]
+    n = len(tour_of)
+    free, m = candidates(st, pb, INS, changed[INS], True)
+    ratio = np.empty(n)
+    added = np.empty(n)
+    where = np.empty(n, dtype=np.int64)
+    at = np.empty(n, dtype=np.int64)
+
+    def value(idx):
+        u = free[idx]
+        d, k, p = _best_of(st, pb, u, lat)
+        where[idx], at[idx], added[idx] = k, p, d
+        if k < 0:
+            ratio[idx] = -1.0
+            return
+        ratio[idx] = (score[u] if alpha == 1.0 else score[u] ** alpha) / (max(d, 0.0) + ratio_eps)
+
+    clock = pb[10]
+    for idx in range(m):
+        value(idx)
+        if out_of_time(clock, 1.0):
+            release(pb, free, m)
+            return 0
+    count = 0
+    while True:
+        if out_of_time(clock, m / 8.0 + 1.0):
+            release(pb, free, m)
+            return count
+        best_r, best_idx = -1.0, -1
+        for idx in range(m):
+            if where[idx] >= 0:
+                r = ratio[idx]
+                if noise > 0.0:  # drawn afresh at every pick
+                    r *= 1.0 - noise * np.random.random()
+                if r > best_r or (r == best_r and free[idx] < free[best_idx]):
+                    best_r, best_idx = r, idx
+        if best_idx < 0:
+            break
+        u, k, p = free[best_idx], where[best_idx], at[best_idx]
+        a, b = tours[k, p - 1], tours[k, p]
+        _insert_node(st, pb, k, p, u)
+        count += 1
+        where[best_idx] = -2  # inserted
+        for idx in range(m):
+            if where[idx] == k:
+                # as in insert_all: a best place in tour k stays while it fits and its arc
+                # was not the one split (by latency every later arrival moved)
+                q = at[idx]
+                if lat > 0.0 or q == p or times[k] + added[idx] > budgets[k]:
+                    value(idx)
+                elif q > p:
+                    at[idx] = q + 1
+        for c in (a, u, b):
+            if tour_of[c] == -2:
+                continue  # the source or a start node: left out (:func:`candidates`)
+            tick(clock, (rptr[c + 1] - rptr[c]) / 4.0)
+            for e in range(rptr[c], rptr[c + 1]):
+                x = ridx[e]
+                if tour_of[x] != -1 or score[x] <= 0.0:
+                    continue
+                idx = slot[x]
+                if idx < 0:
+                    idx = m
+                    slot[x] = m
+                    free[m] = x
+                    m += 1
+                value(idx)
+    release(pb, free, m)
+    changed[INS, :] = 0
+    freed[INS, :] = 0
+    return count
+
+
+@njit(cache=True)
 def insert_all(st, pb, noise, ratio_eps, alpha=1.0, lat=0.0):
     """Insert unvisited nodes greedily by ``score ** alpha`` per added cost until none fits.
 
@@ -387,8 +568,11 @@ def insert_all(st, pb, noise, ratio_eps, alpha=1.0, lat=0.0):
     new places) and the nodes whose best place in ``k`` no longer fits or was the arc
     split (by latency: every node whose best place was in ``k``) are re-evaluated: the
     same greedy sequence as re-evaluating every node after every insertion, at a fraction
-    of the cost (the recreate step was ~90 % of an iteration on 600 nodes).
+    of the cost (the recreate step was ~90 % of an iteration on 600 nodes). With granular
+    candidate sets on (``pb[11]`` not empty), :func:`_insert_granular`.
     """
+    if pb[11].shape[0] > 0:
+        return _insert_granular(st, pb, noise, ratio_eps, alpha, lat)
     tour_of = st[4]
     nb, score = pb[2], pb[3]
     n = len(tour_of)
@@ -461,42 +645,65 @@ def insert_all(st, pb, noise, ratio_eps, alpha=1.0, lat=0.0):
 
 @njit(cache=True)
 def replace_pass(st, pb):
-    """Swap an unvisited node for a visited one when it scores more, or as much but shorter."""
-    tours, lens, times, tour_of, pos = st[0], st[1], st[2], st[4], st[5]
-    cost, budgets, nb, score, cls = pb[0], pb[1], pb[2], pb[3], pb[8]
+    """Swap an unvisited node for a visited one when it scores more, or as much but shorter.
+
+    One sweep over the unvisited nodes that count, in index order; with granular candidate
+    sets on (``pb[11]`` not empty) over those of :func:`candidates` only (the tours
+    changed and the nodes freed since the last sweep).
+    """
+    tour_of, score = st[4], pb[3]
     count = 0
+    if pb[11].shape[0] > 0:
+        changed, freed = pb[13], pb[14]
+        free, m = candidates(st, pb, REP, changed[REP].copy(), False)
+        release(pb, free, m)
+        changed[REP, :] = 0
+        freed[REP, :] = 0
+        for idx in range(m):
+            u = free[idx]
+            if tour_of[u] != -1:
+                continue
+            if out_of_time(pb[10], 1.0):
+                return count
+            count += _replace_one(st, pb, u)
+        return count
     for u in range(len(tour_of)):
         if tour_of[u] != -1 or score[u] <= 0.0:
             continue
         if out_of_time(pb[10], 1.0):
             return count
-        done = False
-        for w0 in nb[u]:
-            k = tour_of[w0]
-            if k < 0:
-                continue
-            p0 = pos[w0]
-            for p in (p0 - 1, p0, p0 + 1):
-                if p < 1 or p > lens[k] - 2:
-                    continue
-                w = tours[k, p]
-                if score[u] < score[w]:
-                    continue
-                a, b, g = tours[k, p - 1], tours[k, p + 1], cls[k]
-                d = cost[g, a, u] + cost[g, u, b] - cost[g, a, w] - cost[g, w, b]
-                if times[k] + d > budgets[k]:
-                    continue
-                if score[u] > score[w] or d < -EPS:
-                    tours[k, p] = u
-                    tour_of[w] = -1
-                    refresh(st, pb, k)
-                    mark_around(st, pb, k, p)
-                    count += 1
-                    done = True
-                    break
-            if done:
-                break
+        count += _replace_one(st, pb, u)
     return count
+
+
+@njit(cache=True)
+def _replace_one(st, pb, u):
+    """The first replacement of a visited node near unvisited ``u`` that applies (1), or 0."""
+    tours, lens, times, tour_of, pos = st[0], st[1], st[2], st[4], st[5]
+    cost, budgets, nb, score, cls = pb[0], pb[1], pb[2], pb[3], pb[8]
+    for w0 in nb[u]:
+        k = tour_of[w0]
+        if k < 0:
+            continue
+        p0 = pos[w0]
+        for p in (p0 - 1, p0, p0 + 1):
+            if p < 1 or p > lens[k] - 2:
+                continue
+            w = tours[k, p]
+            if score[u] < score[w]:
+                continue
+            a, b, g = tours[k, p - 1], tours[k, p + 1], cls[k]
+            d = cost[g, a, u] + cost[g, u, b] - cost[g, a, w] - cost[g, w, b]
+            if times[k] + d > budgets[k]:
+                continue
+            if score[u] > score[w] or d < -EPS:
+                tours[k, p] = u
+                tour_of[w] = -1
+                pb[14][:, w] = 1  # freed
+                refresh(st, pb, k)
+                mark_around(st, pb, k, p)
+                return 1
+    return 0
 
 
 @njit(cache=True)
@@ -592,8 +799,27 @@ def exchange_pass(st, pb, n_in, n_out):
     tours, lens, times, tour_of, pos = st[0], st[1], st[2], st[4], st[5]
     cost, budgets, nb, score, starts, s, cls = pb[0], pb[1], pb[2], pb[3], pb[4], pb[5], pb[8]
     n_tours = len(lens)
-    free = np.flatnonzero((tour_of == -1) & (score > 0.0))
-    m = len(free)
+    if pb[11].shape[0] > 0:
+        # granular: the tours changed since the last pass, and those next to a node freed
+        # since; the unvisited nodes next to them (:func:`candidates`)
+        changed, freed = pb[13], pb[14]
+        on = changed[EXC].copy()
+        for v in range(len(tour_of)):
+            if freed[EXC, v] and tour_of[v] == -1:
+                for w in nb[v]:
+                    if tour_of[w] >= 0:
+                        on[tour_of[w]] = 1
+                    elif tour_of[w] == -2:
+                        on[:] = 1
+        found, m = candidates(st, pb, EXC, on, False)
+        release(pb, found, m)
+        free = found[:m]
+        changed[EXC, :] = 0
+        freed[EXC, :] = 0
+    else:
+        on = np.ones(n_tours, dtype=np.uint8)
+        free = np.flatnonzero((tour_of == -1) & (score > 0.0))
+        m = len(free)
     if m < 2:
         return 0
     # each unvisited node's cheapest detour into each tour, next to a neighbour
@@ -603,7 +829,11 @@ def exchange_pass(st, pb, n_in, n_out):
         if out_of_time(pb[10], 1.0):
             return 0
         u = free[idx]
+        prev = -1
         for w in nb[u]:
+            if w == prev:
+                continue  # a repeated bridge: the same places
+            prev = w
             k = tour_of[w]
             if k >= 0:
                 g = cls[k]
@@ -626,6 +856,8 @@ def exchange_pass(st, pb, n_in, n_out):
                         d[q, idx], at[q, idx] = c, p
     count = 0
     for k in range(n_tours):
+        if not on[k]:
+            continue
         tick(pb[10], n_in * n_in * n_out / 4.0)
         _, _, i, j, q, pi, pj = _exchange_in_tour(st, pb, k, free, d[k], at[k], n_in, n_out)
         if i < 0:
@@ -646,6 +878,8 @@ def exchange_pass(st, pb, n_in, n_out):
             # (only by rounding: the move was priced within the budget) undo it
             tour_of[u] = -1
             tour_of[w] = -1
+            pb[14][:, u] = 1
+            pb[14][:, w] = 1
             tours[k, :length] = saved_row
             lens[k] = length
             refresh(st, pb, k)
@@ -825,6 +1059,8 @@ def relocate(st, pb, buf):
                 if m > 1 and SEGMENT_NEIGHBOURS <= c < LIST_NEIGHBOURS:
                     continue  # granular: a longer segment goes next to a near neighbour
                 w = nb[v, c]
+                if c > 0 and w == nb[v, c - 1]:
+                    continue  # a repeated bridge: the same targets
                 b = tour_of[w]
                 if b >= 0:
                     for j in (pos[w], pos[w] + 1):
@@ -929,7 +1165,11 @@ def two_opt_star(st, pb, buf):
                 continue
             if out_of_time(pb[10], 1.0):
                 return count
+            prev = -1
             for w in nb[v]:
+                if w == prev:
+                    continue  # a repeated bridge: the same exchanges
+                prev = w
                 for b in range(n_tours):
                     if b == a:
                         continue
@@ -1008,8 +1248,17 @@ def local_search(st, pb, buf, ratio_eps, max_rounds, filled=False, exchange=Fals
 
 @njit(cache=True)
 def mark_all(pb):
-    """Have the next local-search round examine every node."""
+    """Have the next local-search round examine every node (every tour changed)."""
     pb[7][:] = 1
+    pb[13][...] = 1
+
+
+@njit(cache=True)
+def clear_changes(pb):
+    """The current state is the reference of the granular candidate sets: no tour changed
+    and no node freed since (a local optimum: no unvisited node fits anywhere)."""
+    pb[13][...] = 0
+    pb[14][...] = 0
 
 
 # -- the tour-then-drop seed (one UAV) ----------------------------------------------------------
@@ -1471,6 +1720,7 @@ def ils_batch(cur, best, cand, pb, buf, n_iter, seed, temp0, weight, need, param
                 # emptied whatever its length and rebuilt around the others (where tours
                 # crowd the same clusters, it goes elsewhere)
                 mark[:] = 0
+                clear_changes(pb)  # cur is the best: a local optimum
                 ruin_tour(cur, pb, len(cur[4]))
                 insert_all(cur, pb, noise, ratio_eps, 1.0, lat)
                 local_search(cur, pb, buf, ratio_eps, max_rounds, True)
@@ -1482,6 +1732,12 @@ def ils_batch(cur, best, cand, pb, buf, n_iter, seed, temp0, weight, need, param
         stats[1] += 1
         copy_state(cur, cand)
         mark[:] = 0
+        if stats[1] > 1:
+            # cur is a local optimum (the end of an iteration's local search): the
+            # reference of the granular candidate sets
+            clear_changes(pb)
+        else:
+            pb[13][...] = 1  # the search's first iteration: cur as the caller gave it
         # (no random draw without clusters: elsewhere the search is the one it was)
         if (
             params[19] > 0.0
@@ -1502,6 +1758,7 @@ def ils_batch(cur, best, cand, pb, buf, n_iter, seed, temp0, weight, need, param
         over = params[21] > 0.0 and np.random.random() < params[21]
         if over:
             budgets[:] = true_budgets * (1.0 + params[22] * np.random.random())
+            pb[13][...] = 1  # every tour has more room
         insert_all(cand, pb, noise, ratio_eps, alpha, lat)
         exchange = params[23] > 0.0
         local_search(cand, pb, buf, ratio_eps, max_rounds, True, exchange and not over)

@@ -218,6 +218,11 @@ NEIGHBOURS, SMALL_NEIGHBOURS = 20, 60
 #: (Not :data:`~swarmsearch.planners._swarm_large.LARGE_NODES`, where the decomposition
 #: begins.)
 KICK_NODES, LARGE_NEIGHBOURS = 1000, 20
+#: Above this many nodes insertion, replacement and the 2-for-1 exchange examine only the
+#: unvisited nodes next to the tours changed since they last ran (granular candidate sets,
+#: :func:`~swarmsearch.planners._swarm_kernels.candidates`): an iteration then costs
+#: O(ruin x list length) rather than O(unvisited x list length) (:func:`_reverse_lists`).
+GRANULAR_NODES = 1000
 #: Iterations per numba call when ``iterations`` is given (the determinism unit).
 BATCH = 8
 #: Largest number of nodes removed by one ruin step, and the longest removed string.
@@ -539,9 +544,14 @@ def _context(
         _check(deadline)
     starts = np.array(instance.starts, dtype=np.int64)
     flags = np.ones(instance.n, dtype=np.uint8)
+    if base is not None:
+        rptr, ridx = base.pb[11], base.pb[12]
+    else:
+        rptr, ridx = _reverse_lists(nb, instance.n > GRANULAR_NODES)
     pb = (
         cost, budgets, nb, weights, starts, np.int64(instance.source), flags, flags.copy(), cls,
-        label, kern.new_clock(),
+        label, kern.new_clock(), rptr, ridx, np.ones((3, instance.n_uavs), dtype=np.uint8),
+        np.zeros((3, instance.n), dtype=np.uint8), np.full(instance.n, -1, dtype=np.int64),
     )  # fmt: skip
     first = cost[0]
     nearest = first[np.arange(instance.n), nb[:, 0]] if nb.shape[1] else np.zeros(1)
@@ -574,6 +584,21 @@ def _context(
         stats=np.zeros(2, dtype=np.int64),
         cls=cls,
     )
+
+
+def _reverse_lists(nb: np.ndarray, granular: bool) -> tuple[np.ndarray, np.ndarray]:
+    """The reverse neighbour lists in CSR form: ``ridx[rptr[v]:rptr[v + 1]]`` are the nodes
+    with ``v`` in their list (ascending); empty arrays when not ``granular`` (the kernels
+    then examine every unvisited node)."""
+    if not granular or nb.shape[1] == 0:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    n, k = nb.shape
+    flat = nb.ravel()
+    order = np.argsort(flat, kind="stable")
+    ridx = (order // k).astype(np.int64)
+    rptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(flat, minlength=n), out=rptr[1:])
+    return rptr, ridx
 
 
 def _large_even(instance: Instance, weights: np.ndarray) -> bool:
