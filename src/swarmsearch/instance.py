@@ -48,6 +48,10 @@ DENSE_LIMIT = 10_000
 #: The dense matrices are computed in blocks of rows of about this many entries (the
 #: deadline of :meth:`Instance.cost_matrix` is checked between blocks; ~10-50 ms each).
 MATRIX_BLOCK = 1_000_000
+#: From this many nodes up, the matrix of an instance with no wind, airspace or terrain is
+#: computed by a numba kernel (:mod:`swarmsearch._matrix_kernel`: the same values, several
+#: times faster; below, numpy's blocks take milliseconds and need no compiled code).
+FAST_MATRIX_NODES = 1000
 
 #: Relative tolerance on budgets when checking a plan: planners add arc times in
 #: a different order than the checker, which changes the last bits of a sum.
@@ -433,6 +437,17 @@ class Instance:
             self._cost_matrices[cls] = matrix
         return matrix
 
+    @property
+    def still_air_matrix(self) -> bool:
+        """Whether :meth:`cost_matrix` uses the still-air kernel (from
+        :data:`FAST_MATRIX_NODES` nodes, no wind, airspace or terrain)."""
+        return (
+            self.n >= FAST_MATRIX_NODES
+            and self.airspace is None
+            and self.vertical is None
+            and self.calm
+        )
+
     def has_cost_matrix(self, k: int | None = None) -> bool:
         """Whether UAV ``k``'s cost matrix is computed already (:meth:`cost_matrix` is free)."""
         return self.uav_classes()[self._uav(k)] in self._cost_matrices
@@ -451,11 +466,19 @@ class Instance:
         matrix = np.empty((n, n), dtype=np.float64)
         rows = max(1, MATRIX_BLOCK // max(n, 1))
         ends = self.coords[None, :, :]
+        still = self.still_air_matrix
+        if still:
+            from swarmsearch._matrix_kernel import still_air_rows
+
+            coords = np.ascontiguousarray(self.coords, dtype=np.float64)
         # a block of rows stays in the caches: 3-4x faster than all legs in one broadcast
         # (2,000-5,000 nodes, calm and in wind; the same values)
         for top in range(0, n, rows):
             if give_up is not None and give_up():
                 raise TimeoutError(f"the cost matrix of {n} nodes was given up {top / n:.0%} done")
+            if still:
+                still_air_rows(coords, float(self.speeds[k]), top, min(n, top + rows), matrix[top:])
+                continue
             block = self.coords[top : top + rows, None, :]
             matrix[top : top + rows] = self.leg_times(block, ends, k)
         if self.airspace is not None and not np.all(np.isfinite(matrix)):

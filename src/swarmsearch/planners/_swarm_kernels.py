@@ -1792,3 +1792,69 @@ def ils_batch(cur, best, cand, pb, buf, n_iter, seed, temp0, weight, need, param
             copy_state(cand, cur)
             cur_score, cur_sec = sc, sec
     return gains
+
+
+# -- set-up: neighbour lists and bridges ----------------------------------------------------
+@njit(cache=True)
+def nearest_rows(near, k, lo, hi, out):
+    """Rows ``lo..hi-1`` of the ``k`` nearest other nodes of every node, nearest first.
+
+    One pass over each row, keeping the ``k`` best in a sorted buffer (ties to the lower
+    index): O(n + k log n) per row on average, against a copy, a partition and a sort
+    of the row in numpy (10,000 nodes: ~0.15 s against 0.6-1.8 s).
+    """
+    n = near.shape[1]
+    val = np.empty(k)
+    idx = np.empty(k, dtype=np.int64)
+    for i in range(lo, hi):
+        m = 0
+        for j in range(n):
+            if j == i:
+                continue
+            c = near[i, j]
+            if m == k and c >= val[k - 1]:
+                continue
+            # insert (c, j) after the entries of value <= c (ties stay in index order)
+            q = m if m < k else k - 1
+            while q > 0 and val[q - 1] > c:
+                if q < k:
+                    val[q] = val[q - 1]
+                    idx[q] = idx[q - 1]
+                q -= 1
+            val[q] = c
+            idx[q] = j
+            if m < k:
+                m += 1
+        out[i - lo, :m] = idx[:m]
+
+
+@njit(cache=True)
+def nearest_in_clusters(near, label, n_lab, take, lo, hi, out):
+    """For rows ``lo..hi-1``: the nearest node of each of the ``take`` nearest other clusters.
+
+    A cluster's distance is its nearest node's; ties go to the lower cluster index and
+    the lower node index (as a stable sort would). One pass over each row.
+    """
+    n = near.shape[1]
+    best = np.empty(n_lab)
+    arg = np.empty(n_lab, dtype=np.int64)
+    for i in range(lo, hi):
+        best[:] = np.inf
+        arg[:] = -1
+        own = label[i]
+        for j in range(n):
+            c = label[j]
+            if c != own and near[i, j] < best[c]:
+                best[c] = near[i, j]
+                arg[c] = j
+        for c in range(n_lab):
+            if arg[c] < 0 and c != own:
+                # (an inf distance: as the first node of that cluster)
+                for j in range(n):
+                    if label[j] == c:
+                        arg[c] = j
+                        break
+        best[own] = np.inf
+        order = np.argsort(best, kind="mergesort")
+        for q in range(take):
+            out[i - lo, q] = arg[order[q]]

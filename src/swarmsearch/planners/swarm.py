@@ -198,6 +198,8 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 
+from swarmsearch._matrix_kernel import still_air_rows
+from swarmsearch._matrix_kernel import warm as warm_matrix
 from swarmsearch.errors import InfeasibleError, UnsupportedError
 from swarmsearch.instance import Instance
 from swarmsearch.planners import _swarm_kernels as kern
@@ -413,6 +415,11 @@ def _neighbours(cost: np.ndarray, k: int, deadline: float | None = None) -> np.n
     for lo in range(0, n, step):
         _check(deadline, began, lo // step, blocks)
         hi = min(n, lo + step)
+        if n > GRANULAR_NODES:
+            # one pass over each row in numba (10,000 nodes: ~0.15 s, 0.6-1.8 s in numpy);
+            # ties at the k-th place go to the lower index (numpy's partition: either)
+            kern.nearest_rows(cost, k, lo, hi, out[lo:hi])
+            continue
         masked = cost[lo:hi].copy()
         masked[np.arange(hi - lo), np.arange(lo, hi)] = np.inf
         cand = np.argpartition(masked, k - 1, axis=1)[:, :k]
@@ -453,28 +460,21 @@ def _bridges(
     reorder the clusters of a long tour, and insertion can reach into the next cluster.
     (Nearest first, repeated where there are fewer other clusters.) Chunks of rows keep
     the memory at O(n) rows of cluster minima; the ``deadline`` is checked after each
-    (:class:`_OutOfTime`).
+    (:class:`_OutOfTime`). One pass over each row in numba
+    (:func:`~swarmsearch.planners._swarm_kernels.nearest_in_clusters`; 10,000 nodes:
+    ~0.2 s, 2-6 s with a copy of every row in cluster order in numpy; the same lists).
     """
     n = len(near)
-    order = np.argsort(label, kind="stable")
-    sizes = np.bincount(label)
-    firsts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
-    n_lab = len(sizes)
+    n_lab = int(label.max()) + 1
     take = min(count, n_lab - 1)
     out = np.empty((n, count), dtype=np.int64)
+    step = max(1, ROW_BLOCK // n)
     began = time.perf_counter()
-    for lo in range(0, n, 256):
-        _check(deadline, began, lo // 256, -(-n // 256))
-        rows = np.arange(lo, min(n, lo + 256))
-        block = near[rows][:, order]
-        mins = np.minimum.reduceat(block, firsts, axis=1)
-        mins[np.arange(len(rows)), label[rows]] = np.inf
-        clusters = np.argsort(mins, axis=1, kind="stable")[:, :take]
-        for r, i in enumerate(rows):
-            for q, c in enumerate(clusters[r]):
-                part = block[r, firsts[c] : firsts[c] + sizes[c]]
-                out[i, q] = order[firsts[c] + int(np.argmin(part))]
-            out[i, take:] = out[i, take - 1]
+    for lo in range(0, n, step):
+        _check(deadline, began, lo // step, -(-n // step))
+        hi = min(n, lo + step)
+        kern.nearest_in_clusters(near, label, n_lab, take, lo, hi, out[lo:hi])
+    out[:, take:] = out[:, take - 1 : take]
     return out
 
 
@@ -644,9 +644,13 @@ def _matrix_seconds(instance: Instance) -> float:
     n = instance.n
     rows = max(1, min(n, SAMPLE_ENTRIES // n))
     sample = np.inf
+    coords = np.ascontiguousarray(instance.coords, dtype=np.float64)
     for _ in range(2):
         began = time.perf_counter()
-        instance.leg_times(instance.coords[:rows, None, :], instance.coords[None, :, :], missing[0])
+        if instance.still_air_matrix:  # the kernel the matrix is built with
+            still_air_rows(coords, float(instance.speeds[missing[0]]), 0, rows, np.empty((rows, n)))
+        else:
+            instance.leg_times(coords[:rows, None, :], coords[None, :, :], missing[0])
         sample = min(sample, time.perf_counter() - began)
     return float(sample * n / rows * len(missing) * np.clip(n / MATRIX_SCALE, 1.0, 2.0))
 
@@ -1041,6 +1045,12 @@ def _warm() -> None:
     _tour_then_drop(_context(one, _node_weights(one, every_node=False), np.array([3.0])), None)
     # the first read of the clock inside a kernel (object mode) took ~40 ms once
     kern.out_of_time(kern.new_clock(-1.0), 0.0)
+    # the set-up's kernels above 1,000 nodes: the still-air matrix, the neighbour lists
+    warm_matrix()
+    near = np.ones((3, 3))
+    kern.nearest_rows(near, 2, 0, 3, np.empty((3, 2), dtype=np.int64))
+    two = np.array([0, 1, 1], dtype=np.int64)
+    kern.nearest_in_clusters(near, two, 2, 1, 0, 3, np.empty((3, 1), dtype=np.int64))
 
 
 def warmup() -> float:
