@@ -659,26 +659,50 @@ def replace_pass(st, pb):
         release(pb, free, m)
         changed[REP, :] = 0
         freed[REP, :] = 0
-        for idx in range(m):
-            u = free[idx]
+        # in index order, as the full sweep: the candidates and the nodes the sweep frees
+        # after its current one (``later``: few)
+        later = np.empty(16, dtype=np.int64)
+        n_later = 0
+        idx = 0
+        while True:
+            u, pick = -1, -1
+            if idx < m:
+                u = free[idx]
+            for e in range(n_later):
+                if later[e] >= 0 and (u < 0 or later[e] < u):
+                    u, pick = later[e], e
+            if u < 0:
+                return count
+            if pick >= 0:
+                later[pick] = -1
+            else:
+                idx += 1
             if tour_of[u] != -1:
                 continue
             if out_of_time(pb[10], 1.0):
                 return count
-            count += _replace_one(st, pb, u)
-        return count
+            w = _replace_one(st, pb, u)
+            if w >= 0:
+                count += 1
+                if w > u and score[w] > 0.0:
+                    if n_later == len(later):
+                        later = np.concatenate((later, np.full(len(later), -1, dtype=np.int64)))
+                    later[n_later] = w
+                    n_later += 1
     for u in range(len(tour_of)):
         if tour_of[u] != -1 or score[u] <= 0.0:
             continue
         if out_of_time(pb[10], 1.0):
             return count
-        count += _replace_one(st, pb, u)
+        if _replace_one(st, pb, u) >= 0:
+            count += 1
     return count
 
 
 @njit(cache=True)
 def _replace_one(st, pb, u):
-    """The first replacement of a visited node near unvisited ``u`` that applies (1), or 0."""
+    """Apply the first replacement of a visited node near unvisited ``u``: the node it
+    frees, or -1 if none applies."""
     tours, lens, times, tour_of, pos = st[0], st[1], st[2], st[4], st[5]
     cost, budgets, nb, score, cls = pb[0], pb[1], pb[2], pb[3], pb[8]
     for w0 in nb[u]:
@@ -702,8 +726,8 @@ def _replace_one(st, pb, u):
                 pb[14][:, w] = 1  # freed
                 refresh(st, pb, k)
                 mark_around(st, pb, k, p)
-                return 1
-    return 0
+                return w
+    return -1
 
 
 @njit(cache=True)
