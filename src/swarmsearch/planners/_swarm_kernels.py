@@ -40,7 +40,9 @@ has passed, every kernel returns at its next check with a valid state: a move is
 whole or not at all, and an iteration of :func:`ils_batch` cut short is dropped.
 
 Every move is evaluated in O(1) from ``cost``, ``cum`` and ``rcum``; candidate moves come
-from the neighbour lists, so a pass over all nodes costs O(n k). A move is applied by
+from the neighbour lists, so a pass over all nodes costs O(n k); with granular candidate
+sets on (above ``swarm.GRANULAR_NODES``), the passes over the unvisited nodes examine only
+those next to the tours changed since they last ran (:func:`candidates`). A move is applied by
 rewriting the tours it touches and recomputing their times from scratch (O(tour length)),
 so no rounding error accumulates: the budget test ``times[k] <= budgets[k]`` is exact in
 our sums.

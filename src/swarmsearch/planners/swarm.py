@@ -86,20 +86,25 @@ Design
    only says when to stop. ``info["trace"]`` lists ``[seconds, score, latency]`` at every
    new best (seconds since the call began; latency as below, in the planner's view), and
    the ``progress`` option, a callable, is called with the same three numbers.
-5. **Neighbour lists.** Every move joins a node to one of its ``k`` nearest neighbours
-   (``k = 20``; 60 up to 200 nodes; by the round-trip cost ``c(i, j) + c(j, i)`` of the
-   first UAV class), and every move is evaluated in O(1) from prefix times, so a pass
-   costs O(n k) (so does an iteration: recreate and the replace move look at every
-   unvisited node; on 2,000-10,000 nodes the search is short of iterations,
-   :func:`_large_even`). (``k = 30`` before: 20 gives 25-35 % more iterations at about
-   the same quality per iteration; 10 extra 600-node fields x 3 seeds @1 s, interleaved,
-   load 3.7-4.3: 12,831 -> 12,884 nodes; with the 2-for-1 exchange too, x 6 seeds: 25,628
-   -> 25,738; 15 was no better than 20 and worse on some fields.) The kernels
-   (:mod:`swarmsearch.planners._swarm_kernels`) are numba-compiled with ``cache=True``:
-   the first call in a fresh environment compiles them (tens of seconds, once);
-   ``swarmsearch warmup`` does it ahead of use. A call that has to compile logs a
-   warning and reports ``info["compile_time"]``; that time counts against its
-   ``time_limit`` like any other set-up.
+5. **Neighbour lists.** Every move joins a node to one of its ``k`` nearest neighbours (k
+   = 20; 60 up to 200 nodes; by the round-trip cost ``c(i, j) + c(j, i)`` of the first UAV
+   class), and every move is evaluated in O(1) from prefix times, so a pass costs O(n k). Up
+   to ``GRANULAR_NODES`` (1,000) nodes so does an iteration: recreate, the replace move and
+   the 2-for-1 exchange look at every unvisited node. Above, they look only at the unvisited
+   nodes next to the tours changed since they last ran, and at the nodes freed since
+   (granular candidate sets, from reverse neighbour lists:
+   :func:`~swarmsearch.planners._swarm_kernels.candidates`; from a local optimum no other
+   unvisited node can fit), so an iteration costs about O(ruin x k) plus a few O(n) scans of
+   flags: on 10,000 Gaussian nodes ~120 -> ~20 ms, on 2,000 uniform ones ~26 -> ~6 ms
+   (``benchmarks/results/scale.md``). (``k = 30`` before: 20 gives 25-35 % more iterations
+   at about the same quality per iteration; 10 extra 600-node fields x 3 seeds @1 s,
+   interleaved, load 3.7-4.3: 12,831 -> 12,884 nodes; with the 2-for-1 exchange too, x 6
+   seeds: 25,628 -> 25,738; 15 was no better than 20 and worse on some fields.) The kernels
+   (:mod:`swarmsearch.planners._swarm_kernels`) are numba-compiled with ``cache=True``: the
+   first call in a fresh environment compiles them (tens of seconds, once); ``swarmsearch
+   warmup`` does it ahead of use. A call that has to compile logs a warning and reports
+   ``info["compile_time"]``; that time counts against its ``time_limit`` like any other
+   set-up.
 6. **Clusters.** The nodes' clusters are the components of the neighbour graph (10
    nearest) cut at arcs longer than 2.5 times the shorter local spacing of their two
    ends (the cost to the 3rd nearest neighbour). Where some cluster is larger than the
@@ -215,8 +220,9 @@ OBJECTIVES = ("latency", "coverage", "total-time", "makespan")
 NEIGHBOURS, SMALL_NEIGHBOURS = 20, 60
 #: Equal scores on more than KICK_NODES nodes (:func:`_large_even`): neighbour lists of
 #: LARGE_NEIGHBOURS, and the restart is the kick of clustered fields (issue 14,
-#: ``benchmarks/bench_scale.py``: an iteration costs O(n k) there, not O(ruin), and the
-#: search was short of iterations and stuck in the arrangement of its seed's tours).
+#: ``benchmarks/bench_scale.py``: an iteration cost O(n k) there before the granular
+#: sets, and the search was short of iterations and stuck in the arrangement of its
+#: seed's tours).
 #: (Not :data:`~swarmsearch.planners._swarm_large.LARGE_NODES`, where the decomposition
 #: begins.)
 KICK_NODES, LARGE_NEIGHBOURS = 1000, 20
@@ -604,7 +610,7 @@ def _reverse_lists(nb: np.ndarray, granular: bool) -> tuple[np.ndarray, np.ndarr
 def _large_even(instance: Instance, weights: np.ndarray) -> bool:
     """Whether the nodes that count have equal scores and there are more than KICK_NODES.
 
-    There the neighbour lists are LARGE_NEIGHBOURS long (iterations cost O(n k), and the
+    There the neighbour lists are LARGE_NEIGHBOURS long (iterations cost O(n k) then, and the
     search at 2,000 nodes and 30 s was short of them; measured as 20 against the 30 that
     NEIGHBOURS was then, now 20 everywhere) and the restart is the kick
     (one tour emptied and rebuilt, as on clustered fields: the search kept its seed's
