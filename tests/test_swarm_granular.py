@@ -35,22 +35,24 @@ def _local_optimum(ctx: sw._Context) -> sw.State:
     return st
 
 
-def _fits_next_to_a_visit(ctx: sw._Context, st: sw.State, u: int) -> bool:
-    """Whether unvisited ``u`` fits next to one of its neighbours that is a visit (not the
-    source or a start node), recomputed here from the tours and the instance's matrix."""
+def _fits_somewhere(ctx: sw._Context, st: sw.State, u: int) -> bool:
+    """Whether unvisited ``u`` fits next to one of its neighbours that is a visit, or at a
+    tour's first or last place (next to the source), recomputed here from the tours and
+    the instance's matrix: every insertion the full scan could make."""
     cost = ctx.instance.cost_matrix()
-    tours, lens = sw._tours(st), st[1]
-    for w in ctx.pb[2][u]:
-        for k, tour in enumerate(tours):
-            if w not in tour[1:-1]:
-                continue
-            p = tour.index(w)
-            spent = sum(cost[a, b] for a, b in itertools.pairwise(tour))
-            for q in (p, p + 1):
-                if 1 <= q <= lens[k] - 1:
-                    a, b = tour[q - 1], tour[q]
-                    if spent + cost[a, u] + cost[u, b] - cost[a, b] <= ctx.budgets[k]:
-                        return True
+    for k, tour in enumerate(sw._tours(st)):
+        if len(tour) < 3:
+            continue
+        spent = sum(cost[a, b] for a, b in itertools.pairwise(tour))
+        places = {1, len(tour) - 1}
+        for w in ctx.pb[2][u]:
+            if w in tour[1:-1]:
+                p = tour.index(w)
+                places |= {p, p + 1}
+        for q in places:
+            a, b = tour[q - 1], tour[q]
+            if spent + cost[a, u] + cost[u, b] - cost[a, b] <= ctx.budgets[k]:
+                return True
     return False
 
 
@@ -77,7 +79,7 @@ def test_the_candidates_hold_every_node_that_fits_after_a_ruin(monkeypatch, seed
     found = set(nodes[:m].tolist())
     assert (pb[15] == -1).all()
     free = np.flatnonzero(st[4] == -1).tolist()
-    fits = [u for u in free if _fits_next_to_a_visit(ctx, st, u)]
+    fits = [u for u in free if _fits_somewhere(ctx, st, u)]
     assert fits, "the ruin should make room"
     assert set(fits) <= found
     # and they are few: the nodes next to the ruined tours, not every unvisited node

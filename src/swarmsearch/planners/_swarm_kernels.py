@@ -18,7 +18,7 @@ The search state is a tuple ``st = (tours, lens, times, cum, tour_of, pos, rcum,
 
 The problem is a tuple
 ``pb = (cost, budgets, nb, score, starts, source, dirty, mark, cls, label, clock, rptr,
-ridx, changed, freed, slot)``:
+ridx, changed, freed, slot, home)``:
 the stack of dense arc-cost matrices, one per UAV class (``cost[cls[k], i, j]`` is UAV
 ``k``'s cost of arc ``(i, j)``, asymmetric in wind), the budgets, the ``k`` nearest
 neighbours of every node (sorted), the score that is maximised (0 for nodes that do not
@@ -30,7 +30,8 @@ next round), each UAV's class, each node's cluster label (:func:`ruin_cluster`,
 candidate sets' bookkeeping (:func:`candidates`; empty ``rptr``: off, every unvisited node
 is examined): the reverse neighbour lists (``ridx[rptr[v]:rptr[v + 1]]`` are the nodes
 with ``v`` in their list), per pass (:data:`INS`, :data:`REP`, :data:`EXC`) the tours
-changed and the nodes freed since that pass last ran, and a scratch array of -1.
+changed and the nodes freed since that pass last ran, a scratch array of -1, and each
+class's arc costs into the source (``home[c, v] = cost[c, v, source]``, contiguous).
 
 The deadline: the kernels count their work in units (about one node examined by a
 move pass, or 16 positions of a tour rewritten) and read the clock every
@@ -412,12 +413,14 @@ def candidates(st, pb, which, tours_on, empty_takes_all):
     alone: if no neighbour of ``u`` lies on a tour with ``tours_on`` set (changed since),
     and ``u`` was unvisited then, its moves are what they were, none. So the candidates
     are the unvisited nodes in the reverse neighbour lists of the visits of those tours,
-    and the nodes freed since; with ``empty_takes_all`` and an empty tour, which takes
-    any node, every unvisited node. The source and the start nodes are left out: they
-    are on every tour and, where the source is a cluster of its own, in every node's
-    list (its bridges, ``swarm._bridges``), which would make every unvisited node a
-    candidate of every change; so a tour's first and last places are examined for the
-    nodes near its first and last visits only (granular, as the moves are).
+    and the nodes freed since; with ``empty_takes_all`` (insertion) and an empty tour,
+    which takes any node, every unvisited node. The source and the start nodes are on
+    every tour and, where the source is a cluster of its own, in every node's list (its
+    bridges, ``swarm._bridges``): their reverse lists would make every unvisited node a
+    candidate of every change. For insertion the places next to them, a tour's first and
+    last, are priced for every unvisited node instead (:func:`_end_places`, contiguous
+    reads): the nodes that fit there are candidates too. (The replacement never moves a
+    node next to them; the exchange's pool misses those.)
     Returns them sorted (the full scan's order) and their count; ``pb[15][v]`` is ``v``'s
     index among them (-1 for the others: :func:`release` restores it).
     """
@@ -453,11 +456,56 @@ def candidates(st, pb, which, tours_on, empty_takes_all):
                         slot[u] = m
                         out[m] = u
                         m += 1
+            if empty_takes_all:
+                m = _end_places(st, pb, k, lens[k] - 1, out, m)
+                m = _end_places(st, pb, k, 1, out, m)
         out[:m].sort()
     tick(pb[10], (n + m) / 64.0)
     for idx in range(m):
         slot[out[idx]] = idx
     return out, m
+
+
+@njit(cache=True)
+def _end_places(st, pb, k, p, out, m):
+    """Append to ``out[:m]`` the unvisited nodes that fit before position ``p`` of tour ``k``
+    (its first or last place, next to a start node or the source); returns the new count.
+
+    The arc into the source is read from ``pb[16]`` and the others from rows, so the scan
+    over every node reads memory in order; the arc into the first visit, a column, only
+    where a lower bound (the triangle inequality through the source) lets the node fit.
+    """
+    tours, lens, times, tour_of = st[0], st[1], st[2], st[4]
+    cost, budgets, score, cls, slot = pb[0], pb[1], pb[3], pb[8], pb[15]
+    if lens[k] < 3:
+        return m
+    g = cls[k]
+    a, b = tours[k, p - 1], tours[k, p]
+    room = budgets[k] - times[k] + cost[g, a, b]
+    n = len(tour_of)
+    tick(pb[10], n / 32.0)
+    for u in range(n):
+        if tour_of[u] != -1 or score[u] <= 0.0 or slot[u] >= 0:
+            continue
+        if _fits_end(pb, g, a, b, room, u):
+            slot[u] = m
+            out[m] = u
+            m += 1
+    return m
+
+
+@njit(cache=True)
+def _fits_end(pb, g, a, b, room, u):
+    """Whether ``u`` between ``a`` and ``b`` (one of them the source or a start node) adds
+    at most ``room`` to the arc (a, b)'s cost, in class ``g``'s costs."""
+    cost, home = pb[0], pb[16]
+    room += 1e-9 * max(1.0, abs(room))  # a candidate too many is harmless, one too few not
+    if b == pb[5]:
+        return cost[g, a, u] + home[g, u] <= room
+    # c(u, b) >= c(u, s) - c(b, s): skip the column read where even that is too long
+    if cost[g, a, u] + home[g, u] - home[g, b] > room:
+        return False
+    return cost[g, a, u] + cost[g, u, b] <= room
 
 
 @njit(cache=True)
@@ -534,6 +582,28 @@ def _insert_granular(st, pb, noise, ratio_eps, alpha, lat):
                     value(idx)
                 elif q > p:
                     at[idx] = q + 1
+        for q in (p, p + 1):
+            e, f = tours[k, q - 1], tours[k, q]
+            if tour_of[e] != -2 and tour_of[f] != -2:
+                continue
+            # a new first or last place: the nodes that fit there (:func:`candidates`),
+            # added or re-priced
+            g = pb[8][k]
+            room = budgets[k] - times[k] + pb[0][g, e, f]
+            tick(clock, n / 32.0)
+            for x in range(n):
+                if tour_of[x] != -1 or score[x] <= 0.0:
+                    continue
+                if not _fits_end(pb, g, e, f, room, x):
+                    continue
+                idx = slot[x]
+                if idx < 0:
+                    idx = m
+                    slot[x] = m
+                    free[m] = x
+                    m += 1
+                if where[idx] != -2:
+                    value(idx)
         for c in (a, u, b):
             if tour_of[c] == -2:
                 continue  # the source or a start node: left out (:func:`candidates`)

@@ -551,13 +551,16 @@ def _context(
     starts = np.array(instance.starts, dtype=np.int64)
     flags = np.ones(instance.n, dtype=np.uint8)
     if base is not None:
-        rptr, ridx = base.pb[11], base.pb[12]
+        rptr, ridx, home = base.pb[11], base.pb[12], base.pb[16]
     else:
         rptr, ridx = _reverse_lists(nb, instance.n > GRANULAR_NODES)
+        # each class's column of arcs into the source, contiguous (the granular sets price
+        # every tour's last place with it: kern._end_places)
+        home = np.array(cost[:, :, instance.source] if len(rptr) else np.zeros((len(cost), 0)))
     pb = (
         cost, budgets, nb, weights, starts, np.int64(instance.source), flags, flags.copy(), cls,
         label, kern.new_clock(), rptr, ridx, np.ones((3, instance.n_uavs), dtype=np.uint8),
-        np.zeros((3, instance.n), dtype=np.uint8), np.full(instance.n, -1, dtype=np.int64),
+        np.zeros((3, instance.n), dtype=np.uint8), np.full(instance.n, -1, dtype=np.int64), home,
     )  # fmt: skip
     first = cost[0]
     nearest = first[np.arange(instance.n), nb[:, 0]] if nb.shape[1] else np.zeros(1)
