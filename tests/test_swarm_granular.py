@@ -15,11 +15,14 @@ from swarmsearch.planners import plan
 from swarmsearch.planners import swarm as sw
 
 
-def field(n: int, seed: int, uavs: int = 3, budget: float = 600.0) -> Instance:
-    """``n`` uniform nodes in a 2 km square, the source off a corner (its own cluster)."""
+def field(n: int, seed: int, uavs: int = 3, budget: float = 600.0, hubs: bool = False) -> Instance:
+    """``n`` uniform nodes in a 2 km square, the source off a corner (its own cluster; with
+    ``hubs``, with three nodes next to it: the nearest of them is every node's bridge)."""
     rng = np.random.default_rng(seed)
     xy = rng.uniform(0, 2000, size=(n, 2))
     xy[0] = (-100.0, -100.0)
+    if hubs:
+        xy[1:4] = [(-90.0, -100.0), (-100.0, -85.0), (-92.0, -92.0)]
     return Instance(xy, source=0, speed=10.0, budgets=[budget] * uavs)
 
 
@@ -66,10 +69,12 @@ def _ruin(st: sw.State, pb: tuple, seed: int, size: int) -> None:
     kern._remove_span(st, pb, k, lo, min(inner, lo + size - 1))
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_the_candidates_hold_every_node_that_fits_after_a_ruin(monkeypatch, seed):
+@pytest.mark.parametrize(("seed", "hubs"), [(0, False), (1, False), (2, True), (3, True)])
+def test_the_candidates_hold_every_node_that_fits_after_a_ruin(monkeypatch, seed, hubs):
     monkeypatch.setattr(sw, "GRANULAR_NODES", 0)
-    ctx = _context(field(300, seed, budget=500.0))
+    ctx = _context(field(300, seed, budget=500.0, hubs=hubs))
+    listed = np.flatnonzero(ctx.pb[17] >= 0)
+    assert bool(set(listed.tolist()) - {0}) == hubs  # a hub other than the source
     st = _local_optimum(ctx)
     pb = ctx.pb
     kern.clear_changes(pb)  # st is a local optimum: no unvisited node fits

@@ -18,7 +18,7 @@ The search state is a tuple ``st = (tours, lens, times, cum, tour_of, pos, rcum,
 
 The problem is a tuple
 ``pb = (cost, budgets, nb, score, starts, source, dirty, mark, cls, label, clock, rptr,
-ridx, changed, freed, slot, home)``:
+ridx, changed, freed, slot, home, hubs, hub_cols)``:
 the stack of dense arc-cost matrices, one per UAV class (``cost[cls[k], i, j]`` is UAV
 ``k``'s cost of arc ``(i, j)``, asymmetric in wind), the budgets, the ``k`` nearest
 neighbours of every node (sorted), the score that is maximised (0 for nodes that do not
@@ -31,7 +31,9 @@ candidate sets' bookkeeping (:func:`candidates`; empty ``rptr``: off, every unvi
 is examined): the reverse neighbour lists (``ridx[rptr[v]:rptr[v + 1]]`` are the nodes
 with ``v`` in their list), per pass (:data:`INS`, :data:`REP`, :data:`EXC`) the tours
 changed and the nodes freed since that pass last ran, a scratch array of -1, and each
-class's arc costs into the source (``home[c, v] = cost[c, v, source]``, contiguous).
+class's arc costs into the source (``home[c, v] = cost[c, v, source]``, contiguous), and
+the hubs (nodes in very many lists: the bridges into a small cluster near the source):
+``hubs[v]`` the index of ``v``'s column in ``hub_cols[c]`` (-1: not a hub).
 
 The deadline: the kernels count their work in units (about one node examined by a
 move pass, or 16 positions of a tour rewritten) and read the clock every
@@ -419,8 +421,12 @@ def candidates(st, pb, which, tours_on, empty_takes_all):
     bridges, ``swarm._bridges``): their reverse lists would make every unvisited node a
     candidate of every change. For insertion the places next to them, a tour's first and
     last, are priced for every unvisited node instead (:func:`_end_places`, contiguous
-    reads): the nodes that fit there are candidates too. (The replacement never moves a
-    node next to them; the exchange's pool misses those.)
+    reads): the nodes that fit there are candidates too. So with the hubs (``pb[17]``,
+    visits in very many lists: where the source's cluster holds a few nodes, the nearest
+    of them is every node's bridge): of a hub's reverse list only the nodes that fit next
+    to it are candidates (:func:`_next_to_hub`, its column kept apart). (The replacement
+    never moves a node next to the source; the replacement and the exchange skip the
+    hubs' reverse lists.)
     Returns them sorted (the full scan's order) and their count; ``pb[15][v]`` is ``v``'s
     index among them (-1 for the others: :func:`release` restores it).
     """
@@ -450,9 +456,14 @@ def candidates(st, pb, which, tours_on, empty_takes_all):
                 continue
             for p in range(1, lens[k] - 1):
                 v = tours[k, p]
+                hub = pb[17][v]
                 for e in range(rptr[v], rptr[v + 1]):
                     u = ridx[e]
                     if tour_of[u] == -1 and score[u] > 0.0 and slot[u] < 0:
+                        if hub >= 0 and not (
+                            empty_takes_all and _next_to_hub(st, pb, k, p, hub, u)
+                        ):
+                            continue
                         slot[u] = m
                         out[m] = u
                         m += 1
@@ -498,14 +509,35 @@ def _end_places(st, pb, k, p, out, m):
 def _fits_end(pb, g, a, b, room, u):
     """Whether ``u`` between ``a`` and ``b`` (one of them the source or a start node) adds
     at most ``room`` to the arc (a, b)'s cost, in class ``g``'s costs."""
-    cost, home = pb[0], pb[16]
+    return _fits_via(pb[0], g, pb[16][g], pb[5], a, b, room, u)
+
+
+@njit(cache=True)
+def _fits_via(cost, g, col, h, a, b, room, u):
+    """Whether ``u`` between ``a`` and ``b`` adds at most ``room`` to the arc (a, b)'s cost,
+    with ``col`` node ``h``'s column (``col[v] = cost[g, v, h]``): exact and read in order
+    when ``b`` is ``h``; else ``c(u, b) >= c(u, h) - c(b, h)`` (the triangle inequality)
+    skips the column read of ``b`` where even that bound does not fit."""
     room += 1e-9 * max(1.0, abs(room))  # a candidate too many is harmless, one too few not
-    if b == pb[5]:
-        return cost[g, a, u] + home[g, u] <= room
-    # c(u, b) >= c(u, s) - c(b, s): skip the column read where even that is too long
-    if cost[g, a, u] + home[g, u] - home[g, b] > room:
+    if b == h:
+        return cost[g, a, u] + col[u] <= room
+    if cost[g, a, u] + col[u] - col[b] > room:
         return False
     return cost[g, a, u] + cost[g, u, b] <= room
+
+
+@njit(cache=True)
+def _next_to_hub(st, pb, k, p, i, u):
+    """Whether ``u`` fits next to hub ``i`` (``pb[17]``) at position ``p`` of tour ``k``:
+    before or after it (its column ``pb[18][g, i]``)."""
+    tours, times = st[0], st[2]
+    cost, budgets, g = pb[0], pb[1], pb[8][k]
+    col = pb[18][g, i]
+    v, e, f = tours[k, p], tours[k, p - 1], tours[k, p + 1]
+    slack = budgets[k] - times[k]
+    if _fits_via(cost, g, col, v, e, v, slack + cost[g, e, v], u):
+        return True
+    return _fits_via(cost, g, col, v, v, f, slack + cost[g, v, f], u)
 
 
 @njit(cache=True)
@@ -530,7 +562,7 @@ def _insert_granular(st, pb, noise, ratio_eps, alpha, lat):
     """
     tours, times, tour_of = st[0], st[2], st[4]
     budgets, score, rptr, ridx, slot = pb[1], pb[3], pb[11], pb[12], pb[15]
-    changed, freed = pb[13], pb[14]
+    changed, freed, hubs = pb[13], pb[14], pb[17]
     n = len(tour_of)
     free, m = candidates(st, pb, INS, changed[INS], True)
     ratio = np.empty(n)
@@ -608,10 +640,13 @@ def _insert_granular(st, pb, noise, ratio_eps, alpha, lat):
             if tour_of[c] == -2:
                 continue  # the source or a start node: left out (:func:`candidates`)
             tick(clock, (rptr[c + 1] - rptr[c]) / 4.0)
+            hub = hubs[c]
             for e in range(rptr[c], rptr[c + 1]):
                 x = ridx[e]
                 if tour_of[x] != -1 or score[x] <= 0.0:
                     continue
+                if hub >= 0 and not _next_to_hub(st, pb, k, st[5][c], hub, x):
+                    continue  # no new place next to the hub fits x: its best is unchanged
                 idx = slot[x]
                 if idx < 0:
                     idx = m

@@ -231,6 +231,9 @@ KICK_NODES, LARGE_NEIGHBOURS = 1000, 20
 #: :func:`~swarmsearch.planners._swarm_kernels.candidates`): an iteration then costs
 #: O(ruin x list length) rather than O(unvisited x list length) (:func:`_reverse_lists`).
 GRANULAR_NODES = 1000
+#: A node in more than HUB_LISTS x k neighbour lists is a hub (at most MAX_HUBS of them):
+#: the granular sets take from its reverse list only the nodes that fit next to it.
+HUB_LISTS, MAX_HUBS = 8, 256
 #: Iterations per numba call when ``iterations`` is given (the determinism unit).
 BATCH = 8
 #: Largest number of nodes removed by one ruin step, and the longest removed string.
@@ -551,16 +554,18 @@ def _context(
     starts = np.array(instance.starts, dtype=np.int64)
     flags = np.ones(instance.n, dtype=np.uint8)
     if base is not None:
-        rptr, ridx, home = base.pb[11], base.pb[12], base.pb[16]
+        rptr, ridx, home, hubs, hub_cols = base.pb[11], base.pb[12], *base.pb[16:19]
     else:
         rptr, ridx = _reverse_lists(nb, instance.n > GRANULAR_NODES)
         # each class's column of arcs into the source, contiguous (the granular sets price
-        # every tour's last place with it: kern._end_places)
+        # every tour's last place with it: kern._end_places), and the hubs' columns
         home = np.array(cost[:, :, instance.source] if len(rptr) else np.zeros((len(cost), 0)))
+        hubs, hub_cols = _hubs(cost, rptr, nb.shape[1])
     pb = (
         cost, budgets, nb, weights, starts, np.int64(instance.source), flags, flags.copy(), cls,
         label, kern.new_clock(), rptr, ridx, np.ones((3, instance.n_uavs), dtype=np.uint8),
         np.zeros((3, instance.n), dtype=np.uint8), np.full(instance.n, -1, dtype=np.int64), home,
+        hubs, hub_cols,
     )  # fmt: skip
     first = cost[0]
     nearest = first[np.arange(instance.n), nb[:, 0]] if nb.shape[1] else np.zeros(1)
@@ -608,6 +613,22 @@ def _reverse_lists(nb: np.ndarray, granular: bool) -> tuple[np.ndarray, np.ndarr
     rptr = np.zeros(n + 1, dtype=np.int64)
     np.cumsum(np.bincount(flat, minlength=n), out=rptr[1:])
     return rptr, ridx
+
+
+def _hubs(cost: np.ndarray, rptr: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """The nodes in more than ``HUB_LISTS`` times ``k`` lists (at most ``MAX_HUBS``, the most
+    listed) and their columns: ``hubs[v]`` is ``v``'s index in ``cols[c]`` (-1: none),
+    ``cols[c, i, u] = cost[c, u, hub i]``. (On a field whose source sits in a cluster of
+    a few nodes, the nearest of them is every other node's bridge.)"""
+    n = cost.shape[1]
+    hubs = np.full(n, -1, dtype=np.int64)
+    if len(rptr) == 0:
+        return hubs, np.zeros((len(cost), 0, 0))
+    degree = np.diff(rptr)
+    many = np.flatnonzero(degree > HUB_LISTS * k)
+    many = many[np.argsort(-degree[many], kind="stable")][:MAX_HUBS]
+    hubs[many] = np.arange(len(many))
+    return hubs, np.ascontiguousarray(cost[:, :, many].transpose(0, 2, 1))
 
 
 def _large_even(instance: Instance, weights: np.ndarray) -> bool:
