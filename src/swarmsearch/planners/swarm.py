@@ -95,9 +95,9 @@ Design
    (granular candidate sets, from reverse neighbour lists:
    :func:`~swarmsearch.planners._swarm_kernels.candidates`; from a local optimum no other
    unvisited node can fit), so an iteration costs about O(ruin x k) plus a few O(n) scans of
-   flags: on 10,000 Gaussian nodes ~120 -> ~20 ms, on 2,000 uniform ones ~26 -> ~6 ms
-   (``benchmarks/results/scale.md``). (``k = 30`` before: 20 gives 25-35 % more iterations
-   at about the same quality per iteration; 10 extra 600-node fields x 3 seeds @1 s,
+   flags: CPU per iteration on 10,000 Gaussian nodes 246 -> 22 ms, on 2,000 uniform ones
+   11.6 -> 5.6 ms (``benchmarks/results/scale.md``). (``k = 30`` before: 20 gives 25-35 %
+   more iterations at about the same quality per iteration; 10 extra 600-node fields x 3 seeds @1 s,
    interleaved, load 3.7-4.3: 12,831 -> 12,884 nodes; with the 2-for-1 exchange too, x 6
    seeds: 25,628 -> 25,738; 15 was no better than 20 and worse on some fields.) The kernels
    (:mod:`swarmsearch.planners._swarm_kernels`) are numba-compiled with ``cache=True``: the
