@@ -86,20 +86,25 @@ Design
    only says when to stop. ``info["trace"]`` lists ``[seconds, score, latency]`` at every
    new best (seconds since the call began; latency as below, in the planner's view), and
    the ``progress`` option, a callable, is called with the same three numbers.
-5. **Neighbour lists.** Every move joins a node to one of its ``k`` nearest neighbours
-   (``k = 20``; 60 up to 200 nodes; by the round-trip cost ``c(i, j) + c(j, i)`` of the
-   first UAV class), and every move is evaluated in O(1) from prefix times, so a pass
-   costs O(n k) (so does an iteration: recreate and the replace move look at every
-   unvisited node; on 2,000-10,000 nodes the search is short of iterations,
-   :func:`_large_even`). (``k = 30`` before: 20 gives 25-35 % more iterations at about
-   the same quality per iteration; 10 extra 600-node fields x 3 seeds @1 s, interleaved,
-   load 3.7-4.3: 12,831 -> 12,884 nodes; with the 2-for-1 exchange too, x 6 seeds: 25,628
-   -> 25,738; 15 was no better than 20 and worse on some fields.) The kernels
-   (:mod:`swarmsearch.planners._swarm_kernels`) are numba-compiled with ``cache=True``:
-   the first call in a fresh environment compiles them (tens of seconds, once);
-   ``swarmsearch warmup`` does it ahead of use. A call that has to compile logs a
-   warning and reports ``info["compile_time"]``; that time counts against its
-   ``time_limit`` like any other set-up.
+5. **Neighbour lists.** Every move joins a node to one of its ``k`` nearest neighbours (k
+   = 20; 60 up to 200 nodes; by the round-trip cost ``c(i, j) + c(j, i)`` of the first UAV
+   class), and every move is evaluated in O(1) from prefix times, so a pass costs O(n k). Up
+   to ``GRANULAR_NODES`` (1,000) nodes so does an iteration: recreate, the replace move and
+   the 2-for-1 exchange look at every unvisited node. Above, they look only at the unvisited
+   nodes next to the tours changed since they last ran, and at the nodes freed since
+   (granular candidate sets, from reverse neighbour lists:
+   :func:`~swarmsearch.planners._swarm_kernels.candidates`; from a local optimum no other
+   unvisited node can fit), so an iteration costs about O(ruin x k) plus a few O(n) scans of
+   flags: CPU per iteration on 10,000 Gaussian nodes 246 -> 22 ms, on 2,000 uniform ones
+   11.6 -> 5.6 ms (``benchmarks/results/scale.md``). (``k = 30`` before: 20 gives 25-35 %
+   more iterations at about the same quality per iteration; 10 extra 600-node fields x 3 seeds @1 s,
+   interleaved, load 3.7-4.3: 12,831 -> 12,884 nodes; with the 2-for-1 exchange too, x 6
+   seeds: 25,628 -> 25,738; 15 was no better than 20 and worse on some fields.) The kernels
+   (:mod:`swarmsearch.planners._swarm_kernels`) are numba-compiled with ``cache=True``: the
+   first call in a fresh environment compiles them (tens of seconds, once); ``swarmsearch
+   warmup`` does it ahead of use. A call that has to compile logs a warning and reports
+   ``info["compile_time"]``; that time counts against its ``time_limit`` like any other
+   set-up.
 6. **Clusters.** The nodes' clusters are the components of the neighbour graph (10
    nearest) cut at arcs longer than 2.5 times the shorter local spacing of their two
    ends (the cost to the 3rd nearest neighbour). Where some cluster is larger than the
@@ -198,6 +203,8 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 
+from swarmsearch._matrix_kernel import still_air_rows
+from swarmsearch._matrix_kernel import warm as warm_matrix
 from swarmsearch.errors import InfeasibleError, UnsupportedError
 from swarmsearch.instance import Instance
 from swarmsearch.planners import _swarm_kernels as kern
@@ -213,11 +220,20 @@ OBJECTIVES = ("latency", "coverage", "total-time", "makespan")
 NEIGHBOURS, SMALL_NEIGHBOURS = 20, 60
 #: Equal scores on more than KICK_NODES nodes (:func:`_large_even`): neighbour lists of
 #: LARGE_NEIGHBOURS, and the restart is the kick of clustered fields (issue 14,
-#: ``benchmarks/bench_scale.py``: an iteration costs O(n k) there, not O(ruin), and the
-#: search was short of iterations and stuck in the arrangement of its seed's tours).
+#: ``benchmarks/bench_scale.py``: an iteration cost O(n k) there before the granular
+#: sets, and the search was short of iterations and stuck in the arrangement of its
+#: seed's tours).
 #: (Not :data:`~swarmsearch.planners._swarm_large.LARGE_NODES`, where the decomposition
 #: begins.)
 KICK_NODES, LARGE_NEIGHBOURS = 1000, 20
+#: Above this many nodes insertion, replacement and the 2-for-1 exchange examine only the
+#: unvisited nodes next to the tours changed since they last ran (granular candidate sets,
+#: :func:`~swarmsearch.planners._swarm_kernels.candidates`): an iteration then costs
+#: O(ruin x list length) rather than O(unvisited x list length) (:func:`_reverse_lists`).
+GRANULAR_NODES = 1000
+#: A node in more than HUB_LISTS x k neighbour lists is a hub (at most MAX_HUBS of them):
+#: the granular sets take from its reverse list only the nodes that fit next to it.
+HUB_LISTS, MAX_HUBS = 8, 256
 #: Iterations per numba call when ``iterations`` is given (the determinism unit).
 BATCH = 8
 #: Largest number of nodes removed by one ruin step, and the longest removed string.
@@ -408,6 +424,11 @@ def _neighbours(cost: np.ndarray, k: int, deadline: float | None = None) -> np.n
     for lo in range(0, n, step):
         _check(deadline, began, lo // step, blocks)
         hi = min(n, lo + step)
+        if n > GRANULAR_NODES:
+            # one pass over each row in numba (10,000 nodes: ~0.15 s, 0.6-1.8 s in numpy);
+            # ties at the k-th place go to the lower index (numpy's partition: either)
+            kern.nearest_rows(cost, k, lo, hi, out[lo:hi])
+            continue
         masked = cost[lo:hi].copy()
         masked[np.arange(hi - lo), np.arange(lo, hi)] = np.inf
         cand = np.argpartition(masked, k - 1, axis=1)[:, :k]
@@ -448,28 +469,21 @@ def _bridges(
     reorder the clusters of a long tour, and insertion can reach into the next cluster.
     (Nearest first, repeated where there are fewer other clusters.) Chunks of rows keep
     the memory at O(n) rows of cluster minima; the ``deadline`` is checked after each
-    (:class:`_OutOfTime`).
+    (:class:`_OutOfTime`). One pass over each row in numba
+    (:func:`~swarmsearch.planners._swarm_kernels.nearest_in_clusters`; 10,000 nodes:
+    ~0.2 s, 2-6 s with a copy of every row in cluster order in numpy; the same lists).
     """
     n = len(near)
-    order = np.argsort(label, kind="stable")
-    sizes = np.bincount(label)
-    firsts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
-    n_lab = len(sizes)
+    n_lab = int(label.max()) + 1
     take = min(count, n_lab - 1)
     out = np.empty((n, count), dtype=np.int64)
+    step = max(1, ROW_BLOCK // n)
     began = time.perf_counter()
-    for lo in range(0, n, 256):
-        _check(deadline, began, lo // 256, -(-n // 256))
-        rows = np.arange(lo, min(n, lo + 256))
-        block = near[rows][:, order]
-        mins = np.minimum.reduceat(block, firsts, axis=1)
-        mins[np.arange(len(rows)), label[rows]] = np.inf
-        clusters = np.argsort(mins, axis=1, kind="stable")[:, :take]
-        for r, i in enumerate(rows):
-            for q, c in enumerate(clusters[r]):
-                part = block[r, firsts[c] : firsts[c] + sizes[c]]
-                out[i, q] = order[firsts[c] + int(np.argmin(part))]
-            out[i, take:] = out[i, take - 1]
+    for lo in range(0, n, step):
+        _check(deadline, began, lo // step, -(-n // step))
+        hi = min(n, lo + step)
+        kern.nearest_in_clusters(near, label, n_lab, take, lo, hi, out[lo:hi])
+    out[:, take:] = out[:, take - 1 : take]
     return out
 
 
@@ -539,9 +553,19 @@ def _context(
         _check(deadline)
     starts = np.array(instance.starts, dtype=np.int64)
     flags = np.ones(instance.n, dtype=np.uint8)
+    if base is not None:
+        rptr, ridx, home, hubs, hub_cols = base.pb[11], base.pb[12], *base.pb[16:19]
+    else:
+        rptr, ridx = _reverse_lists(nb, instance.n > GRANULAR_NODES)
+        # each class's column of arcs into the source, contiguous (the granular sets price
+        # every tour's last place with it: kern._end_places), and the hubs' columns
+        home = np.array(cost[:, :, instance.source] if len(rptr) else np.zeros((len(cost), 0)))
+        hubs, hub_cols = _hubs(cost, rptr, nb.shape[1])
     pb = (
         cost, budgets, nb, weights, starts, np.int64(instance.source), flags, flags.copy(), cls,
-        label, kern.new_clock(),
+        label, kern.new_clock(), rptr, ridx, np.ones((3, instance.n_uavs), dtype=np.uint8),
+        np.zeros((3, instance.n), dtype=np.uint8), np.full(instance.n, -1, dtype=np.int64), home,
+        hubs, hub_cols,
     )  # fmt: skip
     first = cost[0]
     nearest = first[np.arange(instance.n), nb[:, 0]] if nb.shape[1] else np.zeros(1)
@@ -576,10 +600,41 @@ def _context(
     )
 
 
+def _reverse_lists(nb: np.ndarray, granular: bool) -> tuple[np.ndarray, np.ndarray]:
+    """The reverse neighbour lists in CSR form: ``ridx[rptr[v]:rptr[v + 1]]`` are the nodes
+    with ``v`` in their list (ascending); empty arrays when not ``granular`` (the kernels
+    then examine every unvisited node)."""
+    if not granular or nb.shape[1] == 0:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    n, k = nb.shape
+    flat = nb.ravel()
+    order = np.argsort(flat, kind="stable")
+    ridx = (order // k).astype(np.int64)
+    rptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(flat, minlength=n), out=rptr[1:])
+    return rptr, ridx
+
+
+def _hubs(cost: np.ndarray, rptr: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """The nodes in more than ``HUB_LISTS`` times ``k`` lists (at most ``MAX_HUBS``, the most
+    listed) and their columns: ``hubs[v]`` is ``v``'s index in ``cols[c]`` (-1: none),
+    ``cols[c, i, u] = cost[c, u, hub i]``. (On a field whose source sits in a cluster of
+    a few nodes, the nearest of them is every other node's bridge.)"""
+    n = cost.shape[1]
+    hubs = np.full(n, -1, dtype=np.int64)
+    if len(rptr) == 0:
+        return hubs, np.zeros((len(cost), 0, 0))
+    degree = np.diff(rptr)
+    many = np.flatnonzero(degree > HUB_LISTS * k)
+    many = many[np.argsort(-degree[many], kind="stable")][:MAX_HUBS]
+    hubs[many] = np.arange(len(many))
+    return hubs, np.ascontiguousarray(cost[:, :, many].transpose(0, 2, 1))
+
+
 def _large_even(instance: Instance, weights: np.ndarray) -> bool:
     """Whether the nodes that count have equal scores and there are more than KICK_NODES.
 
-    There the neighbour lists are LARGE_NEIGHBOURS long (iterations cost O(n k), and the
+    There the neighbour lists are LARGE_NEIGHBOURS long (iterations cost O(n k) then, and the
     search at 2,000 nodes and 30 s was short of them; measured as 20 against the 30 that
     NEIGHBOURS was then, now 20 everywhere) and the restart is the kick
     (one tour emptied and rebuilt, as on clustered fields: the search kept its seed's
@@ -619,9 +674,13 @@ def _matrix_seconds(instance: Instance) -> float:
     n = instance.n
     rows = max(1, min(n, SAMPLE_ENTRIES // n))
     sample = np.inf
+    coords = np.ascontiguousarray(instance.coords, dtype=np.float64)
     for _ in range(2):
         began = time.perf_counter()
-        instance.leg_times(instance.coords[:rows, None, :], instance.coords[None, :, :], missing[0])
+        if instance.still_air_matrix:  # the kernel the matrix is built with
+            still_air_rows(coords, float(instance.speeds[missing[0]]), 0, rows, np.empty((rows, n)))
+        else:
+            instance.leg_times(coords[:rows, None, :], coords[None, :, :], missing[0])
         sample = min(sample, time.perf_counter() - began)
     return float(sample * n / rows * len(missing) * np.clip(n / MATRIX_SCALE, 1.0, 2.0))
 
@@ -1020,6 +1079,12 @@ def _warm() -> None:
     greedy_best(inst, rng=np.random.default_rng(0), time_limit=None, dense=False)
     windy = inst.replace(wind=(0.1, 0.0))
     dual_path(windy, rng=np.random.default_rng(0), time_limit=None, dense=False)
+    # the set-up's kernels above 1,000 nodes: the still-air matrix, the neighbour lists
+    warm_matrix()
+    near = np.ones((3, 3))
+    kern.nearest_rows(near, 2, 0, 3, np.empty((3, 2), dtype=np.int64))
+    two = np.array([0, 1, 1], dtype=np.int64)
+    kern.nearest_in_clusters(near, two, 2, 1, 0, 3, np.empty((3, 1), dtype=np.int64))
 
 
 def warmup() -> float:
