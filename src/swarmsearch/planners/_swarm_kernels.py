@@ -361,15 +361,26 @@ def _best_insertion_time(tours, lens, times, tour_of, pos, cost, budgets, nb, st
 
 
 @njit(cache=True)
-def _best_of(st, pb, u, lat):
-    """:func:`best_insertion` of ``u``, by added flight time or (``lat > 0``) latency."""
-    if lat > 0.0:
-        return best_insertion(st, pb, u, lat)
-    tours, lens, times, tour_of, pos = st[0], st[1], st[2], st[4], st[5]
-    cost, budgets, nb, starts, s, cls = pb[0], pb[1], pb[2], pb[4], pb[5], pb[8]
-    return _best_insertion_time(
-        tours, lens, times, tour_of, pos, cost, budgets, nb, starts, s, cls, u
-    )
+def _price(tours, lens, times, tour_of, pos, cost, budgets, nb, starts, s, cls, score, u, alpha,
+           ratio_eps):  # fmt: skip
+    """:func:`best_insertion` of ``u`` by added flight time and its ratio ``score ** alpha /
+    (cost + ratio_eps)``: (ratio, cost, tour, pos); ratio -1 where ``u`` fits nowhere. (The
+    arrays one by one: a hot function, and the state tuples are large to pass.)"""
+    d, k, p = _best_insertion_time(tours, lens, times, tour_of, pos, cost, budgets, nb, starts,
+                                   s, cls, u)  # fmt: skip
+    if k < 0:
+        return -1.0, d, k, p
+    return (score[u] if alpha == 1.0 else score[u] ** alpha) / (max(d, 0.0) + ratio_eps), d, k, p
+
+
+@njit(cache=True)
+def _price_latency(st, pb, u, lat, alpha, ratio_eps):
+    """Like :func:`_price`, by added score-weighted arrival times (times ``lat > 0``)."""
+    score = pb[3]
+    d, k, p = best_insertion(st, pb, u, lat)
+    if k < 0:
+        return -1.0, d, k, p
+    return (score[u] if alpha == 1.0 else score[u] ** alpha) / (max(d, 0.0) + ratio_eps), d, k, p
 
 
 @njit(cache=True)
@@ -388,6 +399,10 @@ def insert_all(st, pb, noise, ratio_eps, alpha=1.0, lat=0.0):
     split (by latency: every node whose best place was in ``k``) are re-evaluated: the
     same greedy sequence as re-evaluating every node after every insertion, at a fraction
     of the cost (the recreate step was ~90 % of an iteration on 600 nodes).
+
+    (A node is priced by :func:`_price` from the arrays, not by a closure over the state
+    tuples: on 600 nodes, where this function is about half of an iteration, a pricing
+    cost ~1.6 times as much that way.)
     """
     tour_of = st[4]
     nb, score = pb[2], pb[3]
@@ -399,20 +414,19 @@ def insert_all(st, pb, noise, ratio_eps, alpha=1.0, lat=0.0):
     where = np.full(m, -1, dtype=np.int64)
     at = np.full(m, -1, dtype=np.int64)
     near = np.zeros(n, dtype=np.bool_)
-    times, budgets = st[2], pb[1]
-
-    def value(idx):
-        u = free[idx]
-        d, k, p = _best_of(st, pb, u, lat)
-        where[idx], at[idx], added[idx] = k, p, d
-        if k < 0:
-            ratio[idx] = -1.0
-            return
-        ratio[idx] = (score[u] if alpha == 1.0 else score[u] ** alpha) / (max(d, 0.0) + ratio_eps)
-
+    tours, lens, times, pos = st[0], st[1], st[2], st[5]
+    cost, budgets, starts, s, cls = pb[0], pb[1], pb[4], pb[5], pb[8]
     clock = pb[10]
     for idx in range(m):
-        value(idx)
+        if lat > 0.0:
+            ratio[idx], added[idx], where[idx], at[idx] = _price_latency(
+                st, pb, free[idx], lat, alpha, ratio_eps
+            )
+        else:
+            ratio[idx], added[idx], where[idx], at[idx] = _price(
+                tours, lens, times, tour_of, pos, cost, budgets, nb, starts, s, cls, score,
+                free[idx], alpha, ratio_eps,
+            )  # fmt: skip
         if out_of_time(clock, 1.0):
             return 0
     count = 0
@@ -431,7 +445,6 @@ def insert_all(st, pb, noise, ratio_eps, alpha=1.0, lat=0.0):
         if best_idx < 0:
             return count
         u, k, p = free[best_idx], where[best_idx], at[best_idx]
-        tours = st[0]
         a, b = tours[k, p - 1], tours[k, p]
         _insert_node(st, pb, k, p, u)
         count += 1
@@ -454,8 +467,15 @@ def insert_all(st, pb, noise, ratio_eps, alpha=1.0, lat=0.0):
                     redo = True
                 elif q > p:
                     at[idx] = q + 1
-            if redo:
-                value(idx)
+            if redo and lat > 0.0:
+                ratio[idx], added[idx], where[idx], at[idx] = _price_latency(
+                    st, pb, free[idx], lat, alpha, ratio_eps
+                )
+            elif redo:
+                ratio[idx], added[idx], where[idx], at[idx] = _price(
+                    tours, lens, times, tour_of, pos, cost, budgets, nb, starts, s, cls, score,
+                    free[idx], alpha, ratio_eps,
+                )  # fmt: skip
         near[a] = near[u] = near[b] = False
 
 
