@@ -364,8 +364,7 @@ def _best_insertion_time(tours, lens, times, tour_of, pos, cost, budgets, nb, st
 def _price(tours, lens, times, tour_of, pos, cost, budgets, nb, starts, s, cls, score, u, alpha,
            ratio_eps):  # fmt: skip
     """:func:`best_insertion` of ``u`` by added flight time and its ratio ``score ** alpha /
-    (cost + ratio_eps)``: (ratio, cost, tour, pos); ratio -1 where ``u`` fits nowhere. (The
-    arrays one by one: a hot function, and the state tuples are large to pass.)"""
+    (cost + ratio_eps)``: (ratio, cost, tour, pos); ratio -1 where ``u`` fits nowhere."""
     d, k, p = _best_insertion_time(tours, lens, times, tour_of, pos, cost, budgets, nb, starts,
                                    s, cls, u)  # fmt: skip
     if k < 0:
@@ -400,9 +399,10 @@ def insert_all(st, pb, noise, ratio_eps, alpha=1.0, lat=0.0):
     same greedy sequence as re-evaluating every node after every insertion, at a fraction
     of the cost (the recreate step was ~90 % of an iteration on 600 nodes).
 
-    (A node is priced by :func:`_price` from the arrays, not by a closure over the state
-    tuples: on 600 nodes, where this function is about half of an iteration, a pricing
-    cost ~1.6 times as much that way.)
+    (A node is priced by :func:`_price`, a function of its own: priced by a closure over
+    the state tuples, as before, ruin + recreate + re-insert took 1.14-1.29 times as long
+    on 600-node fields, and a 1 s call ran ~25 % fewer iterations,
+    ``benchmarks/results/hard.md``.)
     """
     tour_of = st[4]
     nb, score = pb[2], pb[3]
