@@ -401,7 +401,7 @@ def insert_all(st, pb, noise, ratio_eps, alpha=1.0, lat=0.0):
 
     (A node is priced by :func:`_price`, a function of its own: priced by a closure over
     the state tuples, as before, ruin + recreate + re-insert took 1.14-1.29 times as long
-    on 600-node fields, and a 1 s call ran ~25 % fewer iterations,
+    on 600-node fields, and a 1 s call ran 10-25 % fewer iterations,
     ``benchmarks/results/hard.md``.)
     """
     tour_of = st[4]
