@@ -618,3 +618,32 @@ def test_a_return_home_is_drawn_round_a_zone_only_when_the_fleet_flies_it_so():
         got = engine.state_message()["uavs"][0]["vias"]
         assert sum(len(v) for v in got.values()) == drawn, (kind, got)
         assert set(got) <= {"0"}
+
+
+def test_each_route_left_is_the_rest_of_the_plan_it_names():
+    """``route_plan`` names the plan whose route a UAV's remaining route ends: a page that
+    drew the newest plan it had before the next one loaded drew legs not flown (and via-
+    points of other legs: a route across a no-fly zone, seen on the page under load)."""
+    engine, _ = _mission(n_uavs=3, budget=10.0, seed=1)
+    plans: dict[int, dict] = {}
+    engine.start()
+    lost_at = None
+    while engine.state == "running" and engine.clock < 200:
+        engine.step(1.0)
+        plans |= {p["version"]: p for p in engine.take_outbox().plans}
+        if lost_at is None and engine.clock >= 20:
+            engine.inject({"kind": "lost", "uav": 1})
+            lost_at = engine.clock
+        for t, u in zip(engine.tracks, engine.state_message()["uavs"]):
+            if not t.route:
+                continue
+            plan = plans[u["route_plan"]]
+            planned = plan["routes"][str(t.uav)]
+            assert (
+                u["route_left"] == len(t.route)
+                and planned[len(planned) - len(t.route) :] == t.route
+            )
+            assert planned[len(planned) - u["route_left"]] == u["next"]
+    assert lost_at is not None and max(plans) > 2  # replans happened, the lost UAV's too
+    newest = plans[max(plans)]
+    assert "1" not in newest["routes"] and engine.tracks[1].route_plan < max(plans)

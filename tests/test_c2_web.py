@@ -1132,3 +1132,65 @@ def test_battery_thresholds_raise_critical_and_warning_alerts(browser: Any, tmp_
             assert p.errors == []
         finally:
             p.close()
+
+
+def test_a_route_whose_plan_is_not_loaded_is_drawn_to_its_next_waypoint_only(
+    browser: Any, server: str, missions: list[str]
+) -> None:
+    """Until the page has the plan a UAV's route comes from (``route_plan``), it draws the
+    leg flown now and nothing more: drawing the rest of an older plan drew legs not flown,
+    with the via-points of others, across a no-fly zone (seen under load)."""
+    import numpy as np
+    import shapely
+    from shapely.geometry import LineString, shape
+
+    from swarmsearch import geo
+    from swarmsearch.instance import Instance
+
+    body = {"geojson": AREA, "launch": [47.3688, 8.5388], "budgets": [1500.0] * 2}
+    body |= {"spacing": 90.0, "planner": "gb", "exclusions": ZONE, "name": "zone-late"}
+    r = httpx.post(f"{server}/api/missions", json=body, headers=CSRF, timeout=30)
+    assert r.status_code == 201, r.text
+    mid = r.json()["mission"]
+    missions.append(mid)
+    inst = Instance.from_dict(httpx.get(f"{server}/api/missions/{mid}/instance").json())
+    frame = geo.frame_of(inst)
+    keep_out = shapely.transform(shape(ZONE), frame.from_lonlat).buffer(geo.ZONE_MARGIN - 0.5)
+    p = _new_page(browser, f"{server}/#m={mid}")
+    pg = p.page
+    # plans after the first never arrive: the page keeps drawing from what it has
+    pg.route(
+        "**/plans**",
+        lambda rt: rt.continue_() if rt.request.url.endswith("/plans/1") else rt.abort(),
+    )
+    snapshot = (
+        "() => ({drawn: (" + DRAWN_JS + ")(), uavs: __c2.state ? __c2.state.uavs : [],"
+        " loaded: [...__c2.plans.keys()]})"
+    )
+    try:
+        wait_for(lambda: pg.get_attribute("#m-state", "data-value") == "created", 20, "created")
+        pg.click("#btn-start")
+        wait_for(lambda: pg.get_attribute("#m-state", "data-value") == "running", 20, "running")
+        r = httpx.post(f"{server}/api/missions/{mid}/replan", headers=CSRF, timeout=30)
+        assert r.status_code == 200, r.text
+        late = 0
+        for _ in range(3):
+            clock = _clock(pg)
+            wait_for(lambda c=clock: _clock(pg) > c + 10, 20, "the mission to fly on")
+            got = pg.evaluate(snapshot)
+            assert got["loaded"] == [1]
+            for u in got["uavs"]:
+                line = got["drawn"].get(str(u["uav"]))
+                if line is None or u["status"] != "flying" or u["route_plan"] == 1:
+                    continue
+                late += 1
+                vias = u.get("vias", {}).get("0", [])
+                assert len(line) == 2 + len(vias), (u, line)  # where it is, round the zone, next
+                xy = LineString(frame.from_lonlat(np.array(line)))
+                assert xy.intersection(keep_out).length == 0.0, (u, line)
+                end = geo.to_lonlat(inst, [u["next"]])[0]
+                assert np.allclose(line[-1], end, atol=1e-6), (line[-1], end)
+        assert late, "no UAV flew a route of a plan the page did not have: nothing checked"
+        assert p.errors == [] or all("plans" in e or "Failed to load" in e for e in p.errors)
+    finally:
+        p.close()

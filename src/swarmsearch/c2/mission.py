@@ -149,6 +149,8 @@ class Track:
     commanded_rtl: bool = False
     #: Waypoint it holds over (sent to a sighting): out of every replan until sent home.
     loiter: int | None = None
+    #: Version of the plan the route comes from (its remaining part: a suffix of that plan's).
+    route_plan: int = 0
     stale: bool = False  # no fresh position/battery: x, y, battery are the last known
     #: Wall-clock time (epoch s) of the last fresh position/battery report, if any.
     fresh_wall: float | None = None
@@ -893,6 +895,8 @@ class MissionEngine:
         }
         self.outbox.plans.append(entry)
         logger.info("mission %s: plan v%d (%s)", self.id, self.version, reason)
+        for k in routes:
+            self.tracks[k].route_plan = self.version
         origins = {k: (self.tracks[k].x, self.tracks[k].y) for k in routes}
         found = geo.crossings(self.instance, routes, origins)
         if found:
@@ -969,6 +973,9 @@ class MissionEngine:
             "rate": round(t.rate, 4),
             "next": t.route[0] if t.route else None,
             "route_left": len(t.route),
+            # the plan whose route this is the rest of: the page draws that plan's route,
+            # which the via-points below fit, not the newest plan it may not have yet
+            "route_plan": t.route_plan,
             "stale": t.stale,
             # wall seconds since the vehicle last reported a fresh position/battery (None:
             # never): the page shows this age, not how long its values have not changed

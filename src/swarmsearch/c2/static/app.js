@@ -707,16 +707,18 @@ function currentPlan() {
   return S.plans.get(S.planVersion) || null;
 }
 
-/** What is left of UAV u's route: the plan's route from its next waypoint on. */
+/** What is left of UAV u's route: the rest of the route of the plan it comes from
+ * (`route_plan`), from its next waypoint on. Until that plan is loaded, only the leg flown
+ * now (to `next`): the newest plan loaded may be older than the state, and its legs are not
+ * the ones flown, nor the ones the state's via-points (round the no-fly zones) describe. */
 function remainingRoute(u) {
-  const plan = currentPlan();
-  if (!plan || !AIRBORNE.has(u.status) || u.status === "rtl") return [];
-  const route = plan.routes.get(u.uav) || [];
-  if (!route.length || u.next === null || u.next === undefined) return [];
+  if (!AIRBORNE.has(u.status) || u.status === "rtl") return [];
+  if (u.next === null || u.next === undefined) return [];
+  const plan = u.route_plan ? S.plans.get(u.route_plan) : currentPlan();
+  const route = (plan && plan.routes.get(u.uav)) || [];
   const tail = route.length - u.route_left;
   if (u.route_left > 0 && tail >= 0 && route[tail] === u.next) return route.slice(tail);
-  const i = route.indexOf(u.next);
-  return i >= 0 ? route.slice(i) : [];
+  return [u.next];
 }
 
 /** The state's via-points of UAV u's legs (leg i ends at route[i], leg 0 from where the UAV
