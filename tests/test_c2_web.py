@@ -567,29 +567,38 @@ DRAWN_JS = """() => Object.fromEntries([...__c2map.uavLayers.entries()].filter((
   .map(([k, e]) => [String(k), e.route.getLatLngs().map((p) => [p.lng, p.lat])]))"""
 
 
-def test_routes_are_drawn_round_a_no_fly_zone(
-    browser: Any, server: str, missions: list[str], shots: Path
-) -> None:
-    """The map draws each route as flown: the server's via-points round the zone between
-    the waypoints, planned (before the start) and what is left of it in flight."""
-    import numpy as np
+def _zone_mission(server: str, missions: list[str], name: str) -> tuple[dict, Any, Any, Any]:
+    """A 2-UAV GB mission round ``ZONE``: the creation's answer, its instance, its frame and
+    the zone's keep-out in the frame's metres (the margin, less what rounding may take)."""
     import shapely
-    from shapely.geometry import LineString, shape
+    from shapely.geometry import shape
 
     from swarmsearch import geo
     from swarmsearch.instance import Instance
 
     body = {"geojson": AREA, "launch": [47.3688, 8.5388], "budgets": [1500.0] * 2}
-    body |= {"spacing": 90.0, "planner": "gb", "exclusions": ZONE, "name": "zone"}
+    body |= {"spacing": 90.0, "planner": "gb", "exclusions": ZONE, "name": name}
     r = httpx.post(f"{server}/api/missions", json=body, headers=CSRF, timeout=30)
     assert r.status_code == 201, r.text
     mid = r.json()["mission"]
     missions.append(mid)
     inst = Instance.from_dict(httpx.get(f"{server}/api/missions/{mid}/instance").json())
     frame = geo.frame_of(inst)
-    zone = shapely.transform(shape(ZONE), frame.from_lonlat)
-    keep_out = zone.buffer(geo.ZONE_MARGIN - 0.5)  # the margin, less what rounding may take
-    vias = [p for u in r.json()["uavs"] for v in u["vias"].values() for p in v]
+    keep_out = shapely.transform(shape(ZONE), frame.from_lonlat).buffer(geo.ZONE_MARGIN - 0.5)
+    return r.json(), inst, frame, keep_out
+
+
+def test_routes_are_drawn_round_a_no_fly_zone(
+    browser: Any, server: str, missions: list[str], shots: Path
+) -> None:
+    """The map draws each route as flown: the server's via-points round the zone between
+    the waypoints, planned (before the start) and what is left of it in flight."""
+    import numpy as np
+    from shapely.geometry import LineString
+
+    created, _, frame, keep_out = _zone_mission(server, missions, "zone")
+    mid = created["mission"]
+    vias = [p for u in created["uavs"] for v in u["vias"].values() for p in v]
     assert vias, "no leg detours round the zone: the test checks nothing"
 
     def drawn(prefix: str) -> dict[str, list[list[float]]]:
@@ -1141,21 +1150,12 @@ def test_a_route_whose_plan_is_not_loaded_is_drawn_to_its_next_waypoint_only(
     leg flown now and nothing more: drawing the rest of an older plan drew legs not flown,
     with the via-points of others, across a no-fly zone (seen under load)."""
     import numpy as np
-    import shapely
-    from shapely.geometry import LineString, shape
+    from shapely.geometry import LineString
 
     from swarmsearch import geo
-    from swarmsearch.instance import Instance
 
-    body = {"geojson": AREA, "launch": [47.3688, 8.5388], "budgets": [1500.0] * 2}
-    body |= {"spacing": 90.0, "planner": "gb", "exclusions": ZONE, "name": "zone-late"}
-    r = httpx.post(f"{server}/api/missions", json=body, headers=CSRF, timeout=30)
-    assert r.status_code == 201, r.text
-    mid = r.json()["mission"]
-    missions.append(mid)
-    inst = Instance.from_dict(httpx.get(f"{server}/api/missions/{mid}/instance").json())
-    frame = geo.frame_of(inst)
-    keep_out = shapely.transform(shape(ZONE), frame.from_lonlat).buffer(geo.ZONE_MARGIN - 0.5)
+    created, inst, frame, keep_out = _zone_mission(server, missions, "zone-late")
+    mid = created["mission"]
     p = _new_page(browser, f"{server}/#m={mid}")
     pg = p.page
     # plans after the first never arrive: the page keeps drawing from what it has
