@@ -206,37 +206,13 @@ def nearest(grid, q, v, wx, wy, wp, source, towards):
                     best, best_t = _scan(
                         grid, iy * ncx + ix, q, v, wx, wy, wp, source, towards, into_q, best, best_t
                     )
-            else:  # a row between: the ring's two side cells
-                if cx - r >= 0:
-                    best, best_t = _scan(
-                        grid,
-                        iy * ncx + cx - r,
-                        q,
-                        v,
-                        wx,
-                        wy,
-                        wp,
-                        source,
-                        towards,
-                        into_q,
-                        best,
-                        best_t,
-                    )
-                if cx + r <= ncx - 1:
-                    best, best_t = _scan(
-                        grid,
-                        iy * ncx + cx + r,
-                        q,
-                        v,
-                        wx,
-                        wy,
-                        wp,
-                        source,
-                        towards,
-                        into_q,
-                        best,
-                        best_t,
-                    )
+            else:  # a row between (r >= 1): the ring's two side cells, left then right
+                for ix in (cx - r, cx + r):
+                    if 0 <= ix <= ncx - 1:
+                        best, best_t = _scan(
+                            grid, iy * ncx + ix, q, v, wx, wy, wp, source, towards, into_q,
+                            best, best_t,
+                        )  # fmt: skip
         if best >= 0 and r * h * (1.0 - MARGIN) / fastest + least_extra > best_t:
             break
         r += 1

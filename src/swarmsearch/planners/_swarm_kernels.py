@@ -583,7 +583,9 @@ def _insert_granular(st, pb, noise, ratio_eps, alpha, lat):
     lens, pos = st[1], st[5]
     cost, nb, starts, s, cls = pb[0], pb[2], pb[4], pb[5], pb[8]
 
-    def value(idx):  # priced as in insert_all (:func:`_price`; ratio -1: fits nowhere)
+    # priced as in insert_all, branch for branch: one helper taking the state tuples for
+    # both cost 10-12 % more CPU per iteration (600-2,000 nodes, measured in stop 16)
+    def value(idx):  # (:func:`_price`; ratio -1: fits nowhere)
         if lat > 0.0:
             ratio[idx], added[idx], where[idx], at[idx] = _price_latency(
                 st, pb, free[idx], lat, alpha, ratio_eps
