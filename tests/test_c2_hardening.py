@@ -252,11 +252,11 @@ def test_planning_runs_outside_every_lock_and_a_stale_plan_is_replanned(tmp_path
     real = service_module.compute_replan
     blocked: set[str] = set()
 
-    def slow(job: Any) -> Any:
+    def slow(job: Any, *args: Any) -> Any:
         if job.reason.startswith("operator") or "lost" in job.reason:
             inside.set()
             assert gate.wait(30), "the test never opened the gate"
-        return real(job)
+        return real(job, *args)
 
     monkeypatch.setattr(service_module, "compute_replan", slow)
     with local_client(app) as c:

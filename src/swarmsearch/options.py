@@ -18,7 +18,7 @@ _API_ONLY_OPTIONS = ("progress",)
 #: The built-in planners' settable options, for ``--help`` without importing the planners
 #: (numba, HiGHS...); ``tests/test_cli.py`` checks it against the registered specs.
 DECLARED_OPTIONS = {
-    "swarm": ("objective", "iterations", "fallback"),
+    "swarm": ("objective", "iterations", "fallback", "workers"),
     "p1": ("mip_rel_gap", "strengthen"),
     "p2": ("mip_rel_gap", "every_uav_flies"),
     "p3": ("mip_rel_gap", "every_uav_flies"),

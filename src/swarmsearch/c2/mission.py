@@ -48,6 +48,7 @@ from swarmsearch.errors import SwarmSearchError
 from swarmsearch.flight import wind_report
 from swarmsearch.instance import Instance
 from swarmsearch.plan import Plan
+from swarmsearch.planners.registry import threads_option
 from swarmsearch.replan import Residual, residual_instance
 
 logger = logging.getLogger("swarmsearch")
@@ -207,13 +208,16 @@ class ReplanResult:
     fallback: str | None = None
 
 
-def compute_replan(job: ReplanJob) -> ReplanResult:
+def compute_replan(job: ReplanJob, processes: int = 1) -> ReplanResult:
     """Plan a snapshotted residual instance through the front door (no engine involved).
 
-    If the chosen planner fails, the front door is asked for ``gb``.
+    ``processes``: how many replans may run at once (the planner then takes its share of
+    the CPUs: :func:`~swarmsearch.planners.registry.threads_option`). If the chosen planner
+    fails, the front door is asked for ``gb``.
     """
     res = job.residual
     limit = {} if job.time_limit is None else {"time_limit": job.time_limit}
+    limit.update(threads_option(job.planner, processes))
     fallback = None
     logger.addFilter(_QUIET)
     try:
@@ -337,12 +341,18 @@ class MissionEngine:
         self.restored = False  # loaded from a checkpoint, not stepped since
 
     # -- first plan and commands ---------------------------------------------------------------
-    def initial_plan(self, plan: Plan | None = None) -> None:
+    def initial_plan(self, plan: Plan | None = None, processes: int = 1) -> None:
         """Plan the whole instance (raises a :class:`SwarmSearchError` if it cannot), or
-        fly ``plan``, made for the mission's instance (an experiment's plan)."""
+        fly ``plan``, made for the mission's instance (an experiment's plan).
+
+        ``processes``: how many plans may run at once (as in :func:`compute_replan`)."""
         if plan is None:
             plan = swarmsearch.plan(
-                self.instance, self.planner, rng=self.seed, reserve=self.reserve
+                self.instance,
+                self.planner,
+                rng=self.seed,
+                reserve=self.reserve,
+                **threads_option(self.planner, processes),
             )
         elif plan.instance is not self.instance:
             raise SwarmSearchError(f"mission {self.id}: the plan is for another instance")

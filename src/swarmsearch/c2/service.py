@@ -381,7 +381,8 @@ class C2Service:
             mid = uuid.uuid4().hex[:12]
             engine = MissionEngine(mid, inst, fleet, name=req.name, **settings)
             engine.lonlat = lonlat_of(inst)
-            engine.initial_plan()
+            # up to plan_workers plans at once: each takes its share of the cores
+            engine.initial_plan(processes=self.settings.plan_workers)
             if req.start:
                 engine.start()
             with self.lock:
@@ -526,7 +527,7 @@ class C2Service:
         if job is None:
             return
         if not self.background:
-            self._apply(engine, job, compute_replan(job))
+            self._apply(engine, job, compute_replan(job, self.settings.plan_workers))
             return
         engine.planning = True
         self._jobs[engine.id] = self._pool.submit(self._plan_and_apply, engine, job)
@@ -552,7 +553,7 @@ class C2Service:
     def _compute(self, job: ReplanJob) -> ReplanResult:
         """Run the planner: in a worker process (``plan_in="process"``) or right here."""
         if self.settings.plan_in == "thread":
-            return compute_replan(job)
+            return compute_replan(job, self.settings.plan_workers)
         with self.lock:
             if self._procs is None:  # started on first use: most servers rarely replan
                 ctx = multiprocessing.get_context("spawn")  # no fork of a threaded server
@@ -564,7 +565,7 @@ class C2Service:
                 )
             procs = self._procs
         try:
-            return procs.submit(compute_replan, job).result()
+            return procs.submit(compute_replan, job, self.settings.plan_workers).result()
         except BrokenProcessPool:
             # a worker died (killed, out of memory, a crash in a library): this replan
             # fails loudly, and the next one gets a fresh pool instead of the broken one

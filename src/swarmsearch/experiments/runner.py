@@ -91,7 +91,11 @@ def run_task(task: Task) -> list[dict[str, Any]]:
     for name in task.algorithms:
         limit = exp.time_limit if known[name].time_limit else None
         rng = planner_rng(exp, task.network, task.draw, task.uavs)
-        result = plan(inst, name, rng=rng, time_limit=limit, **exp.options.get(name, {}))
+        # one planner per core already (Dask): one search thread each unless configured, so
+        # the table stays the same whatever the number of processes
+        single = {"workers": 1} if "workers" in known[name].options else {}
+        options = {**single, **exp.options.get(name, {})}
+        result = plan(inst, name, rng=rng, time_limit=limit, **options)
         rows.append(
             {
                 "network": net.name,

@@ -21,7 +21,7 @@ from typing import Any
 from swarmsearch.argtypes import positive_float, positive_int
 from swarmsearch.atomic import write_text_atomic
 from swarmsearch.errors import SwarmSearchError
-from swarmsearch.planners.registry import planner_names
+from swarmsearch.planners.registry import planner_names, threads_option
 
 logger = logging.getLogger("swarmsearch")
 
@@ -92,7 +92,14 @@ def read_references(folder: Path) -> dict[str, float]:
 
 
 def run_one(
-    path: str, reference: float, *, algorithm: str, time_limit: float | None, seed: int, outdir: str
+    path: str,
+    reference: float,
+    *,
+    algorithm: str,
+    time_limit: float | None,
+    seed: int,
+    outdir: str,
+    options: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Plan one instance, check it, and save the plan when it beats the reference."""
     from swarmsearch.errors import InfeasibleError
@@ -106,7 +113,7 @@ def run_one(
         "reference": reference,
     }
     try:
-        result = plan(instance, algorithm, rng=seed, time_limit=time_limit)
+        result = plan(instance, algorithm, rng=seed, time_limit=time_limit, **(options or {}))
     except InfeasibleError as err:  # e.g. tmax below the start-to-end distance: score 0
         gap = 100.0 if reference > 0 else 0.0
         return {
@@ -197,12 +204,14 @@ def handler(args: argparse.Namespace) -> int:
     rows = []
     # the paper experiment's client: workers that ignore Ctrl-C (the main process stops
     # them), Dask's start-up chatter kept out of the log
+    # a planner's threads (swarm's chains): one each when the processes fill the cores
+    options = threads_option(args.algorithm, args.workers)
     with dask_client(workers=args.workers) as client:
         client.run(warm_up, args.algorithm)  # keep numba's cache load out of the timings
         futures = client.map(
             run_one, [str(p) for p in files], [refs[p.name] for p in files],
             algorithm=args.algorithm, time_limit=args.time_limit, seed=args.seed,
-            outdir=str(args.output), pure=False,
+            outdir=str(args.output), options=options, pure=False,
         )  # fmt: skip
         done = as_completed(futures)
         progress = tqdm(done, total=len(futures), desc="top", disable=not sys.stderr.isatty())

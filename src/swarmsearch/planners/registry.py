@@ -17,6 +17,7 @@ from __future__ import annotations
 import dataclasses
 import importlib
 import logging
+import os
 import time
 from collections.abc import Callable, Mapping
 from typing import TYPE_CHECKING, Any, NamedTuple, Protocol
@@ -169,6 +170,27 @@ def get_planner(method: str) -> PlannerSpec:
         raise UnsupportedError(
             f"unknown algorithm {method!r} (choose from: {', '.join(planner_names())})"
         ) from None
+
+
+def cpus() -> int:
+    """The CPUs this process may use."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not on Linux
+        return os.cpu_count() or 1
+
+
+def threads_option(method: str, processes: int = 1) -> dict[str, int]:
+    """``{"workers": 1}`` where ``processes`` planning at once leave fewer than two CPUs to
+    each and the planner has a ``workers`` option (its threads), else ``{}``: its default.
+
+    For callers that plan in several processes at once (an experiment on Dask, the C2's
+    planning workers), so that they do not oversubscribe the cores (``swarm``'s default
+    is the CPUs, at most 2).
+    """
+    if "workers" not in get_planner(method).options or cpus() // max(1, processes) >= 2:
+        return {}
+    return {"workers": 1}
 
 
 def _fitting(n: int, exclude: str) -> list[str]:

@@ -121,6 +121,20 @@ Design
    35,804 without, 42,180 and 44,328 with). Elsewhere (a uniform field is one cluster)
    none of this applies and the search is the one it was, but for the kick with equal
    scores above 1,000 nodes (:func:`_large_even`).
+7. **Parallel chains.** The numba kernels release the GIL; with ``workers`` > 1 (default:
+   the CPUs this process may use, at most ``DEFAULT_WORKERS``) every iterated local search
+   (3. above; the latency, makespan and total-time phases too) runs as that many chains
+   in threads (:func:`_improve_chains`), each with its own state and writable arrays (the
+   matrices and lists are shared) and its own seeds, drawn from ``rng`` in chain order.
+   Every ``SYNC`` iterations of each chain (with a time limit alone: rounds of about as
+   many at the slowest chain's recent pace, so a chain slowed by the machine's load does
+   not hold the others back) the chains meet at a barrier: the best of them becomes the
+   best of all, and every chain whose best is worse takes it as its best, so it restarts
+   from it at its next ``RESTART`` and its new bests must beat it (``ADOPT``: every chain
+   continuing from it at once was measured against this in
+   ``benchmarks/bench_workers.py``). The trace and ``progress`` are told at the barriers,
+   in the calling thread. ``iterations`` counts per chain (``info["iterations"]`` is the
+   total); ``workers=1`` is one chain in the calling thread, no thread started.
 
 Objectives: ``latency`` (default) maximises score, then minimises the score-weighted mean
 arrival time (with scores as the probability that the person is there, the expected time
@@ -185,8 +199,9 @@ region searched with it); the cover-all ones raise
 feasible, every call within its limit (wall / limit <= 0.991), peak RSS 0.4 GiB.
 
 Determinism: with ``iterations`` the search runs exactly that many iterations (per search
-phase) in fixed batches whose random seeds come from ``rng``, so the plan depends only on
-the seed; with a time limit alone it depends on the machine's speed.
+phase and chain) in fixed batches whose random seeds come from ``rng``, and the chains
+meet at fixed iteration counts, so the plan depends only on the seed and ``workers``,
+never on the threads' timing; with a time limit alone it depends on the machine's speed.
 """
 
 from __future__ import annotations
@@ -195,8 +210,10 @@ import dataclasses
 import itertools
 import logging
 import os
+import threading
 import time
 from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any
 
 import numpy as np
@@ -317,6 +334,20 @@ MATRIX_SHARE = 0.7
 SLACK_SHARE, SLACK_SECONDS = 0.05, 0.05
 #: Longest best-so-far trace kept in ``info`` (older points are thinned out).
 TRACE_POINTS = 1000
+#: Parallel search chains (the ``workers`` option): at most MAX_WORKERS; by default the
+#: CPUs this process may use, at most DEFAULT_WORKERS (:func:`default_workers`).
+MAX_WORKERS, DEFAULT_WORKERS = 64, 2
+#: The chains exchange their best solutions every SYNC iterations of each chain (with
+#: ``iterations``: the determinism unit; with a time limit alone, rounds of about SYNC
+#: iterations of the slowest chain's recent pace).
+SYNC = 32
+#: At a sync, whether every chain also continues from the global best (else only its
+#: best is replaced, so it restarts from the global best at its next RESTART).
+ADOPT = False
+#: The per-chain arrays of the problem tuple that the kernels write (the budgets, scratch
+#: flags and marks, the clock, the granular sets' change flags and slots); the rest is
+#: read-only and shared.
+_CHAIN_OWNED = (1, 6, 7, 10, 13, 14, 15)
 
 State = tuple[
     np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
@@ -369,6 +400,7 @@ class _Run:
     time_limit: float | None
     progress: Progress | None
     counted: bool = False  # an iteration count rules, not the clock
+    workers: int = 1  # search chains run in parallel threads (:func:`_improve`)
     trace: list[list[float]] = dataclasses.field(default_factory=list)
 
     @property
@@ -963,18 +995,25 @@ def _improve(
     """Iterated local search from ``best`` (updated in place); returns the iterations run.
 
     ``mode`` 1 ranks equal scores by latency instead of total time and recreates by
-    added latency.
+    added latency. With ``run.workers`` > 1 the search runs as that many chains in
+    parallel threads (:func:`_improve_chains`; ``stop.iterations`` per chain, the total
+    returned).
     """
-    cur, cand = _copy(best), _copy(best)
-    ctx.stats[:] = 0
     ctx.params[15] = mode
     if temp0 is None:
         temp0 = (LATENCY_TEMPERATURE if mode == 1 else TEMPERATURE[ctx.weighted]) * ctx.nn
-    done, per_iter = 0, 0.0
     # the kernels sum the scores in tour order, the target is summed otherwise: with
     # fractional scores (probabilities) an exact test never held, and the coverage phase
     # of the latency objective ran to the deadline (issue 14, benchmarks/bench_latency.py)
     goal = np.inf if target is None else target - 1e-9 * max(1.0, abs(target))
+    if run.workers > 1:
+        try:
+            return _improve_chains(ctx, best, rng, stop, run, need, temp0, goal)
+        finally:
+            ctx.params[15] = 0
+    cur, cand = _copy(best), _copy(best)
+    ctx.stats[:] = 0
+    done, per_iter = 0, 0.0
     while kern.score_of(best, ctx.pb) < goal:
         if stop.iterations is not None and done >= stop.iterations:
             break
@@ -1005,6 +1044,203 @@ def _improve(
             break
     ctx.params[15] = 0
     return done
+
+
+@dataclasses.dataclass
+class _Chain:
+    """One search chain of :func:`_improve_chains`: its own state, arrays and seeds."""
+
+    ctx: _Context
+    cur: State
+    best: State
+    cand: State
+    seeds: np.random.Generator
+    per_iter: float = 0.0
+    stopped: bool = False  # the deadline cut a batch short
+
+    @property
+    def done(self) -> int:
+        """Iterations run (an iteration the deadline cut short is not counted)."""
+        return int(self.ctx.stats[1])
+
+
+def _chain(ctx: _Context, best: State, seed: int) -> _Chain:
+    """A chain from ``best`` with its own copies of the arrays the kernels write."""
+    pb = list(ctx.pb)
+    for i in _CHAIN_OWNED:
+        pb[i] = ctx.pb[i].copy()
+    own = dataclasses.replace(
+        ctx,
+        budgets=pb[1],
+        pb=tuple(pb),
+        buf=ctx.buf.copy(),
+        params=ctx.params.copy(),
+        stats=np.zeros_like(ctx.stats),
+    )
+    return _Chain(own, _copy(best), _copy(best), _copy(best), np.random.default_rng(seed))
+
+
+def _round(
+    ch: _Chain,
+    stop: _Budget,
+    need: float,
+    temp0: float,
+    until: int | float,
+    goal: float,
+    abort: threading.Event,
+) -> None:
+    """One chain's share of a round: up to iteration ``until`` (no time limit) or, with the
+    clock, until about the time ``until`` (an iteration is not begun that would probably
+    end after it); every batch stops at the deadline. Ends early when the chain's best
+    reaches ``goal`` or ``abort`` is set (an error elsewhere)."""
+    ctx = ch.ctx
+    clock = ctx.pb[10]
+    while not abort.is_set():
+        done = ch.done
+        if stop.timed:
+            if stop.iterations is not None and done >= stop.iterations:
+                return
+            left = min(float(until), stop.deadline) - time.perf_counter()
+            if stop.deadline <= time.perf_counter():
+                return
+            if ch.per_iter <= 0:
+                batch = 1  # the first round: one iteration, to learn the pace
+            elif left <= 0.5 * ch.per_iter:
+                return
+            else:
+                batch = int(np.clip(0.5 * left / ch.per_iter, 1, 64))
+            if stop.iterations is not None:
+                batch = min(batch, stop.iterations - done)
+        else:
+            if done >= until:
+                return
+            batch = min(BATCH, int(until) - done)
+        seed = int(ch.seeds.integers(0, 2**32 - 1))
+        tick = time.perf_counter()
+        _arm(clock, stop.clock)
+        if abort.is_set():  # set before a stop written into the clock that arm() cleared
+            return
+        gains = kern.ils_batch(
+            ch.cur, ch.best, ch.cand, ctx.pb, ctx.buf, batch, seed,
+            temp0, ctx.weight, need, ctx.params, ctx.stats,
+        )  # fmt: skip
+        ch.per_iter = max((time.perf_counter() - tick) / batch, 0.7 * ch.per_iter)
+        if clock[kern.STOPPED]:
+            ch.stopped = True
+            return
+        if gains and kern.score_of(ch.best, ctx.pb) >= goal:
+            return
+
+
+def _improve_chains(
+    ctx: _Context,
+    best: State,
+    rng: np.random.Generator,
+    stop: _Budget,
+    run: _Run,
+    need: float,
+    temp0: float,
+    goal: float,
+) -> int:
+    """:func:`_improve` as ``run.workers`` chains in parallel threads; the iterations run.
+
+    The numba kernels release the GIL, so the chains use as many cores. Each chain has
+    its own state and writable arrays (:data:`_CHAIN_OWNED`; the matrices are shared),
+    and its own batch seeds from a generator seeded from ``rng`` in chain order. Rounds
+    of SYNC iterations per chain (with a time limit alone: of about SYNC iterations at the
+    slowest chain's pace) end at a barrier where the best of the chains (ties to the
+    first) becomes the best of all; every chain whose best is worse takes it as its best
+    (so it restarts from it at its next RESTART; with ADOPT it continues from it too).
+    With ``iterations`` the rounds are fixed, so the plan depends only on the seed and
+    the number of workers, not on the threads' timing. The trace and the ``progress``
+    callback are told in the calling thread only, at the barriers; an error in a chain
+    stops the others (their clocks) and is raised here once they have all ended.
+    """
+    workers = run.workers
+    chains = [_chain(ctx, best, int(seed)) for seed in rng.integers(0, 2**63 - 1, size=workers)]
+    abort = threading.Event()
+    best_rank = (
+        kern.score_of(best, ctx.pb),
+        kern.secondary_of(best, ctx.pb, int(ctx.params[15]), ctx.params[16]),
+    )
+    with ThreadPoolExecutor(workers - 1, thread_name_prefix="swarm-chain") as pool:
+        try:
+            while best_rank[0] < goal:
+                if stop.timed:
+                    if (
+                        stop.iterations is not None
+                        and min(c.done for c in chains) >= stop.iterations
+                    ):
+                        break
+                    pace = max(c.per_iter for c in chains)
+                    now = time.perf_counter()
+                    left = stop.deadline - now
+                    if left <= 0.5 * pace or left <= 0:
+                        break
+                    until: int | float = now + SYNC * pace  # the first round: one iteration
+                else:
+                    assert stop.iterations is not None
+                    if chains[0].done >= stop.iterations:
+                        break
+                    until = min(chains[0].done + SYNC, stop.iterations)
+                args = (stop, need, temp0, until, goal, abort)
+                futures: list[Future[None]] = [
+                    pool.submit(_guarded, chains, c, *args) for c in chains[1:]
+                ]
+                _round(chains[0], *args)
+                errors = [f.exception() for f in futures]  # waits for every chain
+                for err in errors:
+                    if err is not None:
+                        raise err
+                best_rank = _sync(ctx, chains, best, best_rank, run)
+                if any(c.stopped for c in chains):
+                    break
+        except BaseException:
+            _halt(chains, abort)  # then leaving the pool waits for every chain's end
+            raise
+    return sum(c.done for c in chains)
+
+
+def _halt(chains: list[_Chain], abort: threading.Event) -> None:
+    """Stop every chain at its next look at the clock (an error or an interrupt)."""
+    abort.set()  # before the clocks: a chain that re-arms its clock after sees it
+    for c in chains:
+        c.ctx.pb[10][kern.STOPPED] = 1.0
+
+
+def _guarded(chains: list[_Chain], ch: _Chain, *args: Any) -> None:
+    """A worker thread's :func:`_round`: an error in it stops the other chains at once."""
+    try:
+        _round(ch, *args)
+    except BaseException:
+        _halt(chains, args[-1])
+        raise
+
+
+def _sync(
+    ctx: _Context, chains: list[_Chain], best: State, best_rank: tuple[float, float], run: _Run
+) -> tuple[float, float]:
+    """The barrier of :func:`_improve_chains`: the best of the chains into ``best`` (told to
+    the trace), and into every chain whose best is worse. Returns ``best``'s rank."""
+    mode, overhead = int(ctx.params[15]), ctx.params[16]
+    ranks = [
+        (kern.score_of(c.best, ctx.pb), kern.secondary_of(c.best, ctx.pb, mode, overhead))
+        for c in chains
+    ]
+    top = 0
+    for i in range(1, len(chains)):
+        if kern.better(*ranks[i], *ranks[top]):
+            top = i
+    if kern.better(*ranks[top], *best_rank):
+        kern.copy_state(chains[top].best, best)
+        best_rank = ranks[top]
+        run.record(ctx, best)
+    for c, rank in zip(chains, ranks, strict=True):
+        if kern.better(*best_rank, *rank):
+            kern.copy_state(best, c.best)
+            if ADOPT:
+                kern.copy_state(best, c.cur)
+    return best_rank
 
 
 def _cut_to_caps(ctx: _Context, tours: list[list[int]]) -> list[list[int]]:
@@ -1103,7 +1339,7 @@ def warmup() -> float:
     time_limit=True,
     default_time_limit=0.5,
     max_nodes=large.MAX_NODES,
-    options=("objective", "iterations", "fallback", "progress"),
+    options=("objective", "iterations", "fallback", "progress", "workers"),
     asymmetric=True,
     mixed_speeds=True,
 )
@@ -1116,6 +1352,7 @@ def swarm(
     iterations: int | None = None,
     fallback: bool = False,
     progress: Progress | None = None,
+    workers: int | None = None,
     **_: Any,
 ) -> Output:
     """Plan with the iterated local search described in the module docstring.
@@ -1133,12 +1370,18 @@ def swarm(
         time), ``coverage`` (maximise score, then minimise total time), ``total-time`` or
         ``makespan`` (cover every node and minimise the total, or the longest, tour time).
     iterations
-        Run exactly this many iterations per search phase, whatever the time.
+        Run exactly this many iterations per search phase (per chain), whatever the time.
     fallback
         For the cover-all objectives: return the maximum coverage instead of raising
         when no plan covering every node is found.
     progress
-        Called as ``progress(seconds, score, latency)`` at every new best solution.
+        Called as ``progress(seconds, score, latency)`` at every new best solution (in
+        the calling thread).
+    workers
+        Search chains run in parallel threads, 1 to ``MAX_WORKERS`` (default: the CPUs
+        this process may use, at most ``DEFAULT_WORKERS``: :func:`default_workers`). With
+        ``iterations`` the plan depends on the seed and on ``workers``; 1 is the search
+        of one chain in the calling thread.
 
     Raises
     ------
@@ -1160,10 +1403,20 @@ def swarm(
         raise UnsupportedError(f"fallback: must be true or false, got {fallback!r}")
     if progress is not None and not callable(progress):
         raise UnsupportedError("progress: must be a callable (seconds, score, latency)")
+    if workers is None:
+        workers = default_workers()
+    elif (
+        isinstance(workers, bool)
+        or not isinstance(workers, (int, np.integer))
+        or not 1 <= workers <= MAX_WORKERS
+    ):
+        raise UnsupportedError(
+            f"workers: must be an integer from 1 to {MAX_WORKERS}, got {workers!r}"
+        )
     iterations = None if iterations is None else int(iterations)
     large.check_objective(instance, objective)
     compile_info = _ensure_compiled()
-    run = _Run(began, time_limit, progress, counted=iterations is not None)
+    run = _Run(began, time_limit, progress, counted=iterations is not None, workers=int(workers))
     if instance.n > large.LARGE_NODES:
         out = _solve_large(instance, rng, run, objective, iterations)
     else:
@@ -1173,7 +1426,17 @@ def swarm(
         info["compile_time"] = round(compile_info[0], 3)
         info["compiled"] = compile_info[1]
     info["trace"] = run.trace
+    info["workers"] = run.workers
     return Output(out.tours, info)
+
+
+def default_workers() -> int:
+    """The default ``workers``: the CPUs this process may use, at most ``DEFAULT_WORKERS``."""
+    try:
+        cpus = len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not on Linux
+        cpus = os.cpu_count() or 1
+    return max(1, min(cpus, DEFAULT_WORKERS))
 
 
 def _solve(
@@ -1227,7 +1490,9 @@ def _solve_large(
         goal: str,
         count: int | None,
     ) -> Output:
-        sub_run = _Run(time.perf_counter(), limit, None, counted=count is not None)
+        sub_run = _Run(
+            time.perf_counter(), limit, None, counted=count is not None, workers=run.workers
+        )
         return _solve(sub, gen, sub_run, goal, count, False)
 
     def record(score: float, arrival: float) -> None:
