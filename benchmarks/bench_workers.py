@@ -8,7 +8,7 @@ tuning):
    ``--seeds`` - 1, interleaved (w1, w2, w1, w2 ... on each instance and seed, so a change
    of the machine's load hits both): nodes covered, iterations (all chains), wall and CPU
    seconds of the call (CPU / wall near 2 means both chains had a core);
-2. **fixed**: ``--iterations`` (400) per chain, seed 0: ``workers=1`` (400 in all),
+2. **fixed**: ``--iterations`` (200) per chain, seed 0: ``workers=1`` (200 in all),
    ``workers=2`` with half as many each (the same total: what the sync design costs or
    gains at equal work), ``workers=2`` (twice the work), and ``workers=2`` with
    ``ADOPT`` (every chain continues from the global best at every sync, not only its
@@ -38,7 +38,7 @@ from swarmsearch.planners import swarm as sw
 
 QUICK = ["uniform-3a", "corridor-S-4"]
 #: Defaults of a full run: time limit (s), seeds of the timed part, iterations per chain.
-LIMIT, SEEDS, ITERATIONS = 1.0, 3, 400
+LIMIT, SEEDS, ITERATIONS = 1.0, 3, 200
 #: The quick run's (seconds, seeds, iterations).
 QUICK_RUN = (0.3, 1, 16)
 #: The fixed-iteration variants: (label, workers, share of the iterations, ADOPT).
@@ -185,7 +185,6 @@ def main() -> None:
     rows = run(names, limit, seeds, iterations)
     write_csv(out, "workers.csv", rows)
     write_text(out, "workers.md", table(rows, limit, iterations))
-    print(f"wrote {out / 'workers.md'}")
 
 
 if __name__ == "__main__":

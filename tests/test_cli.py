@@ -484,7 +484,8 @@ def test_plan_objective_and_options(tmp_path, capsys):
     code, out, _ = run([*argv, "--objective", "coverage", "--option", "iterations=16"], capsys)
     assert code == 0
     plan = Plan.load(plan_path)
-    assert plan.info["objective"] == "coverage" and plan.info["iterations"] == 16
+    assert plan.info["objective"] == "coverage"
+    assert plan.info["iterations"] == 16 * plan.info["workers"]  # per search chain
     assert f"makespan (last waypoint seen) {plan.last_sight / 60:.2f} min" in out
     assert f"latency (mean time to first sight) {plan.latency / 60:.2f} min" in out
     plan_path.unlink()
