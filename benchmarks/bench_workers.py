@@ -8,11 +8,12 @@ tuning):
    ``--seeds`` - 1, interleaved (w1, w2, w1, w2 ... on each instance and seed, so a change
    of the machine's load hits both): nodes covered, iterations (all chains), wall and CPU
    seconds of the call (CPU / wall near 2 means both chains had a core);
-2. **fixed**: ``--iterations`` (200) per chain, seed 0: ``workers=1`` (200 in all),
-   ``workers=2`` with half as many each (the same total: what the sync design costs or
-   gains at equal work), ``workers=2`` (twice the work), and ``workers=2`` with
-   ``ADOPT`` (every chain continues from the global best at every sync, not only its
-   best replaced). Deterministic: the load changes only the seconds.
+2. **fixed**: ``--iterations`` (200) per chain, seed 0: ``workers=1`` (200 in all) and
+   twice as many (what twice the iterations would give one chain), ``workers=2`` with
+   half as many each (the same total as ``workers=1``), ``workers=2`` (twice the work: what
+   two cores buy), and ``workers=2`` without ``ADOPT`` (at a sync a chain behind only takes
+   the global best as its best, and restarts from it at its next ``RESTART``).
+   Deterministic: the load changes only the seconds.
 
 Every plan is checked by its own :meth:`~swarmsearch.plan.Plan.violations` (an infeasible
 plan stops the run). The 1-minute load average is recorded in every row (the machine is
@@ -43,10 +44,11 @@ LIMIT, SEEDS, ITERATIONS = 1.0, 3, 200
 QUICK_RUN = (0.3, 1, 16)
 #: The fixed-iteration variants: (label, workers, share of the iterations, ADOPT).
 FIXED = [
-    ("w1", 1, 1.0, False),
-    ("w2-half", 2, 0.5, False),
-    ("w2", 2, 1.0, False),
-    ("w2-adopt", 2, 1.0, True),
+    ("w1", 1, 1.0, True),
+    ("w1-double", 1, 2.0, True),
+    ("w2-half", 2, 0.5, True),
+    ("w2", 2, 1.0, True),
+    ("w2-best-only", 2, 1.0, False),
 ]
 
 
@@ -82,13 +84,13 @@ def run(names: list[str], limit: float, seeds: int, iterations: int) -> list[dic
                 print(row, flush=True)
     for name, inst in fields:
         for label, workers, share, adopt in FIXED:
-            sw.ADOPT = adopt
+            default, sw.ADOPT = sw.ADOPT, adopt
             try:
                 count = max(1, round(share * iterations))
                 row = {"part": "fixed", "instance": name, "seed": 0, "variant": label}
                 row.update(one(inst, seed=0, workers=workers, limit=None, iterations=count))
             finally:
-                sw.ADOPT = False
+                sw.ADOPT = default
             rows.append(row)
             print(row, flush=True)
     return rows
@@ -137,9 +139,10 @@ def table(rows: list[dict], limit: float, iterations: int) -> str:
         labels = [f[0] for f in FIXED]
         lines += [
             "",
-            f"## Fixed iterations, seed 0 ({iterations} per chain; w2-half: {iterations // 2} "
-            "per chain, the same total as w1; w2-adopt: every chain continues from the "
-            "global best at every sync)",
+            f"## Fixed iterations, seed 0 ({iterations} per chain; w1-double: "
+            f"{2 * iterations}; w2-half: {iterations // 2} per chain, the same total as w1; "
+            "w2-best-only: without ADOPT, a chain behind only takes the global best as its "
+            "best)",
             "",
             "| instance | " + " | ".join(labels) + " |",
             "|---|" + "---:|" * len(labels),

@@ -30,11 +30,11 @@ def test_the_quick_run_has_every_call_and_counts_the_chains(quick: Path) -> None
     ]
     fixed = {(r["instance"], r["variant"]): r for r in rows if r["part"] == "fixed"}
     for name in bw.QUICK:
-        # iterations per chain: w1 and w2-half the same total, w2 and w2-adopt twice it
+        # iterations per chain: w1 and w2-half the same total, the others twice it
         assert int(fixed[name, "w1"]["iterations"]) == iterations
         assert int(fixed[name, "w2-half"]["iterations"]) == iterations
-        assert int(fixed[name, "w2"]["iterations"]) == 2 * iterations
-        assert int(fixed[name, "w2-adopt"]["iterations"]) == 2 * iterations
+        for label in ("w1-double", "w2", "w2-best-only"):
+            assert int(fixed[name, label]["iterations"]) == 2 * iterations
     for r in rows:
         assert 0 < float(r["score"]) <= 599 and float(r["wall"]) > 0 and float(r["load"]) >= 0
     text = (quick / "workers.md").read_text(encoding="utf-8")

@@ -129,10 +129,13 @@ Design
    Every ``SYNC`` iterations of each chain (with a time limit alone: rounds of about as
    many at the slowest chain's recent pace, so a chain slowed by the machine's load does
    not hold the others back) the chains meet at a barrier: the best of them becomes the
-   best of all, and every chain whose best is worse takes it as its best, so it restarts
-   from it at its next ``RESTART`` and its new bests must beat it (``ADOPT``: every chain
-   continuing from it at once was measured against this in
-   ``benchmarks/bench_workers.py``). The trace and ``progress`` are told at the barriers,
+   best of all, and every chain whose best is worse continues from it (``ADOPT``; the
+   chain that found it goes on from where it is). Measured on the hard 600-node fields at
+   fixed iterations (12 fields, seed 0, load 4.8; ``benchmarks/bench_workers.py``): one
+   chain of 200 iterations 5,284 nodes, of 400 5,321; two chains of 200 5,311 (two of 100:
+   5,227; two of 200 that only swap their bests and meet again at their ``RESTART``:
+   5,264), so two cores buy most of the gain of twice the iterations. The trace and
+   ``progress`` are told at the barriers,
    in the calling thread. ``iterations`` counts per chain (``info["iterations"]`` is the
    total); ``workers=1`` is one chain in the calling thread, no thread started.
 
@@ -341,9 +344,12 @@ MAX_WORKERS, DEFAULT_WORKERS = 64, 2
 #: ``iterations``: the determinism unit; with a time limit alone, rounds of about SYNC
 #: iterations of the slowest chain's recent pace).
 SYNC = 32
-#: At a sync, whether every chain also continues from the global best (else only its
-#: best is replaced, so it restarts from the global best at its next RESTART).
-ADOPT = False
+#: At a sync, whether a chain whose best is worse than the global best also continues
+#: from it (else only its best is replaced: it restarts from it at its next RESTART).
+#: Hard 600-node fields (``benchmarks/bench_hard.py``, 12 x seed 0, 2 chains of 200
+#: iterations, load 4.8): 5,311 nodes with, 5,264 without; one chain of 200: 5,284, of
+#: 400: 5,321. (SYNC 8 / 32 / 128 with it: 5,300 / 5,311 / 5,287.)
+ADOPT = True
 #: The per-chain arrays of the problem tuple that the kernels write (the budgets, scratch
 #: flags and marks, the clock, the granular sets' change flags and slots); the rest is
 #: read-only and shared.
@@ -1150,7 +1156,7 @@ def _improve_chains(
     of SYNC iterations per chain (with a time limit alone: of about SYNC iterations at the
     slowest chain's pace) end at a barrier where the best of the chains (ties to the
     first) becomes the best of all; every chain whose best is worse takes it as its best
-    (so it restarts from it at its next RESTART; with ADOPT it continues from it too).
+    and, with ADOPT, continues from it (else it restarts from it at its next RESTART).
     With ``iterations`` the rounds are fixed, so the plan depends only on the seed and
     the number of workers, not on the threads' timing. The trace and the ``progress``
     callback are told in the calling thread only, at the barriers; an error in a chain
