@@ -155,7 +155,7 @@ def test_a_set_up_too_long_for_the_limit_returns_gbs_plan(monkeypatch) -> None:
     assert q.info["fallback"] and q.is_feasible()
     # with an iteration count the clock does not rule: the search runs
     r = plan(inst, "swarm", rng=0, iterations=5)
-    assert r.info["seed"] != "gb" or r.info["iterations"] == 5
+    assert r.info["seed"] != "gb" or r.info["iterations"] == 5 * r.info["workers"]
 
 
 def test_gb_past_its_deadline_flies_every_uav_home_feasibly() -> None:

@@ -25,4 +25,4 @@ def test_the_latency_objective_leaves_its_coverage_search_once_everything_is_cov
     assert p.info["latency_phase"] is True
     # the seed already covers every node: no coverage iteration is needed
     assert p.info["iterations"] < 40
-    assert p.info["latency_iterations"] == 40
+    assert p.info["latency_iterations"] == 40 * p.info["workers"]  # 40 per search chain

@@ -105,7 +105,8 @@ def test_tight_budgets_keep_the_score_and_lower_the_latency() -> None:
         cover = plan(inst, "swarm", rng=seed, iterations=40, objective="coverage")
         fast = plan(inst, "swarm", rng=seed, iterations=40, objective="latency")
         assert not independent_violations(inst, fast.tours)
-        assert fast.info["latency_phase"] is False and fast.info["latency_iterations"] == 40
+        assert fast.info["latency_phase"] is False
+        assert fast.info["latency_iterations"] == 40 * fast.info["workers"]  # per chain
         assert cover.coverage < 1.0  # the budgets are tight
         assert fast.score >= cover.score - 1e-9
         if fast.score > cover.score + 1e-9:
