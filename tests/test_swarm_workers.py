@@ -209,8 +209,20 @@ def test_default_workers_are_the_cpus_at_most_the_cap() -> None:
 
     cpus = len(os.sched_getaffinity(0))
     assert sw.default_workers() == max(1, min(cpus, sw.DEFAULT_WORKERS))
-    p = plan(_field(n=20), "swarm", iterations=2)
+    p = plan(_field(n=20), "swarm", time_limit=0.2)
     assert p.info["workers"] == sw.default_workers()
+
+
+def test_with_iterations_the_default_is_one_chain_on_any_machine(monkeypatch) -> None:
+    # the plan of a seed and an iteration count must not depend on the machine's CPUs
+    monkeypatch.setattr(sw, "default_workers", lambda: 2)
+    inst = _field()
+    p = plan(inst, "swarm", rng=5, iterations=40, objective="coverage")
+    assert p.info["workers"] == 1
+    assert (
+        p.tours == plan(inst, "swarm", rng=5, iterations=40, objective="coverage", workers=1).tours
+    )
+    assert plan(inst, "swarm", rng=5, time_limit=0.2).info["workers"] == 2
 
 
 def test_cli_workers_option(tmp_path, capsys) -> None:

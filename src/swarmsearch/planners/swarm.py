@@ -122,7 +122,7 @@ Design
    none of this applies and the search is the one it was, but for the kick with equal
    scores above 1,000 nodes (:func:`_large_even`).
 7. **Parallel chains.** The numba kernels release the GIL; with ``workers`` > 1 (default:
-   the CPUs this process may use, at most ``DEFAULT_WORKERS``) every iterated local search
+   the CPUs this process may use, at most ``DEFAULT_WORKERS``; 1 with ``iterations``) every iterated local search
    (3. above; the latency, makespan and total-time phases too) runs as that many chains
    in threads (:func:`_improve_chains`), each with its own state and writable arrays (the
    matrices and lists are shared) and its own seeds, drawn from ``rng`` in chain order.
@@ -1385,9 +1385,10 @@ def swarm(
         the calling thread).
     workers
         Search chains run in parallel threads, 1 to ``MAX_WORKERS`` (default: the CPUs
-        this process may use, at most ``DEFAULT_WORKERS``: :func:`default_workers`). With
-        ``iterations`` the plan depends on the seed and on ``workers``; 1 is the search
-        of one chain in the calling thread.
+        this process may use, at most ``DEFAULT_WORKERS``: :func:`default_workers`; with
+        ``iterations``: 1, so that the plan depends on the seed only, whatever the
+        machine). With ``iterations`` the plan depends on the seed and on ``workers``; 1
+        is the search of one chain in the calling thread.
 
     Raises
     ------
@@ -1410,7 +1411,9 @@ def swarm(
     if progress is not None and not callable(progress):
         raise UnsupportedError("progress: must be a callable (seconds, score, latency)")
     if workers is None:
-        workers = default_workers()
+        # with ``iterations`` the plan depends on the seed only, on every machine: one chain
+        # unless more are asked for (the default would depend on the machine's CPUs)
+        workers = 1 if iterations is not None else default_workers()
     elif (
         isinstance(workers, bool)
         or not isinstance(workers, (int, np.integer))
