@@ -122,10 +122,11 @@ Design
    none of this applies and the search is the one it was, but for the kick with equal
    scores above 1,000 nodes (:func:`_large_even`).
 7. **Parallel chains.** The numba kernels release the GIL; with ``workers`` > 1 (default:
-   the CPUs this process may use, at most ``DEFAULT_WORKERS``; 1 with ``iterations``) every iterated local search
-   (3. above; the latency, makespan and total-time phases too) runs as that many chains
-   in threads (:func:`_improve_chains`), each with its own state and writable arrays (the
-   matrices and lists are shared) and its own seeds, drawn from ``rng`` in chain order.
+   the CPUs this process may use, at most ``DEFAULT_WORKERS``; 1 with ``iterations``)
+   every iterated local search (3. above; the latency, makespan and total-time phases
+   too) runs as that many chains in threads (:func:`_improve_chains`), each with its own
+   state and writable arrays (the matrices and lists are shared) and its own seeds, drawn
+   from ``rng`` in chain order.
    Every ``SYNC`` iterations of each chain (with a time limit alone: rounds of about as
    many at the slowest chain's recent pace, so a chain slowed by the machine's load does
    not hold the others back) the chains meet at a barrier: the best of them becomes the
