@@ -1579,6 +1579,64 @@ def drop_to_budget(tour, cost, score, label, budget, clock):
     return t[:m].copy()
 
 
+@njit(cache=True)
+def split_runs(inner, cost, cls, budgets, score, source, clock):
+    """The runs of ``inner`` (a tour's order) of most score, one per UAV at most, in order.
+
+    UAV ``k`` flies the ``k``-th run ``inner[lo[k]:hi[k]]`` from ``source`` and back
+    within ``budgets[k]`` (its costs ``cost[cls[k]]``), the runs disjoint and in the
+    order of ``inner`` (``lo[k] == hi[k]``: UAV ``k`` flies none); nodes between runs stay
+    unvisited. Exact over these choices, by dynamic programming over (UAV, position):
+    ``best[k, i]``, the most score the UAVs ``k..`` collect from positions ``i..``, is the
+    best of UAV ``k`` flying nothing, starting after ``i``, or flying ``i..j`` for any
+    ``j`` that fits; O(UAVs x positions x longest run). Returns ``(lo, hi)``; past the
+    ``clock``'s deadline, two empty arrays.
+    """
+    m, n_k = len(inner), len(budgets)
+    gain = np.zeros(m + 1)
+    for i in range(m):
+        gain[i + 1] = gain[i] + score[inner[i]]
+    best = np.zeros((n_k + 1, m + 1))
+    end = np.full((n_k, m + 1), -2, dtype=np.int64)  # -2: flies nothing, -1: starts later
+    path = np.zeros(max(m, 1))
+    for k in range(n_k - 1, -1, -1):
+        c = cost[cls[k]]
+        for i in range(1, m):
+            path[i] = path[i - 1] + c[inner[i - 1], inner[i]]
+        best[k, m] = best[k + 1, m]
+        for i in range(m - 1, -1, -1):
+            if out_of_time(clock, 1.0):
+                return np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int64)
+            v, choice = best[k + 1, i], -2
+            if best[k, i + 1] > v:
+                v, choice = best[k, i + 1], -1
+            out = c[source, inner[i]]
+            for j in range(i, m):
+                along = out + path[j] - path[i]
+                if along > budgets[k]:
+                    break  # the path alone is over: no longer run fits
+                tick(clock, 1.0)
+                if along + c[inner[j], source] <= budgets[k]:
+                    w = gain[j + 1] - gain[i] + best[k + 1, j + 1]
+                    if w > v:
+                        v, choice = w, j + 1
+            best[k, i] = v
+            end[k, i] = choice
+    lo = np.zeros(n_k, dtype=np.int64)
+    hi = np.zeros(n_k, dtype=np.int64)
+    k, i = 0, 0
+    while k < n_k:
+        choice = end[k, i] if i < m else -2
+        if choice == -1:
+            i += 1
+            continue
+        lo[k] = i
+        hi[k] = i if choice == -2 else choice
+        i = hi[k]
+        k += 1
+    return lo, hi
+
+
 # -- ruin and recreate ------------------------------------------------------------------------
 @njit(cache=True)
 def _ruin_size(st, max_remove, frac, scale):

@@ -21,9 +21,23 @@ Design
    TSPLIB's fl1400 (gen2 scores, budget half the optimal tour) the search from GB/DP
    stayed at ~40,300 whatever the seed or the time (out to the far clusters and back),
    from this seed it reaches ~55,500 @20 s (a loop through every corner pad;
-   ``benchmarks/results/tsplib-op.md``). The best seed starts the search (tour-then-drop
-   only if ``TOUR_DROP_MARGIN`` ahead), so ``swarm`` is never worse than the best of GB
-   and DP.
+   ``benchmarks/results/tsplib-op.md``). With several UAVs, all from the source, on a
+   field of clusters (6. below) of up to ``ROUTE_FIRST_NODES`` nodes, *route-first*
+   instead: the same giant tour split into at most one contiguous run per UAV (runs in
+   tour order, each flown from the source and back within its budget, the stretches
+   between them unvisited), the runs of most score by an exact dynamic programme over
+   (UAV, position) (:func:`~swarmsearch.planners._swarm_kernels.split_runs`, a
+   Prins-style split with the budgets; ~20 ms at 600 nodes). The best seed starts the
+   search (tour-then-drop only if ``TOUR_DROP_MARGIN`` ahead, route-first only if
+   ``ROUTE_FIRST_MARGIN`` ahead), so ``swarm`` is never worse than the best of GB and DP.
+   On clustered 600-node fields with 3 UAVs the search from GB/DP falls, seed after
+   seed, into the poorer of two arrangements of the clusters, and from this seed not:
+   @300 iterations, 3 seeds each, 425.7 / 459.0 / 459.7 -> 525.0 / 525.3 / 524.7 nodes
+   and 426.0 / 426.7 -> 480.7 / 481.3 (two fields, seed groups 0-2, 3-5, 6-8). Where it
+   was only a few per cent ahead of GB/DP it went either way (5.5 % ahead on
+   ``bench_hard``'s gauss-3: +2.3 nodes on seeds 0-2, -14.7 on seeds 3-5; 8 % ahead on
+   corridor-S-4, not a field of clusters: -32 on seeds 0-2), hence the margin (8 %) and
+   the clusters: ``bench_hard``'s 12 fields keep the seed they had.
 2. **Local search** (:func:`~swarmsearch.planners._swarm_kernels.local_search`), repeated
    until no move applies: greedy insertion of unvisited nodes; *replace* (an unvisited
    node takes a visited one's place when it scores more, or as much for less time);
@@ -292,6 +306,14 @@ INSERTION_SEED_NODES = 200
 #: (TSPLIB d1291-gen3 @20 s, seeds 0-2: 38,112 / 37,392 / 37,074 from it, 2 % ahead of
 #: GB/DP after polishing; 38,748 / 38,306 / 38,999 from DP). Elsewhere it won by 24-92 %.
 TOUR_DROP_MARGIN = 0.05
+#: Several UAVs from the source get the route-first seed (:func:`_route_first`) on up to
+#: this many nodes (its split costs O(n x longest run) per UAV).
+ROUTE_FIRST_NODES = 2000
+#: The route-first seed starts the search only if it scores this share more than the best
+#: other seed after polishing (where it was a few per cent ahead, the search from it went
+#: either way: gauss-3 of ``benchmarks/bench_hard.py`` @300 iterations, 5.5 % ahead,
+#: +2.3 nodes on seeds 0-2, -14.7 on seeds 3-5).
+ROUTE_FIRST_MARGIN = 0.08
 #: Makespan bisection: at most this many probes.
 MAKESPAN_PROBES = 8
 #: The latency objective's spreading bisection: at most this many probes of at most this
@@ -871,19 +893,9 @@ class _Budget:
         return bool(self.timed) and time.perf_counter() >= self.deadline
 
 
-def _tour_then_drop(ctx: _Context, deadline: float | None) -> list[int] | None:
-    """One UAV's tour through every node that counts, cut down to its budget.
-
-    A greedy-edge tour through every node with a positive weight that the UAV can
-    reach, shortened by the local search without a budget (2-opt and or-opt on one long
-    tour; its insertion adds the nodes out of reach, which the cut removes first), then
-    cut by :func:`~swarmsearch.planners._swarm_kernels.drop_to_budget` (nodes or whole
-    cluster runs of least score per second saved). On a field of
-    clusters the full tour visits them in a good order, and the cut keeps the order: a
-    loop around the clusters that insertion from the source does not find (fl1400, issue
-    19). ``None`` if the cut tour is still over budget, or if the ``deadline`` passed
-    before it was done (every step checks it).
-    """
+def _giant_tour(ctx: _Context, deadline: float | None) -> np.ndarray | None:
+    """UAV 1's greedy-edge tour through every node that counts and it can reach, shortened
+    by the local search without a budget; ``None`` if the ``deadline`` cut it short."""
     inst = ctx.instance
     start, s = inst.starts[0], inst.source
     cost = ctx.uav_cost(0)
@@ -899,9 +911,51 @@ def _tour_then_drop(ctx: _Context, deadline: float | None) -> list[int] | None:
     _settle(free, st, deadline)
     if clock[kern.STOPPED]:
         return None  # the shortening was cut short: a poor seed, not worth the cut
-    cut = kern.drop_to_budget(
-        st[0][0, : st[1][0]], cost, ctx.weights, ctx.pb[9], ctx.budgets[0], clock
+    return st[0][0, : st[1][0]].copy()
+
+
+def _route_first(ctx: _Context, deadline: float | None) -> list[list[int]] | None:
+    """Several UAVs from the source: the giant tour split into one run per UAV.
+
+    The giant tour (:func:`_giant_tour`) is cut into at most one contiguous run of its
+    nodes per UAV, each flown from the source and back within its budget, runs in tour
+    order taken by the UAVs in turn (UAV ``k`` flies the ``k``-th run), skipped stretches
+    left unvisited: the runs of most score
+    (:func:`~swarmsearch.planners._swarm_kernels.split_runs`, a Prins-style split with the
+    budgets, exact over these choices). ``None`` if the ``deadline`` passed first.
+    """
+    giant = _giant_tour(ctx, deadline)
+    if giant is None:
+        return None
+    inner = giant[1:-1]
+    lo, hi = kern.split_runs(
+        inner, ctx.pb[0], ctx.cls, ctx.budgets, ctx.weights, ctx.instance.source, ctx.pb[10]
     )
+    if not len(lo):
+        return None  # out of time
+    s = ctx.instance.source
+    return [[s, *inner[a:b].tolist(), s] for a, b in zip(lo, hi, strict=True)]
+
+
+def _tour_then_drop(ctx: _Context, deadline: float | None) -> list[int] | None:
+    """One UAV's tour through every node that counts, cut down to its budget.
+
+    A greedy-edge tour through every node with a positive weight that the UAV can
+    reach, shortened by the local search without a budget (2-opt and or-opt on one long
+    tour; its insertion adds the nodes out of reach, which the cut removes first), then
+    cut by :func:`~swarmsearch.planners._swarm_kernels.drop_to_budget` (nodes or whole
+    cluster runs of least score per second saved). On a field of
+    clusters the full tour visits them in a good order, and the cut keeps the order: a
+    loop around the clusters that insertion from the source does not find (fl1400, issue
+    19). ``None`` if the cut tour is still over budget, or if the ``deadline`` passed
+    before it was done (every step checks it).
+    """
+    giant = _giant_tour(ctx, deadline)
+    if giant is None:
+        return None
+    clock = ctx.pb[10]
+    cost = ctx.uav_cost(0)
+    cut = kern.drop_to_budget(giant, cost, ctx.weights, ctx.pb[9], ctx.budgets[0], clock)
     cut_list = cut.tolist()
     if len(cut_list) < 2:
         return None  # out of time
@@ -929,6 +983,15 @@ def _seeded(ctx: _Context, rng: np.random.Generator, stop: _Budget, run: _Run) -
         tour = _tour_then_drop(ctx, stop.clock)
         if tour is not None:
             seeds["tour-drop"] = _state(ctx, [tour])
+    elif (
+        inst.n <= ROUTE_FIRST_NODES
+        and all(v == inst.source for v in inst.starts)
+        and _confined(ctx.pb[9], _neighbour_count(inst, ctx.weights))
+        and not stop.over()
+    ):
+        split = _route_first(ctx, stop.clock)
+        if split is not None:
+            seeds["route-first"] = _state(ctx, split)
     order = sorted(seeds, key=lambda s: (-kern.score_of(seeds[s], ctx.pb), kern.time_of(seeds[s])))
     best: State | None = None
     name = ""
@@ -941,6 +1004,8 @@ def _seeded(ctx: _Context, rng: np.random.Generator, stop: _Budget, run: _Run) -
         score, spent = _rank(ctx, st)
         if label == "tour-drop":  # taken only when clearly ahead (TOUR_DROP_MARGIN)
             score /= 1.0 + TOUR_DROP_MARGIN
+        elif label == "route-first":  # likewise (ROUTE_FIRST_MARGIN)
+            score /= 1.0 + ROUTE_FIRST_MARGIN
         if best is None or kern.better(score, spent, *best_rank):
             best, name, best_rank = st, label, (score, spent)
     assert best is not None
@@ -1072,7 +1137,11 @@ def _warm() -> None:
     # the tour-then-drop seed runs with one UAV above INSERTION_SEED_NODES only: its
     # kernels compiled here too, not inside a planning call's time limit
     one = Instance(inst.coords, source=0, speed=1.0, budgets=[3.0])
-    _tour_then_drop(_context(one, _node_weights(one, every_node=False), np.array([3.0])), None)
+    one_ctx = _context(one, _node_weights(one, every_node=False), np.array([3.0]))
+    _tour_then_drop(one_ctx, None)
+    # and the route-first seed's split with several UAVs from the source
+    pair = _context(inst, _node_weights(inst, every_node=False), np.array([4.0, 4.0]))
+    _route_first(pair, None)
     # the first read of the clock inside a kernel (object mode) took ~40 ms once
     kern.out_of_time(kern.new_clock(-1.0), 0.0)
     # GB and DP on the grid (the floor of the decomposition above large.LARGE_NODES)
