@@ -37,7 +37,10 @@ Design
    was only a few per cent ahead of GB/DP it went either way (5.5 % ahead on
    ``bench_hard``'s gauss-3: +2.3 nodes on seeds 0-2, -14.7 on seeds 3-5; 8 % ahead on
    corridor-S-4, not a field of clusters: -32 on seeds 0-2), hence the margin (8 %) and
-   the clusters: ``bench_hard``'s 12 fields keep the seed they had.
+   the clusters: ``bench_hard``'s 12 fields keep the seed they had. @1 s, old and new
+   interleaved, 4 seeds, load 4.9-5.1: 427.0 -> 524.2 and 425.5 -> 482.0 on the two
+   fields; on three clustered fields where it is computed but not taken (~20 ms of the
+   call) 437.5 / 510.8 / 538.0 -> 431.5 / 506.2 / 531.5 (within the 1 s noise).
 2. **Local search** (:func:`~swarmsearch.planners._swarm_kernels.local_search`), repeated
    until no move applies: greedy insertion of unvisited nodes; *replace* (an unvisited
    node takes a visited one's place when it scores more, or as much for less time);
