@@ -966,7 +966,8 @@ def _tour_then_drop(ctx: _Context, deadline: float | None) -> list[int] | None:
 
 
 def _seeded(ctx: _Context, rng: np.random.Generator, stop: _Budget, run: _Run) -> tuple[State, str]:
-    """The best of GB, DP and greedy insertion (small instances) or tour-then-drop (one UAV).
+    """The best of GB, DP and greedy insertion (small instances), tour-then-drop (one UAV)
+    or route-first (several UAVs from the source, clustered fields).
 
     The seeds are polished best first, whatever the limit (the schedule must not depend on
     it); with a time limit alone, the clock is checked after every set-up step and
