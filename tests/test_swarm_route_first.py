@@ -40,12 +40,17 @@ def _brute_force(inner, cost, cls, budgets, score, source) -> float:
     return best(0, 0)
 
 
+@pytest.mark.parametrize("metric", [True, False])
 @pytest.mark.parametrize("seed", range(8))
-def test_split_runs_is_the_best_choice_of_runs(seed: int) -> None:
+def test_split_runs_is_the_best_choice_of_runs(seed: int, metric: bool) -> None:
     rng = np.random.default_rng(seed)
     n = 11
     xy = rng.uniform(0, 100, size=(n, 2))
     dist = np.hypot(*(xy[:, None, :] - xy[None, :, :]).transpose(2, 0, 1))
+    if not metric:
+        # arbitrary costs: a run ending early can let the next one start where it is
+        # cheap to reach (with a metric the longest run from each start would do)
+        dist = rng.uniform(5, 80, size=(n, n))
     # two UAV classes, asymmetric legs (like wind)
     cost = np.stack([dist * rng.uniform(1.0, 1.3, size=(n, n)), 1.5 * dist])
     n_uavs = 2 + seed % 2
@@ -64,6 +69,28 @@ def test_split_runs_is_the_best_choice_of_runs(seed: int) -> None:
         assert _run_time(cost[cls[k]], 0, run) <= budgets[k] + 1e-9
         got += float(score[run].sum())
     assert got == pytest.approx(_brute_force(inner, cost, cls, budgets, score, 0))
+
+
+def test_split_runs_ends_a_run_early_where_the_next_one_gains_more() -> None:
+    # source 0, tour order 1 2 3 4; UAV 1 (budget 4) can fly 1-2 (3 s) or 2-3-4 (4 s) but
+    # not 1-2-3; UAV 2 (budget 10, its own class: node 1 is 9 s out) 2-3-4 (4 s), but not
+    # 1-2, and from 3 or 4 only 4 alone (node 3 is 9 s out, 5 s back). The longest run
+    # from each start gives 3 nodes (1-2 then 4, or 2-3-4 alone); the best is 1, then
+    # 2-3-4 (4 nodes): UAV 1's run ends before it must.
+    cost = np.full((2, 5, 5), 50.0)
+    for (a, b), t in {
+        (0, 1): 1, (1, 0): 1, (1, 2): 1, (2, 0): 1, (2, 3): 1, (3, 0): 5, (3, 4): 1,
+        (4, 0): 1, (0, 2): 1, (0, 3): 9, (0, 4): 9,
+    }.items():  # fmt: skip
+        cost[:, a, b] = t
+    cost[1, 0, 1] = 9.0
+    inner = np.array([1, 2, 3, 4], dtype=np.int64)
+    score = np.r_[0.0, np.ones(4)]
+    budgets = np.array([4.0, 10.0])
+    cls = np.array([0, 1], dtype=np.int64)
+    lo, hi = kern.split_runs(inner, cost, cls, budgets, score, 0, kern.new_clock())
+    assert _brute_force(inner, cost, cls, budgets, score, 0) == 4.0
+    assert (lo.tolist(), hi.tolist()) == ([0, 1], [1, 4])
 
 
 def test_split_runs_stops_at_a_past_deadline() -> None:
