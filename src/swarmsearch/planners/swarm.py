@@ -40,7 +40,10 @@ Design
    the clusters: ``bench_hard``'s 12 fields keep the seed they had. @1 s, old and new
    interleaved, 4 seeds, load 4.9-5.1: 427.0 -> 524.2 and 425.5 -> 482.0 on the two
    fields; on three clustered fields where it is computed but not taken (~20 ms of the
-   call) 437.5 / 510.8 / 538.0 -> 431.5 / 506.2 / 531.5 (within the 1 s noise).
+   call) 437.5 / 510.8 / 538.0 -> 431.5 / 506.2 / 531.5 (within the 1 s noise). On the
+   held-out fields (``benchmarks/bench_heldout.py``, run once, not tuned on) it is taken
+   on 2 of 8, @300 iterations, seeds 0-5: ring-3 387.3 -> 387.7 (376-395 -> 384-391),
+   zipf-4 455.3 -> 452.7.
 2. **Local search** (:func:`~swarmsearch.planners._swarm_kernels.local_search`), repeated
    until no move applies: greedy insertion of unvisited nodes; *replace* (an unvisited
    node takes a visited one's place when it scores more, or as much for less time);
