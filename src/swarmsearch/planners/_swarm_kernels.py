@@ -1594,7 +1594,7 @@ def drop_to_budget(tour, cost, score, label, budget, clock):
     return t[:m].copy()
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def split_runs(inner, cost, cls, budgets, score, source, clock):
     """The runs of ``inner`` (a tour's order) of most score, one per UAV at most, in order.
 
