@@ -12,7 +12,7 @@ import numpy as np
 from numba import njit
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def segment_blocked(
     px, py, qx, qy, ring_xy, ring_start, ring_stop, centre, radius
 ):  # pragma: no cover
@@ -49,7 +49,7 @@ def segment_blocked(
     return False
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def blocked(p, q, ring_xy, ring_start, ring_stop, centre, radius):  # pragma: no cover
     """:func:`segment_blocked` of each segment ``p[i] q[i]``."""
     out = np.zeros(p.shape[0], dtype=np.bool_)
@@ -60,7 +60,7 @@ def blocked(p, q, ring_xy, ring_start, ring_stop, centre, radius):  # pragma: no
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def tangent(ax, ay, vx, vy, prev, nxt, u):  # pragma: no cover
     """Whether the line from ``(ax, ay)`` to vertex ``u`` at ``(vx, vy)`` is tangent
     to its obstacle there: both ring neighbours of ``u`` lie on one side of it."""
@@ -70,7 +70,7 @@ def tangent(ax, ay, vx, vy, prev, nxt, u):  # pragma: no cover
     return s1 * s2 >= 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def graph_edges(
     verts, prev, nxt, ring_xy, ring_start, ring_stop, centre, radius
 ):  # pragma: no cover
@@ -92,7 +92,7 @@ def graph_edges(
     return np.array(ei, dtype=np.intp), np.array(ej, dtype=np.intp)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def sight(
     pts, bad, verts, prev, nxt, ring_xy, ring_start, ring_stop, centre, radius
 ):  # pragma: no cover
@@ -126,7 +126,7 @@ def sight(
     return idx, dist
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def path_times(order, pred, edge_time):  # pragma: no cover
     """``T[u, v]``: the sum of ``edge_time`` along the shortest-path tree of each ``u``
     (``order[u]`` its vertices by distance, ``pred[u]`` their predecessors)."""
@@ -142,7 +142,7 @@ def path_times(order, pred, edge_time):  # pragma: no cover
     return t
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def reach(need, idx, dist, graph):  # pragma: no cover
     """``C[r, v] = min over slots s of dist[need[r], s] + graph[idx[need[r], s], v]``
     and the vertex ``u`` achieving it (the first minimum in slot order)."""
@@ -164,7 +164,7 @@ def reach(need, idx, dist, graph):  # pragma: no cover
     return out, via
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def finish(pos, ib, idx, dist, reach_to):  # pragma: no cover
     """For each leg ``l``: ``min over slots s of reach_to[pos[l], idx[ib[l], s]] +
     dist[ib[l], s]`` and the vertex achieving it (the first minimum)."""

@@ -16,7 +16,7 @@ import numpy as np
 from numba import njit
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def still_air_rows(coords: np.ndarray, airspeed: float, lo: int, hi: int, out: np.ndarray) -> None:
     """Rows ``lo..hi-1`` of the leg times between all nodes: ``hypot(dx, dy) / airspeed``."""
     n = coords.shape[0]

@@ -39,7 +39,7 @@ PER_CELL = 2.0
 MARGIN = 1e-9
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def leg_time(ax, ay, bx, by, v, wx, wy):
     """Seconds from ``(ax, ay)`` to ``(bx, by)`` at airspeed ``v`` in wind ``(wx, wy)``,
     bit for bit as :func:`swarmsearch.flight.leg_times`."""
@@ -59,7 +59,7 @@ def leg_time(ax, ay, bx, by, v, wx, wy):
     return length / ground
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def new_grid(xs, ys, alive):
     """The grid over the nodes with ``alive`` set (the arrays are kept, not copied)."""
     n = len(xs)
@@ -76,7 +76,7 @@ def new_grid(xs, ys, alive):
     return grid
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def rebuild(grid):
     """Re-cut the cells over the live nodes (about PER_CELL a cell)."""
     xs, ys, fl, it, start, count, items, pos, cell, alive = grid
@@ -136,7 +136,7 @@ def rebuild(grid):
             count[c] += 1
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def visit(grid, v):
     """Mark node ``v`` visited (no-op if it is); rebuild once half the grid is visited."""
     it, start, count, items, pos, cell, alive = grid[3:]
@@ -157,7 +157,7 @@ def visit(grid, v):
         rebuild(grid)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _scan(grid, c, q, v, wx, wy, wp, source, towards, into_q, best, best_t):
     """The best of ``(best, best_t)`` and cell ``c``'s live nodes (see :func:`nearest`)."""
     xs, ys, items, start, count = grid[0], grid[1], grid[6], grid[4], grid[5]
@@ -175,7 +175,7 @@ def _scan(grid, c, q, v, wx, wy, wp, source, towards, into_q, best, best_t):
     return best, best_t
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def nearest(grid, q, v, wx, wy, wp, source, towards):
     """The live node nearest to node ``q`` for airspeed ``v`` and its arc cost.
 
@@ -219,7 +219,7 @@ def nearest(grid, q, v, wx, wy, wp, source, towards):
     return best, best_t
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def greedy_rounds(grid, cur, times, active, speeds, budgets, wx, wy, wp, source, log, rounds):
     """Up to ``rounds`` rounds of GB (paper Alg. 2) from the state given; the rounds left.
 

@@ -109,14 +109,14 @@ def arm(clock: np.ndarray, left: float | None) -> None:
     clock[CPU_LAST] = time.thread_time()
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def tick(clock, units):
     """Count ``units`` of work done (the next :func:`out_of_time` reads the clock if due)."""
     clock[UNITS] += units
     clock[LEFT] -= units
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def out_of_time(clock, units):
     """Count ``units`` of work; whether the deadline has passed (read every CHECK_UNITS)."""
     clock[UNITS] += units
@@ -143,7 +143,7 @@ def out_of_time(clock, units):
 
 
 # -- state bookkeeping ---------------------------------------------------------------------
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def refresh(st, pb, k):
     """Recompute ``times``, ``cum``, ``tour_of`` and ``pos`` of tour ``k``."""
     tours, lens, times, cum, tour_of, pos, rcum, psum, xcum = st
@@ -184,7 +184,7 @@ def refresh(st, pb, k):
                 xcum[h, k, p] = t
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def mark_around(st, pb, k, p):
     """Mark the nodes at positions ``p - 1 .. p + 1`` of tour ``k`` for the next round."""
     tours, lens = st[0], st[1]
@@ -193,7 +193,7 @@ def mark_around(st, pb, k, p):
         mark[tours[k, q]] = 1
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def copy_state(src, dst):
     """Copy state ``src`` into state ``dst``.
 
@@ -215,7 +215,7 @@ def copy_state(src, dst):
             dst[8][h, k, :m] = src[8][h, k, :m]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def score_of(st, pb):
     """Total score of the nodes on the tours (fixed nodes excluded)."""
     tour_of = st[4]
@@ -227,13 +227,13 @@ def score_of(st, pb):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def time_of(st):
     """Total flight time of the tours."""
     return st[2].sum()
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def latency_of(st, pb, overhead):
     """Score-weighted mean arrival time over the visited nodes that count (0 if none).
 
@@ -252,7 +252,7 @@ def latency_of(st, pb, overhead):
     return total / weight if weight > 0.0 else 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def secondary_of(st, pb, mode, overhead):
     """The second key of the ranking: total flight time (mode 0) or mean latency (mode 1)."""
     if mode == 1:
@@ -260,7 +260,7 @@ def secondary_of(st, pb, mode, overhead):
     return time_of(st)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _insert_node(st, pb, k, p, v):
     tours, lens = st[0], st[1]
     for q in range(lens[k], p, -1):
@@ -271,7 +271,7 @@ def _insert_node(st, pb, k, p, v):
     mark_around(st, pb, k, p)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _remove_span(st, pb, k, lo, hi):
     """Remove positions ``lo..hi`` (inclusive) of tour ``k``; their nodes become unvisited."""
     tours, lens, tour_of = st[0], st[1], st[4]
@@ -287,7 +287,7 @@ def _remove_span(st, pb, k, lo, hi):
     mark_around(st, pb, k, lo)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def position_in(tour_of, pos, lens, starts, s, v, k):
     """Position of node ``v`` in tour ``k`` (the first one for the source-start), or -1."""
     if tour_of[v] == k:
@@ -300,7 +300,7 @@ def position_in(tour_of, pos, lens, starts, s, v, k):
 
 
 # -- insertion ------------------------------------------------------------------------------
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _try_insert(tours, times, cost, budgets, cls, u, k, p, best_d, best_k, best_p):
     g = cls[k]
     a = tours[k, p - 1]
@@ -311,7 +311,7 @@ def _try_insert(tours, times, cost, budgets, cls, u, k, p, best_d, best_k, best_
     return best_d, best_k, best_p
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _try_insert_latency(st, pb, u, k, p, best_d, best_k, best_p, lat):
     """Like :func:`_try_insert`, ranked by added score-weighted arrival times (times ``lat``):
     ``u``'s own arrival, and the delay of every later node's arrival."""
@@ -328,7 +328,7 @@ def _try_insert_latency(st, pb, u, k, p, best_d, best_k, best_p, lat):
     return best_d, best_k, best_p
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def best_insertion(st, pb, u, lat=0.0):
     """Cheapest feasible insertion of ``u`` next to one of its neighbours: (cost, tour, pos).
 
@@ -364,7 +364,7 @@ def best_insertion(st, pb, u, lat=0.0):
     )
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _best_insertion_time(tours, lens, times, tour_of, pos, cost, budgets, nb, starts, s, cls, u):
     """:func:`best_insertion` by added flight time, from the arrays one by one (fast)."""
     n_tours = len(lens)
@@ -392,7 +392,7 @@ def _best_insertion_time(tours, lens, times, tour_of, pos, cost, budgets, nb, st
     return bd, bk, bp
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _price(tours, lens, times, tour_of, pos, cost, budgets, nb, starts, s, cls, score, u, alpha,
            ratio_eps):  # fmt: skip
     """:func:`best_insertion` of ``u`` by added flight time and its ratio ``score ** alpha /
@@ -404,7 +404,7 @@ def _price(tours, lens, times, tour_of, pos, cost, budgets, nb, starts, s, cls, 
     return (score[u] if alpha == 1.0 else score[u] ** alpha) / (max(d, 0.0) + ratio_eps), d, k, p
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _price_latency(st, pb, u, lat, alpha, ratio_eps):
     """Like :func:`_price`, by added score-weighted arrival times (times ``lat > 0``)."""
     score = pb[3]
@@ -414,7 +414,7 @@ def _price_latency(st, pb, u, lat, alpha, ratio_eps):
     return (score[u] if alpha == 1.0 else score[u] ** alpha) / (max(d, 0.0) + ratio_eps), d, k, p
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def candidates(st, pb, which, tours_on, empty_takes_all):
     """The unvisited nodes that count which pass ``which`` may move now (granular).
 
@@ -487,7 +487,7 @@ def candidates(st, pb, which, tours_on, empty_takes_all):
     return out, m
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _end_places(st, pb, k, p, out, m):
     """Append to ``out[:m]`` the unvisited nodes that fit before position ``p`` of tour ``k``
     (its first or last place, next to a start node or the source); returns the new count.
@@ -515,14 +515,14 @@ def _end_places(st, pb, k, p, out, m):
     return m
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _fits_end(pb, g, a, b, room, u):
     """Whether ``u`` between ``a`` and ``b`` (one of them the source or a start node) adds
     at most ``room`` to the arc (a, b)'s cost, in class ``g``'s costs."""
     return _fits_via(pb[0], g, pb[16][g], pb[5], a, b, room, u)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _fits_via(cost, g, col, h, a, b, room, u):
     """Whether ``u`` between ``a`` and ``b`` adds at most ``room`` to the arc (a, b)'s cost,
     with ``col`` node ``h``'s column (``col[v] = cost[g, v, h]``): exact and read in order
@@ -536,7 +536,7 @@ def _fits_via(cost, g, col, h, a, b, room, u):
     return cost[g, a, u] + cost[g, u, b] <= room
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _next_to_hub(st, pb, k, p, i, u):
     """Whether ``u`` fits next to hub ``i`` (``pb[17]``) at position ``p`` of tour ``k``:
     before or after it (its column ``pb[18][g, i]``)."""
@@ -550,7 +550,7 @@ def _next_to_hub(st, pb, k, p, i, u):
     return _fits_via(cost, g, col, v, v, f, slack + cost[g, v, f], u)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def release(pb, nodes, m):
     """Reset ``pb[15]`` of the first ``m`` ``nodes`` (a candidate list) to -1."""
     slot = pb[15]
@@ -558,7 +558,7 @@ def release(pb, nodes, m):
         slot[nodes[idx]] = -1
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _insert_granular(st, pb, noise, ratio_eps, alpha, lat):
     """:func:`insert_all` over the granular candidates (:func:`candidates`) only.
 
@@ -677,7 +677,7 @@ def _insert_granular(st, pb, noise, ratio_eps, alpha, lat):
     return count
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def insert_all(st, pb, noise, ratio_eps, alpha=1.0, lat=0.0):
     """Insert unvisited nodes greedily by ``score ** alpha`` per added cost until none fits.
 
@@ -777,7 +777,7 @@ def insert_all(st, pb, noise, ratio_eps, alpha=1.0, lat=0.0):
         near[a] = near[u] = near[b] = False
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def replace_pass(st, pb):
     """Swap an unvisited node for a visited one when it scores more, or as much but shorter.
 
@@ -833,7 +833,7 @@ def replace_pass(st, pb):
     return count
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _replace_one(st, pb, u):
     """Apply the first replacement of a visited node near unvisited ``u``: the node it
     frees, or -1 if none applies."""
@@ -864,7 +864,7 @@ def _replace_one(st, pb, u):
     return -1
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _exchange_in_tour(st, pb, k, free, d, at, n_in, n_out):
     """The best 2-for-1 exchange in tour ``k``: (gain, time change, i, j, q, pi, pj).
 
@@ -944,7 +944,7 @@ def _exchange_in_tour(st, pb, k, free, d, at, n_in, n_out):
     return best
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def exchange_pass(st, pb, n_in, n_out):
     """2-for-1 exchange: a tour drops one visited node and takes two unvisited ones.
 
@@ -1049,7 +1049,7 @@ def exchange_pass(st, pb, n_in, n_out):
 
 
 # -- moves that shorten tours -------------------------------------------------------------
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _reverse(st, pb, k, lo, hi):
     tours = st[0]
     mark = pb[7]
@@ -1064,7 +1064,7 @@ def _reverse(st, pb, k, lo, hi):
     refresh(st, pb, k)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def two_opt(st, pb, k):
     """2-opt on tour ``k``: new arcs (a, c) with ``c`` a neighbour of ``a``."""
     tours, lens, cum, tour_of, pos, rcum = st[0], st[1], st[3], st[4], st[5], st[6]
@@ -1105,7 +1105,7 @@ def two_opt(st, pb, k):
     return count
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _move_segment(st, pb, a, i, m, b, j, rev, buf):
     """Move positions ``i..i+m-1`` of tour ``a`` before position ``j`` of tour ``b``."""
     tours, lens = st[0], st[1]
@@ -1143,7 +1143,7 @@ def _move_segment(st, pb, a, i, m, b, j, rev, buf):
     refresh(st, pb, b)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _segment_cost(tours, cost, a, i, m, g, backwards):
     """Time of segment positions ``i..i+m-1`` of tour ``a`` in class ``g``'s arc costs."""
     t = 0.0
@@ -1153,7 +1153,7 @@ def _segment_cost(tours, cost, a, i, m, g, backwards):
     return t
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _eval_target(tours, lens, times, cost, budgets, cls, a, i, m, gain, inner, b, j, best):
     """Time change of moving segment (a, i, m) before position j of tour b (best so far).
 
@@ -1185,7 +1185,7 @@ def _eval_target(tours, lens, times, cost, budgets, cls, a, i, m, gain, inner, b
     return (delta, float(b), float(j), 1.0 if bwd < fwd else 0.0)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def relocate(st, pb, buf):
     """Or-opt within and between tours: move a segment of 1-3 nodes next to a neighbour.
 
@@ -1245,7 +1245,7 @@ def relocate(st, pb, buf):
     return count
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def swap(st, pb):
     """Exchange two nodes of different tours so that one lands next to its neighbour."""
     tours, lens, times, tour_of, pos = st[0], st[1], st[2], st[4], st[5]
@@ -1288,7 +1288,7 @@ def swap(st, pb):
     return count
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _exchange_tails(st, pb, a, i, b, j, buf):
     """Tour a becomes a[:i+1] + b[j:], tour b becomes b[:j] + a[i+1:]."""
     tours, lens = st[0], st[1]
@@ -1306,7 +1306,7 @@ def _exchange_tails(st, pb, a, i, b, j, buf):
     mark_around(st, pb, b, j)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def two_opt_star(st, pb, buf):
     """Exchange the tails of two tours (both end at the source), joining neighbours."""
     tours, lens, times, cum, tour_of, pos, xcum = st[0], st[1], st[2], st[3], st[4], st[5], st[8]
@@ -1361,7 +1361,7 @@ def two_opt_star(st, pb, buf):
     return count
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def local_search(st, pb, buf, ratio_eps, max_rounds, filled=False, exchange=False):
     """Insert, replace and shorten until no move improves (or ``max_rounds`` rounds).
 
@@ -1404,14 +1404,14 @@ def local_search(st, pb, buf, ratio_eps, max_rounds, filled=False, exchange=Fals
     return count
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def mark_all(pb):
     """Have the next local-search round examine every node (every tour changed)."""
     pb[7][:] = 1
     pb[13][...] = 1
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def clear_changes(pb):
     """The current state is the reference of the granular candidate sets: no tour changed
     and no node freed since (a local optimum: no unvisited node fits anywhere)."""
@@ -1420,7 +1420,7 @@ def clear_changes(pb):
 
 
 # -- the tour-then-drop seed (one UAV) ----------------------------------------------------------
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _root(parent, v):
     while parent[v] != v:
         parent[v] = parent[parent[v]]
@@ -1428,7 +1428,7 @@ def _root(parent, v):
     return v
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def greedy_edge_tour(cost, nb, start, source, take, clock):
     """Greedy-edge tour from ``start`` through every node with ``take`` set, to ``source``.
 
@@ -1517,7 +1517,7 @@ def greedy_edge_tour(cost, nb, start, source, take, clock):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _free_degree(adj, deg, used, v):
     """How many of ``v``'s fragment neighbours are not yet used."""
     free = 0
@@ -1527,7 +1527,7 @@ def _free_degree(adj, deg, used, v):
     return free
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def drop_to_budget(tour, cost, score, label, budget, clock):
     """Cut ``tour`` down to ``budget`` by removing what costs most time per score.
 
@@ -1580,7 +1580,7 @@ def drop_to_budget(tour, cost, score, label, budget, clock):
 
 
 # -- ruin and recreate ------------------------------------------------------------------------
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _ruin_size(st, max_remove, frac, scale):
     """Random number of nodes to remove: 1 .. the cap, sized to the tours.
 
@@ -1598,7 +1598,7 @@ def _ruin_size(st, max_remove, frac, scale):
     return np.random.randint(1, cap + 1)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def ruin_strings(st, pb, target, max_string):
     """Remove strings of consecutive nodes from the tours near a random visited node."""
     lens, tour_of, pos = st[1], st[4], st[5]
@@ -1622,7 +1622,7 @@ def ruin_strings(st, pb, target, max_string):
         _remove_span(st, pb, k, lo, hi)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def ruin_random(st, pb, target):
     """Remove ``target`` visited nodes chosen uniformly at random."""
     tour_of, pos = st[4], st[5]
@@ -1633,7 +1633,7 @@ def ruin_random(st, pb, target):
         _remove_span(st, pb, k, pos[v], pos[v])
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def ruin_worst(st, pb, target, noise):
     """Remove the ``target`` visited nodes of least score per second saved (noisy)."""
     tours, tour_of, pos = st[0], st[4], st[5]
@@ -1654,7 +1654,7 @@ def ruin_worst(st, pb, target, noise):
         _remove_span(st, pb, tour_of[v], pos[v], pos[v])
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def ruin_tour(st, pb, max_remove):
     """Empty a random non-empty tour of at most ``max_remove`` nodes; False if none."""
     lens = st[1]
@@ -1666,7 +1666,7 @@ def ruin_tour(st, pb, max_remove):
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def cheapest_anywhere(st, pb, u):
     """Cheapest feasible insertion of ``u`` at any position of any tour: (cost, tour, pos).
 
@@ -1687,7 +1687,7 @@ def cheapest_anywhere(st, pb, u):
     return bd, bk, bp
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def seed_insert(st, pb, tries, ratio_eps, valued):
     """Open a region: insert a random unvisited node where it fits cheapest.
 
@@ -1730,7 +1730,7 @@ def seed_insert(st, pb, tries, ratio_eps, valued):
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def ruin_cluster(st, pb, max_nodes):
     """Drop a whole cluster (``pb[9]``) of at most ``max_nodes`` visits from one tour.
 
@@ -1769,7 +1769,7 @@ def ruin_cluster(st, pb, max_nodes):
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def repair(st, pb):
     """Drop nodes from every tour over its budget until it fits: least score per second saved.
 
@@ -1795,7 +1795,7 @@ def repair(st, pb):
     return count
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def ruin(st, pb, max_remove, max_string, frac, p_random, p_worst, p_tour, max_tour, scale):
     """Remove some visited nodes: strings near a node, random or worst nodes, or a tour."""
     target = _ruin_size(st, max_remove, frac, scale)
@@ -1813,7 +1813,7 @@ def ruin(st, pb, max_remove, max_string, frac, p_random, p_worst, p_tour, max_to
         ruin_strings(st, pb, target, max_string)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def better(score_a, time_a, score_b, time_b):
     """Whether (score_a, time_a) beats (score_b, time_b): more score, then less time."""
     tol = 1e-9 * max(1.0, abs(score_b))
@@ -1822,7 +1822,7 @@ def better(score_a, time_a, score_b, time_b):
     return abs(score_a - score_b) <= tol and time_a < time_b - EPS
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def ils_batch(cur, best, cand, pb, buf, n_iter, seed, temp0, weight, need, params, stats):
     """Run ``n_iter`` ruin-and-recreate iterations from ``cur``, recording ``best``.
 
@@ -1953,7 +1953,7 @@ def ils_batch(cur, best, cand, pb, buf, n_iter, seed, temp0, weight, need, param
 
 
 # -- set-up: neighbour lists and bridges ----------------------------------------------------
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def nearest_rows(near, k, lo, hi, out):
     """Rows ``lo..hi-1`` of the ``k`` nearest other nodes of every node, nearest first.
 
@@ -1986,7 +1986,7 @@ def nearest_rows(near, k, lo, hi, out):
         out[i - lo, :m] = idx[:m]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def nearest_in_clusters(near, label, n_lab, take, lo, hi, out):
     """For rows ``lo..hi-1``: the nearest node of each of the ``take`` nearest other clusters.
 
