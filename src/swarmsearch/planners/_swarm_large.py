@@ -47,6 +47,7 @@ import itertools
 import logging
 import time
 from collections.abc import Callable
+from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
 from typing import Any
 
 import numpy as np
@@ -91,6 +92,9 @@ ASSIGN = "angle"
 #: A sub-search gets this share of its slice of the time left (the rest absorbs the
 #: contract's slack of each sub-search); a slice shorter than MIN_SLICE s is not searched.
 SLICE_SHARE, MIN_SLICE = 0.92, 0.02
+#: Region searches run at once, each in its own thread (the numba kernels release the GIL;
+#: every region has its own context and generator).
+WORKERS = 2
 #: Seconds (or a share of the limit, whichever is larger) kept back for putting the plan
 #: together after the last region.
 FINISH_SECONDS, FINISH_SHARE = 0.05, 0.01
@@ -318,6 +322,7 @@ def plan_large(
     weights: np.ndarray,
     group: int | None = None,
     record: Callable[[float, float], None] | None = None,
+    workers: int | None = None,
 ) -> Output:
     """Plan a large instance region by region (the module docstring).
 
@@ -343,8 +348,14 @@ def plan_large(
     group
         UAVs per region.
     record
-        Called with (score, weighted arrival sum) of the plan so far after each region.
+        Called with (score, weighted arrival sum) of the plan so far after each region
+        (in the caller's thread).
+    workers
+        Region searches at once, each in its own thread (``None``: :data:`WORKERS`).
     """
+    workers = WORKERS if workers is None else int(workers)
+    if workers < 1:
+        raise UnsupportedError(f"workers: must be at least 1, got {workers}")
     timed = time_limit is not None and iterations is None
     limit = float(time_limit) if time_limit is not None else 0.0
     end = began + limit
@@ -373,7 +384,6 @@ def plan_large(
         "decomposed": len(groups),
         "gb_seconds": round(gb_seconds, 3),
         "region_target": target,
-        "regions": [],
     }
     if gb_out.info and gb_out.info.get("cut_short"):
         info["gb_cut_short"] = True
@@ -394,30 +404,21 @@ def plan_large(
         else 0
         for g in order
     ]
-    for g, (uavs, nodes) in enumerate(zip(groups, regions)):
-        entry: dict[str, Any] = {"uavs": [k + 1 for k in uavs], "nodes": len(nodes)}
-        info["regions"].append(entry)
-        gb_tours = [gb[k] for k in uavs]
-        if not sizes[g]:
-            entry["kept"] = "gb"
-            kept += 1
-            continue
-        share: float | None = None
-        if timed:
-            now = time.perf_counter()
-            left = end - finish - now
-            share = SLICE_SHARE * left * len(nodes) / max(1, sum(sizes[g:]))
-            entry["at"] = round(now - began, 4)  # when its slice began (s into the call)
-            if share < MIN_SLICE:
-                entry["kept"] = "gb"
-                entry["limit"] = 0.0
-                kept += 1
-                continue
-            entry["limit"] = round(share, 4)
-        sub, ids = _sub_instance(instance, uavs, nodes)
-        out = solve(sub, rng, share, objective, iterations)
+    # one generator per region, drawn in region order before any search: a region's plan
+    # does not depend on which thread ends first (``iterations`` runs stay deterministic)
+    gens = rng.spawn(len(groups))
+    entries: list[dict[str, Any]] = [
+        {"uavs": [k + 1 for k in uavs], "nodes": len(nodes)} for uavs, nodes in zip(groups, regions)
+    ]
+    info["regions"] = entries
+    info["workers"] = workers
+
+    def merge(g: int, out: Output, ids: np.ndarray) -> None:
+        """Take region ``g``'s plan where it beats its GB tours (in the caller's thread)."""
+        nonlocal kept, total
+        entry, uavs = entries[g], groups[g]
         found = [ids[np.asarray(t, dtype=np.intp)].tolist() for t in out.tours]
-        before = _marks(instance, uavs, gb_tours, weights)
+        before = _marks(instance, uavs, [gb[k] for k in uavs], weights)
         after = _marks(instance, uavs, found, weights)
         sub_info = out.info or {}
         entry["iterations"] = int(sub_info.get("iterations", 0))
@@ -440,6 +441,55 @@ def plan_large(
         else:
             entry["kept"] = "gb"
             kept += 1
+
+    # up to ``workers`` regions at once, each search in its own thread (the kernels release
+    # the GIL; every region has its own context); slices are handed out when a thread is
+    # free, in proportion to the region's size, from the thread-seconds left: this
+    # thread's time to the end plus what the running searches leave after their slices
+    running: dict[Future[Output], tuple[int, np.ndarray, float]] = {}
+    with ThreadPoolExecutor(max_workers=workers, thread_name_prefix="swarm-region") as pool:
+        try:
+            g = 0
+            while g < len(groups) or running:
+                while g < len(groups) and len(running) < workers:
+                    entry, uavs, nodes = entries[g], groups[g], regions[g]
+                    if not sizes[g]:
+                        entry["kept"] = "gb"
+                        kept += 1
+                        g += 1
+                        continue
+                    share: float | None = None
+                    stop = float("inf")
+                    if timed:
+                        now = time.perf_counter()
+                        left = end - finish - now
+                        spare = sum(max(0.0, end - finish - d) for _, _, d in running.values())
+                        pool_left = (workers - len(running)) * max(0.0, left) + spare
+                        share = SLICE_SHARE * pool_left * len(nodes) / max(1, sum(sizes[g:]))
+                        share = min(share, SLICE_SHARE * left)
+                        entry["at"] = round(now - began, 4)  # its slice began (s into the call)
+                        if share < MIN_SLICE:
+                            entry["kept"] = "gb"
+                            entry["limit"] = 0.0
+                            kept += 1
+                            g += 1
+                            continue
+                        entry["limit"] = round(share, 4)
+                        stop = now + share
+                    sub, ids = _sub_instance(instance, uavs, nodes)
+                    future = pool.submit(solve, sub, gens[g], share, objective, iterations)
+                    running[future] = (g, ids, stop)
+                    g += 1
+                if not running:
+                    continue
+                done, _ = wait(running, return_when=FIRST_COMPLETED)
+                for future in sorted(done, key=lambda f: running[f][0]):
+                    index, ids, _ = running.pop(future)
+                    merge(index, future.result(), ids)  # a search's error surfaces here
+        except BaseException:
+            for future in running:
+                future.cancel()  # the running ones end at their slices' ends
+            raise
     info["kept_gb"] = kept
     info["iterations"] = sum(int(e.get("iterations", 0)) for e in info["regions"])
     if objective == "latency":
