@@ -22,9 +22,13 @@ enough for them, one per group of UAVs:
    ``EXTRA`` x its GB nodes more, whichever is more. The regions are disjoint.
 4. **Searches.** Each region is a sub-instance (the source, the group's start nodes and
    the region's nodes; the same flight model: speeds, wind, airspace, terrain, waypoint
-   time) planned by the dense search with the objective asked for, on a share of the time
-   left proportional to the region's size (each sub-search has its own clock; what one
-   leaves unused goes to the next, and the regions with the least to gain go first; with
+   time) planned by the dense search with the objective asked for, ``WORKERS`` (2) regions
+   at once, each in its own thread (the numba kernels release the GIL; every region has
+   its own context and its own generator, drawn in region order before any search, so
+   ``iterations`` runs give the same plan with one thread or two; a search's error is
+   raised in the caller). A region's slice is a share, proportional to its size, of the
+   thread-seconds left when a thread takes it up (each sub-search has its own clock; what
+   one leaves unused goes to the next, and the regions with the least to gain go first; with
    the objective ``coverage`` a region with no node off its GB tours is not searched: it
    could add nothing, and its set-up, O(m^2), would take time from the others). A
    region whose search does not beat its GB tours (score, then time or latency) keeps
@@ -33,7 +37,12 @@ enough for them, one per group of UAVs:
    (feasible: disjoint regions, each tour within its UAV's budget).
 
 What it cannot do: move nodes between regions (two groups whose regions touch never trade
-their borders; nodes no region took stay unvisited), and a group whose GB tours hold more
+their borders; nodes no region took stay unvisited). Where that costs most, measured on
+bench_large's clustered 100,000-node field (50 UAVs, 30 s, groups of one UAV): GB's tours
+interleave (a cluster GB touches is touched by 12 UAVs on average, 153 of 167 by more
+than one), so one UAV's region holds scattered pieces of many clusters, and with
+``EXTRA`` 0.25 the regions held 9,605 of the 30,372 nodes GB leaves (a bound of 1.138 x
+GB's coverage whatever the time). And a group whose GB tours hold more
 than ``MAX_REGION`` nodes keeps them as they are (a fleet of very few UAVs at 100,000
 nodes). The cover-all objectives (``total-time``, ``makespan``) need the whole instance in
 one search: they are refused above ``LARGE_NODES``
@@ -110,8 +119,8 @@ def check_objective(instance: Instance, objective: str) -> None:
         raise UnsupportedError(
             f"swarm: objective {objective!r} needs one search over every node, which swarm "
             f"does on n x n cost matrices up to {LARGE_NODES} nodes; this instance has "
-            f"{instance.n}: use objective {' or '.join(LARGE_OBJECTIVES)} (regions searched "
-            "one by one)"
+            f"{instance.n}: use objective {' or '.join(LARGE_OBJECTIVES)} (searched "
+            "region by region)"
         )
 
 

@@ -170,11 +170,11 @@ nodes, where n x n matrices would not fit (80 GB at 100,000), the plan is made r
 region (:mod:`swarmsearch.planners._swarm_large`): GB on the whole instance with the k-d
 tree, every other node to the UAV whose GB tour passes nearest, UAVs with neighbouring
 tours grouped into regions of up to a few thousand nodes, and the dense search above on
-each region in turn, on a share of the time left; a region keeps its GB tours unless its
-search beats them, so the plan is never below GB's. ``info["decomposed"]`` is the number
-of regions, ``info["regions"]`` says per region its UAVs (from 1), nodes, time slice,
-iterations and whether it kept GB's tours. Objectives ``coverage`` and ``latency`` (each
-region searched with it); the cover-all ones raise
+each region, two regions at once in two threads, on a share of the time left; a region
+keeps its GB tours unless its search beats them, so the plan is never below GB's.
+``info["decomposed"]`` is the number of regions, ``info["regions"]`` says per region its
+UAVs (from 1), nodes, time slice, iterations and whether it kept GB's tours. Objectives
+``coverage`` and ``latency`` (each region searched with it); the cover-all ones raise
 :class:`~swarmsearch.errors.UnsupportedError` there. The registry takes up to
 :data:`~swarmsearch.planners._swarm_large.MAX_NODES` (100,000) nodes. Measured
 (``benchmarks/bench_large.py``, 50 UAVs, source at a corner, GB covering 37-70 %, load
