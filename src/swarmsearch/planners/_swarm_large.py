@@ -92,9 +92,15 @@ GROUP: int | None = None
 REGION_TARGET, REGION_RATE, REGION_CAP = 3000, 1.0e6, 1.6
 #: A region always holds its GB tours' nodes and up to EXTRA x as many more, but never more
 #: than MAX_REGION nodes (a group whose GB tours have more keeps them: 8 bytes x
-#: MAX_REGION^2 = 288 MB a matrix). EXTRA 0.25 or 0.6: clustered 100,000 nodes @60 s,
-#: 1.080 or 1.086 x GB (noise).
-MAX_REGION, EXTRA = 6000, 0.25
+#: MAX_REGION^2 = 288 MB a matrix). One-UAV regions gain at most the nodes off their GB
+#: tours they hold: on bench_large's clustered 100,000 nodes the regions held 9,605 of the
+#: 30,372 nodes GB leaves with EXTRA 0.25 (at most 1.138 x GB), 20,614 with 1.0. Measured
+#: with two threads @30 s, EXTRA 0.25 -> 1.0, interleaved (load 4-9, one run each):
+#: clustered 100k 1.057 -> 1.084, 50k 1.111 -> 1.140; clusters of varied sizes 50k 1.069
+#: -> 1.111; corridors 50k 1.015 -> 1.030; holes 50k 1.056 -> 1.056; uniform 100k 1.132 ->
+#: 1.115, 50k 1.154 -> 1.145 (larger regions, longer set-ups); @60 s clustered 100k 1.082
+#: -> 1.108, uniform 100k 1.137 -> 1.132.
+MAX_REGION, EXTRA = 6000, 1.0
 #: How the nodes off the GB tours are shared: to the UAV whose tour passes nearest
 #: ("nearest"), or to the group whose angular sector holds them ("angle").
 ASSIGN = "angle"
