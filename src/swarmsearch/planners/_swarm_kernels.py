@@ -57,9 +57,20 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 
 import numpy as np
 from numba import njit, objmode
+from numba.core.errors import NumbaWarning
+
+# the clock's ``objmode`` block (:func:`out_of_time`) takes the GIL back for its few reads of
+# the clock, as it must: numba says so once per process at compile or cache load, which a
+# user of the CLI would read as a fault
+warnings.filterwarnings(
+    "ignore",
+    message="Code running in object mode won't allow parallel execution",
+    category=NumbaWarning,
+)
 
 #: Smallest time change counted as an improvement (seconds).
 EPS = 1e-9
