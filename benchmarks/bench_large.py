@@ -23,6 +23,13 @@ Writes ``large.md`` and ``large.csv`` into a new temporary folder or ``--out DIR
     nice -n 10 python benchmarks/bench_large.py --out /tmp/large
     nice -n 10 python benchmarks/bench_large.py --write
     python benchmarks/bench_large.py --quick --out /tmp/q   # 12,000 nodes, 3 s (a test)
+    nice -n 10 python benchmarks/bench_large.py --case clustered:100000:50@30 --out /tmp/c
+
+``--case FIELD:NODES:UAVS@LIMIT`` (repeatable) runs only those cases (GB, then swarm at
+that limit); besides the two fields above it takes three for checking the decomposition
+by hand, not in a full run: ``varied`` (~n/400 clusters of log-normal sizes, sigma 0.5-4 %
+of the side), ``corridors`` (12 straight strips 1 % of the side wide) and ``holes``
+(uniform but for 10 empty discs of radius 8-18 % of the side).
 """
 
 from __future__ import annotations
@@ -59,7 +66,10 @@ LIMITS: dict[int, tuple[float, ...]] = {
 }
 QUICK_CASES = [("uniform", 12_000, 8), ("clustered", 12_000, 8)]
 QUICK_LIMITS: dict[int, tuple[float, ...]] = {12_000: (3.0,)}
-SPEED, SPACING, FRACTION = 10.0, 20.0, {"uniform": 1.0, "clustered": 1.1}
+SPEED, SPACING = 10.0, 20.0
+#: Budget fraction per field (GB covers ~55-75 % at 50,000 nodes and 50 UAVs). The last
+#: three are not in a full run: fields to check the decomposition on by hand (``--case``).
+FRACTION = {"uniform": 1.0, "clustered": 1.1, "varied": 1.1, "corridors": 1.0, "holes": 1.0}
 #: The issue's target: swarm's coverage at least this many times GB's.
 TARGET = 1.15
 
@@ -70,12 +80,39 @@ def make_instance(field: str, n: int, uavs: int, seed: int = 0) -> Any:
 
     rng = np.random.default_rng(seed)
     side = SPACING * math.sqrt(n)
+    m = n - 1
     if field == "uniform":
-        pts = rng.uniform(0.0, side, size=(n - 1, 2))
-    else:
+        pts = rng.uniform(0.0, side, size=(m, 2))
+    elif field == "clustered":
         centres = rng.uniform(0.0, side, size=(max(1, n // 500), 2))
-        which = rng.integers(0, len(centres), size=n - 1)
-        pts = np.clip(centres[which] + rng.normal(0.0, 0.02 * side, size=(n - 1, 2)), 0.0, side)
+        which = rng.integers(0, len(centres), size=m)
+        pts = np.clip(centres[which] + rng.normal(0.0, 0.02 * side, size=(m, 2)), 0.0, side)
+    elif field == "varied":  # ~n/400 clusters, sizes log-normal, sigma 0.5-4 % of the side
+        k = max(1, n // 400)
+        centres = rng.uniform(0.0, side, size=(k, 2))
+        share = rng.lognormal(0.0, 1.2, size=k)
+        which = rng.choice(k, size=m, p=share / share.sum())
+        sigma = rng.uniform(0.005, 0.04, size=k) * side
+        pts = centres[which] + rng.normal(0.0, 1.0, size=(m, 2)) * sigma[which, None]
+    elif field == "corridors":  # 12 straight corridors (roads, rivers), 1 % of the side wide
+        a, b = rng.uniform(0.0, side, size=(2, 12, 2))
+        which = rng.integers(0, 12, size=m)
+        t = rng.uniform(0.0, 1.0, size=(m, 1))
+        pts = a[which] + t * (b[which] - a[which]) + rng.normal(0.0, 0.01 * side, size=(m, 2))
+    elif field == "holes":  # uniform but for 10 empty discs (lakes), radius 8-18 % of the side
+        centres = rng.uniform(0.0, side, size=(10, 2))
+        radius = rng.uniform(0.08, 0.18, size=10) * side
+        kept: list[np.ndarray] = []
+        while sum(len(c) for c in kept) < m:
+            draw = rng.uniform(0.0, side, size=(m, 2))
+            dry = np.ones(len(draw), dtype=bool)
+            for c, r in zip(centres, radius):
+                dry &= np.hypot(*(draw - c).T) > r
+            kept.append(draw[dry])
+        pts = np.vstack(kept)[:m]
+    else:
+        raise ValueError(f"unknown field {field!r}: one of {', '.join(FRACTION)}")
+    pts = np.clip(pts, 0.0, side)
     coords = np.vstack([[0.0, 0.0], pts])
     budget = FRACTION[field] * 0.7124 * math.sqrt(n) * side / (uavs * SPEED)
     return Instance(coords, source=0, speed=SPEED, budgets=[budget] * uavs, name=f"{field}-{n}")
@@ -214,21 +251,54 @@ def report(rows: list[dict], command: str, minutes: float) -> str:
     return "\n".join(lines) + "\n"
 
 
+def parse_case(parser: argparse.ArgumentParser, text: str) -> tuple[tuple[str, int, int], float]:
+    """``FIELD:NODES:UAVS@LIMIT`` as ((field, nodes, UAVs), limit); a bad one exits 2."""
+    try:
+        head, limit_text = text.split("@")
+        field, nodes_text, uavs_text = head.split(":")
+        nodes, uavs, limit = int(nodes_text), int(uavs_text), float(limit_text)
+    except ValueError:
+        parser.error(
+            f"--case {text!r}: expected FIELD:NODES:UAVS@LIMIT, e.g. clustered:100000:50@30"
+        )
+    if field not in FRACTION:
+        parser.error(f"--case {text!r}: field must be one of {', '.join(FRACTION)}")
+    if not 2 <= nodes <= 100_000 or not 1 <= uavs <= 1000:
+        parser.error(f"--case {text!r}: nodes 2-100000, UAVs 1-1000")
+    if not (math.isfinite(limit) and 0.0 < limit <= 3600.0):
+        parser.error(f"--case {text!r}: the limit must be in (0, 3600] s")
+    return (field, nodes, uavs), limit
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     add_options(parser)
     parser.add_argument(
         "--quick", action="store_true", help="two 12,000-node fields at 3 s (for the test)"
     )
+    parser.add_argument(
+        "--case",
+        action="append",
+        metavar="FIELD:NODES:UAVS@LIMIT",
+        help=f"run only this case (repeatable), e.g. clustered:100000:50@30; FIELD one of "
+        f"{', '.join(FRACTION)}",
+    )
     parser.add_argument("--child", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.child is not None:
         print(json.dumps(one_run(json.loads(args.child))))
         return 0
-    folder = output_dir(parser, args, ["--quick"] if args.quick else [])
+    if args.quick and args.case:
+        parser.error("--quick and --case: choose one")
+    picked = [parse_case(parser, text) for text in args.case or []]
+    skipped = ["--quick"] if args.quick else ["--case"] if picked else []
+    folder = output_dir(parser, args, skipped)
     began = time.perf_counter()
-    cases, limits = (QUICK_CASES, QUICK_LIMITS) if args.quick else (CASES, LIMITS)
-    rows = run(cases, limits)
+    if picked:
+        rows = [row for case, limit in picked for row in run([case], {case[1]: (limit,)})]
+    else:
+        cases, limits = (QUICK_CASES, QUICK_LIMITS) if args.quick else (CASES, LIMITS)
+        rows = run(cases, limits)
     command = "python benchmarks/bench_large.py " + " ".join(argv or sys.argv[1:])
     minutes = (time.perf_counter() - began) / 60
     write_text(folder, "large.md", report(rows, command.strip(), minutes))
