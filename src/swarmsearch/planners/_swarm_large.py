@@ -22,9 +22,14 @@ enough for them, one per group of UAVs:
    ``EXTRA`` x its GB nodes more, whichever is more. The regions are disjoint.
 4. **Searches.** Each region is a sub-instance (the source, the group's start nodes and
    the region's nodes; the same flight model: speeds, wind, airspace, terrain, waypoint
-   time) planned by the dense search with the objective asked for, on a share of the time
-   left proportional to the region's size (each sub-search has its own clock; what one
-   leaves unused goes to the next, and the regions with the least to gain go first; with
+   time) planned by the dense search with the objective asked for, ``workers`` regions
+   at once (``swarm``'s option; :data:`WORKERS` if not given), each in its own thread
+   (the numba kernels release the GIL; every region has its own context and its own
+   generator, drawn in region order before any search, so
+   ``iterations`` runs give the same plan with one thread or two; a search's error is
+   raised in the caller). A region's slice is a share, proportional to its size, of the
+   thread-seconds left when a thread takes it up (each sub-search has its own clock; what
+   one leaves unused goes to the next, and the regions with the least to gain go first; with
    the objective ``coverage`` a region with no node off its GB tours is not searched: it
    could add nothing, and its set-up, O(m^2), would take time from the others). A
    region whose search does not beat its GB tours (score, then time or latency) keeps
@@ -33,7 +38,12 @@ enough for them, one per group of UAVs:
    (feasible: disjoint regions, each tour within its UAV's budget).
 
 What it cannot do: move nodes between regions (two groups whose regions touch never trade
-their borders; nodes no region took stay unvisited), and a group whose GB tours hold more
+their borders; nodes no region took stay unvisited). Where that costs most, measured on
+bench_large's clustered 100,000-node field (50 UAVs, 30 s, groups of one UAV): GB's tours
+interleave (a cluster GB touches is touched by 12 UAVs on average, 153 of 167 by more
+than one), so one UAV's region holds scattered pieces of many clusters, and with
+``EXTRA`` 0.25 the regions held 9,605 of the 30,372 nodes GB leaves (a bound of 1.138 x
+GB's coverage whatever the time). And a group whose GB tours hold more
 than ``MAX_REGION`` nodes keeps them as they are (a fleet of very few UAVs at 100,000
 nodes). The cover-all objectives (``total-time``, ``makespan``) need the whole instance in
 one search: they are refused above ``LARGE_NODES``
@@ -47,6 +57,7 @@ import itertools
 import logging
 import time
 from collections.abc import Callable
+from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
 from typing import Any
 
 import numpy as np
@@ -82,15 +93,24 @@ GROUP: int | None = None
 REGION_TARGET, REGION_RATE, REGION_CAP = 3000, 1.0e6, 1.6
 #: A region always holds its GB tours' nodes and up to EXTRA x as many more, but never more
 #: than MAX_REGION nodes (a group whose GB tours have more keeps them: 8 bytes x
-#: MAX_REGION^2 = 288 MB a matrix). EXTRA 0.25 or 0.6: clustered 100,000 nodes @60 s,
-#: 1.080 or 1.086 x GB (noise).
-MAX_REGION, EXTRA = 6000, 0.25
+#: MAX_REGION^2 = 288 MB a matrix). One-UAV regions gain at most the nodes off their GB
+#: tours they hold: on bench_large's clustered 100,000 nodes the regions held 9,605 of the
+#: 30,372 nodes GB leaves with EXTRA 0.25 (at most 1.138 x GB), 20,614 with 1.0. Measured
+#: with two threads @30 s, EXTRA 0.25 -> 1.0, interleaved (load 4-9, one run each):
+#: clustered 100k 1.057 -> 1.084, 50k 1.111 -> 1.140; clusters of varied sizes 50k 1.069
+#: -> 1.111; corridors 50k 1.015 -> 1.030; holes 50k 1.056 -> 1.056; uniform 100k 1.132 ->
+#: 1.115, 50k 1.154 -> 1.145 (larger regions, longer set-ups); @60 s clustered 100k 1.082
+#: -> 1.108, uniform 100k 1.137 -> 1.132.
+MAX_REGION, EXTRA = 6000, 1.0
 #: How the nodes off the GB tours are shared: to the UAV whose tour passes nearest
 #: ("nearest"), or to the group whose angular sector holds them ("angle").
 ASSIGN = "angle"
 #: A sub-search gets this share of its slice of the time left (the rest absorbs the
 #: contract's slack of each sub-search); a slice shorter than MIN_SLICE s is not searched.
 SLICE_SHARE, MIN_SLICE = 0.92, 0.02
+#: Region searches run at once, each in its own thread (the numba kernels release the GIL;
+#: every region has its own context and generator).
+WORKERS = 2
 #: Seconds (or a share of the limit, whichever is larger) kept back for putting the plan
 #: together after the last region.
 FINISH_SECONDS, FINISH_SHARE = 0.05, 0.01
@@ -106,8 +126,8 @@ def check_objective(instance: Instance, objective: str) -> None:
         raise UnsupportedError(
             f"swarm: objective {objective!r} needs one search over every node, which swarm "
             f"does on n x n cost matrices up to {LARGE_NODES} nodes; this instance has "
-            f"{instance.n}: use objective {' or '.join(LARGE_OBJECTIVES)} (regions searched "
-            "one by one)"
+            f"{instance.n}: use objective {' or '.join(LARGE_OBJECTIVES)} (searched "
+            "region by region)"
         )
 
 
@@ -318,6 +338,7 @@ def plan_large(
     weights: np.ndarray,
     group: int | None = None,
     record: Callable[[float, float], None] | None = None,
+    workers: int | None = None,
 ) -> Output:
     """Plan a large instance region by region (the module docstring).
 
@@ -343,8 +364,14 @@ def plan_large(
     group
         UAVs per region.
     record
-        Called with (score, weighted arrival sum) of the plan so far after each region.
+        Called with (score, weighted arrival sum) of the plan so far after each region
+        (in the caller's thread).
+    workers
+        Region searches at once, each in its own thread (``None``: :data:`WORKERS`).
     """
+    workers = WORKERS if workers is None else int(workers)
+    if workers < 1:
+        raise UnsupportedError(f"workers: must be at least 1, got {workers}")
     timed = time_limit is not None and iterations is None
     limit = float(time_limit) if time_limit is not None else 0.0
     end = began + limit
@@ -373,7 +400,6 @@ def plan_large(
         "decomposed": len(groups),
         "gb_seconds": round(gb_seconds, 3),
         "region_target": target,
-        "regions": [],
     }
     if gb_out.info and gb_out.info.get("cut_short"):
         info["gb_cut_short"] = True
@@ -394,30 +420,21 @@ def plan_large(
         else 0
         for g in order
     ]
-    for g, (uavs, nodes) in enumerate(zip(groups, regions)):
-        entry: dict[str, Any] = {"uavs": [k + 1 for k in uavs], "nodes": len(nodes)}
-        info["regions"].append(entry)
-        gb_tours = [gb[k] for k in uavs]
-        if not sizes[g]:
-            entry["kept"] = "gb"
-            kept += 1
-            continue
-        share: float | None = None
-        if timed:
-            now = time.perf_counter()
-            left = end - finish - now
-            share = SLICE_SHARE * left * len(nodes) / max(1, sum(sizes[g:]))
-            entry["at"] = round(now - began, 4)  # when its slice began (s into the call)
-            if share < MIN_SLICE:
-                entry["kept"] = "gb"
-                entry["limit"] = 0.0
-                kept += 1
-                continue
-            entry["limit"] = round(share, 4)
-        sub, ids = _sub_instance(instance, uavs, nodes)
-        out = solve(sub, rng, share, objective, iterations)
+    # one generator per region, drawn in region order before any search: a region's plan
+    # does not depend on which thread ends first (``iterations`` runs stay deterministic)
+    gens = rng.spawn(len(groups))
+    entries: list[dict[str, Any]] = [
+        {"uavs": [k + 1 for k in uavs], "nodes": len(nodes)} for uavs, nodes in zip(groups, regions)
+    ]
+    info["regions"] = entries
+    info["workers"] = workers
+
+    def merge(g: int, out: Output, ids: np.ndarray) -> None:
+        """Take region ``g``'s plan where it beats its GB tours (in the caller's thread)."""
+        nonlocal kept, total
+        entry, uavs = entries[g], groups[g]
         found = [ids[np.asarray(t, dtype=np.intp)].tolist() for t in out.tours]
-        before = _marks(instance, uavs, gb_tours, weights)
+        before = _marks(instance, uavs, [gb[k] for k in uavs], weights)
         after = _marks(instance, uavs, found, weights)
         sub_info = out.info or {}
         entry["iterations"] = int(sub_info.get("iterations", 0))
@@ -440,6 +457,55 @@ def plan_large(
         else:
             entry["kept"] = "gb"
             kept += 1
+
+    # up to ``workers`` regions at once, each search in its own thread (the kernels release
+    # the GIL; every region has its own context); slices are handed out when a thread is
+    # free, in proportion to the region's size, from the thread-seconds left: this
+    # thread's time to the end plus what the running searches leave after their slices
+    running: dict[Future[Output], tuple[int, np.ndarray, float]] = {}
+    with ThreadPoolExecutor(max_workers=workers, thread_name_prefix="swarm-region") as pool:
+        try:
+            g = 0
+            while g < len(groups) or running:
+                while g < len(groups) and len(running) < workers:
+                    entry, uavs, nodes = entries[g], groups[g], regions[g]
+                    if not sizes[g]:
+                        entry["kept"] = "gb"
+                        kept += 1
+                        g += 1
+                        continue
+                    share: float | None = None
+                    stop = float("inf")
+                    if timed:
+                        now = time.perf_counter()
+                        left = end - finish - now
+                        spare = sum(max(0.0, end - finish - d) for _, _, d in running.values())
+                        pool_left = (workers - len(running)) * max(0.0, left) + spare
+                        share = SLICE_SHARE * pool_left * len(nodes) / max(1, sum(sizes[g:]))
+                        share = min(share, SLICE_SHARE * left)
+                        entry["at"] = round(now - began, 4)  # its slice began (s into the call)
+                        if share < MIN_SLICE:
+                            entry["kept"] = "gb"
+                            entry["limit"] = 0.0
+                            kept += 1
+                            g += 1
+                            continue
+                        entry["limit"] = round(share, 4)
+                        stop = now + share
+                    sub, ids = _sub_instance(instance, uavs, nodes)
+                    future = pool.submit(solve, sub, gens[g], share, objective, iterations)
+                    running[future] = (g, ids, stop)
+                    g += 1
+                if not running:
+                    continue
+                done, _ = wait(running, return_when=FIRST_COMPLETED)
+                for future in sorted(done, key=lambda f: running[f][0]):
+                    index, ids, _ = running.pop(future)
+                    merge(index, future.result(), ids)  # a search's error surfaces here
+        except BaseException:
+            for future in running:
+                future.cancel()  # the running ones end at their slices' ends
+            raise
     info["kept_gb"] = kept
     info["iterations"] = sum(int(e.get("iterations", 0)) for e in info["regions"])
     if objective == "latency":
