@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 from needs import need_module
 from reference import best_path_time, independent_violations, leg_time, tour_time
 from strategies import instances
-from swarmsearch import Instance, generators
+from swarmsearch import Instance, Plan, generators
 from swarmsearch.errors import InfeasibleError, UnsupportedError
 from swarmsearch.planners import plan
 
@@ -327,13 +327,20 @@ def test_trace_and_progress_report_every_new_best() -> None:
     calls: list[tuple[float, float, float]] = []
     p = plan(inst, "swarm", rng=2, iterations=40, objective="coverage",
              progress=lambda *point: calls.append(point))  # fmt: skip
+    seconds = assert_trace(inst, p, calls)
+    assert 0 <= seconds[-1] <= p.runtime
+
+
+def assert_trace(inst: Instance, p: Plan, calls: list) -> list[float]:
+    """The trace is what ``progress`` was told, in time order, its scores rising to the
+    plan's own; returns its seconds."""
     trace = [list(point) for point in p.info["trace"]]
     assert trace and trace == [list(c) for c in calls]
     seconds, scores = [t[0] for t in trace], [t[1] for t in trace]
     assert seconds == sorted(seconds) and scores == sorted(scores)
     fixed = {inst.source, *inst.starts}
     assert scores[-1] == pytest.approx(sum(inst.scores[v] for v in p.visited if v not in fixed))
-    assert 0 <= seconds[-1] <= p.runtime
+    return seconds
 
 
 def test_a_bad_progress_callback_is_refused() -> None:

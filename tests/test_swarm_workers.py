@@ -18,6 +18,7 @@ from swarmsearch.errors import UnsupportedError
 from swarmsearch.planners import _swarm_kernels as kern
 from swarmsearch.planners import plan
 from swarmsearch.planners import swarm as sw
+from test_swarm import assert_trace
 
 
 @pytest.fixture(autouse=True)
@@ -86,12 +87,7 @@ def test_trace_and_progress_come_from_the_calling_thread_in_time_order() -> None
     p = plan(inst, "swarm", rng=2, iterations=80, objective="coverage", workers=2,
              progress=progress)  # fmt: skip
     assert threads == {threading.current_thread().name}
-    trace = [list(point) for point in p.info["trace"]]
-    assert trace and trace == [list(c) for c in calls]
-    seconds, scores = [t[0] for t in trace], [t[1] for t in trace]
-    assert seconds == sorted(seconds) and scores == sorted(scores)
-    fixed = {inst.source, *inst.starts}
-    assert scores[-1] == pytest.approx(sum(inst.scores[v] for v in p.visited if v not in fixed))
+    assert_trace(inst, p, calls)
 
 
 def test_every_chain_searches_within_the_deadline(monkeypatch) -> None:
