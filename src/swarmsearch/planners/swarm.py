@@ -216,12 +216,13 @@ UAVs (from 1), nodes, time slice, iterations and whether it kept GB's tours. Obj
 ``coverage`` and ``latency`` (each region searched with it); the cover-all ones raise
 :class:`~swarmsearch.errors.UnsupportedError` there. The registry takes up to
 :data:`~swarmsearch.planners._swarm_large.MAX_NODES` (100,000) nodes. Measured
-(``benchmarks/bench_large.py``, 50 UAVs, source at a corner, GB covering 37-70 %, load
-4-9 on 2 cores; ``benchmarks/results/large.md``): swarm / GB coverage 1.25 and 1.21
-(uniform, clustered) at 20,000 nodes @30 s; 1.14 / 1.17 (uniform @30 / 60 s) and 1.10 /
-1.17 (clustered) at 50,000; 1.08 / 1.14 / 1.16 (uniform @30 / 60 / 120 s) and 1.04 /
-1.07 / 1.09 (clustered) at 100,000, where GB alone takes 6-8 s of the limit. Every plan
-feasible, every call within its limit (wall / limit <= 0.991), peak RSS 0.4 GiB.
+(``benchmarks/bench_large.py``, 50 UAVs, source at a corner, GB covering 37-70 %, two
+regions at once on a quiet 2-core machine, load 1.5-2; ``benchmarks/results/large.md``):
+swarm / GB coverage 1.34 and 1.33 (uniform, clustered) at 20,000 nodes @30 s; 1.20 /
+1.22 (uniform @30 / 60 s) and 1.17 / 1.20 (clustered) at 50,000; 1.16 / 1.18 / 1.18
+(uniform @30 / 60 / 120 s) and 1.12 / 1.12 / 1.13 (clustered) at 100,000, where GB takes
+0.3 s. Every plan feasible, every call within its limit (wall / limit <= 0.988), peak RSS
+0.46 GiB.
 
 Determinism: with ``iterations`` the search runs exactly that many iterations (per search
 phase and chain) in fixed batches whose random seeds come from ``rng``, and the chains
