@@ -139,3 +139,19 @@ def selected(
     if unknown:
         parser.error(f"--only: unknown instance {unknown[0]} (known: {', '.join(known)})")
     return list(args.only or (quick if args.quick else known))
+
+
+def selection_flags(args: argparse.Namespace) -> list[str]:
+    """The flags of :func:`add_selection_options` this run was given (a partial run:
+    ``--write`` refuses it)."""
+    return [f for f, on in (("--quick", args.quick), ("--only", bool(args.only))) if on]
+
+
+def run_heads(heads: Sequence[str]) -> str:
+    """Table header cells of planner runs: ``method@limit (s)`` each."""
+    return " | ".join(f"{h} (s)" for h in heads)
+
+
+def run_cells(row: dict, heads: Sequence[str]) -> str:
+    """A row's cells under :func:`run_heads`: nodes covered (seconds the call took)."""
+    return " | ".join(f"{row[h]:.0f} ({row[h + '_s']:.1f})" for h in heads)

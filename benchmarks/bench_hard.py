@@ -29,7 +29,17 @@ from statistics import mean
 
 import numpy as np
 
-from _results import add_options, add_selection_options, output_dir, selected, write_csv, write_text
+from _results import (
+    add_options,
+    add_selection_options,
+    output_dir,
+    run_cells,
+    run_heads,
+    selected,
+    selection_flags,
+    write_csv,
+    write_text,
+)
 from bench_clustered import nn_tour_length  # one nearest-neighbour tour for both benchmarks
 from swarmsearch.instance import Instance
 from swarmsearch.planners import plan
@@ -184,15 +194,14 @@ def table(rows: list[dict]) -> str:
         "at the end of the instance (2 shared cores); s = seconds the call took.",
         "",
         "| instance | UAVs | budget | coverage | "
-        + " | ".join(f"{h} (s)" for h in heads)
+        + run_heads(heads)
         + " | swarm@1 − pyvrp@10 | swarm@10 − pyvrp@30 | load |",
         "|---" * (7 + len(heads)) + "|",
     ]
     for r in rows:
-        cells = [f"{r[h]:.0f} ({r[h + '_s']:.1f})" for h in heads]
         lines.append(
             f"| {r['instance']} | {r['uavs']} | {r['fraction']:.0%} | {r['coverage']:.0%} | "
-            + " | ".join(cells)
+            + run_cells(r, heads)
             + f" | {r['swarm@1'] - r['pyvrp@10']:+.0f} | {r['swarm@10'] - r['pyvrp@30']:+.0f}"
             + f" | {r['load']} |"
         )
@@ -214,8 +223,7 @@ def main() -> None:
     add_options(parser)
     args = parser.parse_args()
     names = selected(parser, args, [i[0] for i in INSTANCES], QUICK)
-    skipped = [f for f, on in (("--quick", args.quick), ("--only", bool(args.only))) if on]
-    out = output_dir(parser, args, skipped)
+    out = output_dir(parser, args, selection_flags(args))
     rows = run(names)
     write_csv(out, "hard.csv", rows)
     write_text(out, "hard.md", table(rows))

@@ -34,7 +34,17 @@ from statistics import mean
 
 import numpy as np
 
-from _results import add_options, add_selection_options, output_dir, selected, write_csv, write_text
+from _results import (
+    add_options,
+    add_selection_options,
+    output_dir,
+    run_cells,
+    run_heads,
+    selected,
+    selection_flags,
+    write_csv,
+    write_text,
+)
 from bench_clustered import nn_tour_length
 from swarmsearch.atomic import write_text_atomic
 from swarmsearch.instance import Instance
@@ -208,15 +218,14 @@ def table(rows: list[dict], runs: list[tuple[str, float]]) -> str:
         "s = seconds the call took.",
         "",
         "| instance | UAVs | budget | coverage | "
-        + " | ".join(f"{h} (s)" for h in heads)
+        + run_heads(heads)
         + f" | {fast} − {slow} | load |",
         "|---" * (6 + len(heads)) + "|",
     ]
     for r in rows:
-        cells = [f"{r[h]:.0f} ({r[h + '_s']:.1f})" for h in heads]
         lines.append(
             f"| {r['instance']} | {r['uavs']} | {r['fraction']:.0%} | {r['coverage']:.0%} | "
-            + " | ".join(cells)
+            + run_cells(r, heads)
             + f" | {r[fast] - r[slow]:+.0f} | {r['load']} |"
         )
     means = " | ".join(f"{mean(r[h] for r in rows):.1f}" for h in heads)
@@ -235,8 +244,7 @@ def main() -> None:
     add_options(parser)
     args = parser.parse_args()
     names = selected(parser, args, [i[0] for i in INSTANCES], QUICK)
-    skipped = [f for f, on in (("--quick", args.quick), ("--only", bool(args.only))) if on]
-    out = output_dir(parser, args, skipped)
+    out = output_dir(parser, args, selection_flags(args))
     runs = QUICK_RUNS if args.quick else RUNS
     rows, tours = run(names, runs)
     write_csv(out, "heldout.csv", rows)

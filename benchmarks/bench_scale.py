@@ -46,6 +46,8 @@ from _results import (
     checked_limits,
     output_dir,
     partial_flags,
+    run_cells,
+    run_heads,
     selected,
     write_csv,
     write_text,
@@ -169,16 +171,15 @@ def table(rows: list[dict], limits: tuple[float, ...], pyvrp_limit: float) -> st
         "load average at the start / end of the instance (2 shared cores).",
         "",
         "| instance | nodes | UAVs | budget | coverage | "
-        + " | ".join(f"{h} (s)" for h in heads)
+        + run_heads(heads)
         + f" | {main_key} − {ref} | it@{max(limits):g} | first | set-up | load |",
         "|---" * (10 + len(heads)) + "|",
     ]
     for r in rows:
-        cells = [f"{r[h]:.0f} ({r[h + '_s']:.1f})" for h in heads]
         fell = "GB (fell back)" if r[main_key + "_set_up"] else "search"
         lines.append(
             f"| {r['instance']} | {r['nodes']} | {r['uavs']} | {r['fraction']:.0%} | "
-            f"{r['coverage']:.1%} | " + " | ".join(cells) + f" | {r[main_key] - r[ref]:+.0f}"
+            f"{r['coverage']:.1%} | " + run_cells(r, heads) + f" | {r[main_key] - r[ref]:+.0f}"
             f" | {r[main_key + '_iterations']} | {r[main_key + '_first_s']} | {fell}"
             f" | {r['load_start']} / {r['load']} |"
         )

@@ -32,7 +32,15 @@ import os
 import time
 from statistics import mean
 
-from _results import add_options, add_selection_options, output_dir, selected, write_csv, write_text
+from _results import (
+    add_options,
+    add_selection_options,
+    output_dir,
+    selected,
+    selection_flags,
+    write_csv,
+    write_text,
+)
 from bench_hard import INSTANCES, make_instance
 from swarmsearch.planners import plan
 from swarmsearch.planners import swarm as sw
@@ -172,16 +180,7 @@ def main() -> None:
         parser.error("--limit in (0, 60] s, --seeds 1-10, --iterations 2-100000")
     names = selected(parser, args, [i[0] for i in INSTANCES], QUICK)
     custom = (args.limit, args.seeds, args.iterations) != (LIMIT, SEEDS, ITERATIONS)
-    skipped = [
-        flag
-        for flag, on in (
-            ("--quick", args.quick),
-            ("--only", bool(args.only)),
-            ("--limit etc.", custom),
-        )
-        if on
-    ]
-    out = output_dir(parser, args, skipped)
+    out = output_dir(parser, args, selection_flags(args) + (["--limit etc."] if custom else []))
     limit, seeds, iterations = (
         QUICK_RUN if args.quick else (args.limit, args.seeds, args.iterations)
     )
