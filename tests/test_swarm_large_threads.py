@@ -32,6 +32,7 @@ def test_iterations_runs_give_the_same_plan_with_one_or_two_threads(
     monkeypatch, small_threshold, objective
 ):
     inst = _field("clusters", 700, 8, 0.4, 2)
+    monkeypatch.setattr(large, "REGION_TARGET", 50)  # ~225 nodes in reach: 4 or more regions
     plans = []
     for workers in (1, 2, 2):
         p = swarmsearch.plan(

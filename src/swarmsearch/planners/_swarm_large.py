@@ -10,16 +10,27 @@ enough for them, one per group of UAVs:
    the floor, so it may take the whole time limit (past it GB's tours fly home, still
    within their budgets: ``info["gb_cut_short"]``); the regions get what it leaves (at
    100,000 nodes and 50 UAVs GB takes 0.1-0.4 s on the grid, 7-16 s on the k-d tree).
-2. **Groups.** UAVs whose GB tours neighbour (by the angle of the tour's centroid from
-   the source) are grouped while their nodes stay within a target size: ``REGION_TARGET``
-   with ``iterations``, else from the time per node (``REGION_RATE``: smaller regions when
-   it is short, since a region's set-up is O(m^2) and its slice O(m)).
-3. **Regions.** Every node on a GB tour belongs to its group; every other node that
-   counts goes to the group whose angular sector holds it (``ASSIGN = "angle"``; or to
-   the UAV whose tour passes nearest, ``"nearest"``: the same coverage, measured), if one
-   of its UAVs can reach it and fly home. A region holds all its GB tours' nodes and, of
-   the others, those nearest the visited nodes, up to ``REGION_CAP`` x the target or
-   ``EXTRA`` x its GB nodes more, whichever is more. The regions are disjoint.
+2. **Sectors** (every UAV starts at the source, :data:`REGIONS` ``"sectors"``, and GB
+   leaves something to gain): the nodes that count, in order of their angle seen from
+   the source, cut into one sector per UAV holding a share in proportion to its range
+   (:func:`_sectors`), each cut to the nodes its UAV can reach and fly home from. UAVs
+   of neighbouring sectors are grouped while their nodes stay within a target size
+   (``REGION_TARGET`` with ``iterations``, else from the time per node, ``REGION_RATE``:
+   smaller regions when it is short, since a region's set-up is O(m^2) and its slice
+   O(m)); a region is its group's sectors (at most ``MAX_REGION`` nodes: those of the
+   shortest round trips). Its search starts from nothing (its own seeds: GB, DP, ...);
+   one left without time gets GB in the region. If the union of the regions' tours is
+   below GB's plan, GB's plan is the answer (``info["seed"]``).
+3. **Regions from GB's tours** (start nodes elsewhere, e.g. a replan in flight, or
+   ``REGIONS`` ``"gb"``): UAVs whose GB tours neighbour (by the angle of the tour's
+   centroid from the source) are grouped within the target size. Every node on a GB
+   tour belongs to its group; every other node that counts goes to the group whose
+   angular sector holds it (``ASSIGN = "angle"``; or to the UAV whose tour passes
+   nearest, ``"nearest"``: the same coverage, measured), if one of its UAVs can reach it
+   and fly home. A region holds all its GB tours' nodes and, of the others, those nearest
+   the visited nodes, up to ``REGION_CAP`` x the target or ``EXTRA`` x its GB nodes more,
+   whichever is more. The regions are disjoint; a region's search that does not beat its
+   GB tours keeps them.
 4. **Searches.** Each region is a sub-instance (the source, the group's start nodes and
    the region's nodes; the same flight model: speeds, wind, airspace, terrain, waypoint
    time) planned by the dense search with the objective asked for, ``workers`` regions
@@ -33,21 +44,21 @@ enough for them, one per group of UAVs:
    the objective ``coverage`` a region with no node off its GB tours is not searched: it
    could add nothing, and its set-up, O(m^2), would take time from the others). A
    region whose search does not beat its GB tours (score, then time or latency) keeps
-   them: the plan is never below GB's.
+   them (regions from GB's tours); the plan is never below GB's.
 5. The union of the regions' tours, mapped back to the instance's node ids, is the plan
    (feasible: disjoint regions, each tour within its UAV's budget).
 
 What it cannot do: move nodes between regions (two groups whose regions touch never trade
-their borders; nodes no region took stay unvisited). Where that costs most, measured on
-bench_large's clustered 100,000-node field (50 UAVs, 30 s, groups of one UAV): GB's tours
-interleave (a cluster GB touches is touched by 12 UAVs on average, 153 of 167 by more
-than one), so one UAV's region holds scattered pieces of many clusters, and with
-``EXTRA`` 0.25 the regions held 9,605 of the 30,372 nodes GB leaves (a bound of 1.138 x
-GB's coverage whatever the time). And a group whose GB tours hold more
-than ``MAX_REGION`` nodes keeps them as they are (a fleet of very few UAVs at 100,000
-nodes). The cover-all objectives (``total-time``, ``makespan``) need the whole instance in
-one search: they are refused above ``LARGE_NODES``
-(:class:`~swarmsearch.errors.UnsupportedError`).
+their borders; nodes no region took stay unvisited). Sectors cut through whatever lies
+across their borders (a cluster spanning two sectors is flown to by both UAVs). Regions
+from GB's tours cost most where GB's tours interleave, measured on bench_large's
+clustered 100,000-node field (50 UAVs, 30 s, groups of one UAV): a cluster GB touches is
+touched by 12 UAVs on average, 153 of 167 by more than one, so one UAV's region holds
+scattered pieces of many clusters (1.117 x GB, where sectors give 1.418); and a group
+whose GB tours hold more than ``MAX_REGION`` nodes keeps them as they are (a fleet of
+very few UAVs at 100,000 nodes). The cover-all objectives (``total-time``,
+``makespan``) need the whole instance in one search: they are refused above
+``LARGE_NODES`` (:class:`~swarmsearch.errors.UnsupportedError`).
 """
 
 from __future__ import annotations
@@ -102,6 +113,18 @@ REGION_TARGET, REGION_RATE, REGION_CAP = 3000, 1.0e6, 1.6
 #: 1.115, 50k 1.154 -> 1.145 (larger regions, longer set-ups); @60 s clustered 100k 1.082
 #: -> 1.108, uniform 100k 1.137 -> 1.132.
 MAX_REGION, EXTRA = 6000, 1.0
+#: How the regions are drawn when every UAV starts at the source: "sectors" (angular
+#: sectors seen from the source, one per UAV; :func:`_sectors`) or "gb" (from GB's
+#: tours, as with start nodes elsewhere). Sectors, measured against GB's tours on
+#: bench_large's fields (50 UAVs, one UAV a region, two threads, ~1 s a region, every plan
+#: checked): uniform 100k 1.358 x GB (GB's tours: 1.164), clustered 100k 1.418 (1.117),
+#: uniform 50k 1.465 (1.195), corridors 50k 1.210 (1.03), holes 50k 1.408 (1.056), varied
+#: 100k 1.284 (1.146); 20,000 nodes and 50 UAVs (three UAVs a region) uniform 1.465
+#: (1.336), clustered 2.082 (1.328). GB's 50 tours from one source interleave (they all
+#: take the nearest node left, first near the source, then wherever it is), so a region
+#: built from them is scattered; a sector is compact, and in it GB or DP already makes a
+#: petal the search polishes.
+REGIONS = "sectors"
 #: How the nodes off the GB tours are shared: to the UAV whose tour passes nearest
 #: ("nearest"), or to the group whose angular sector holds them ("angle").
 ASSIGN = "angle"
@@ -262,6 +285,12 @@ def _groups(
     count = np.bincount(owner[owner >= 0], minlength=instance.n_uavs)
     angle = _centroid_angles(instance, gb)
     order = sorted(range(instance.n_uavs), key=lambda k: (angle[k], k))
+    return _pack(order, count.tolist(), size, target)
+
+
+def _pack(order: list[int], count: list[int], size: int | None, target: int) -> list[list[int]]:
+    """The UAVs of ``order`` in consecutive groups: ``size`` UAVs each, or (``None``) as many
+    as fit in ``target`` nodes (UAV ``k`` bringing ``count[k]``; at least one a group)."""
     groups: list[list[int]] = []
     nodes = 0
     for k in order:
@@ -273,6 +302,43 @@ def _groups(
         groups[-1].append(k)
         nodes += int(count[k])
     return groups
+
+
+def _sectors(instance: Instance, weights: np.ndarray) -> tuple[list[np.ndarray], np.ndarray]:
+    """Every node that counts in one angular sector per UAV, seen from the source.
+
+    The nodes in order of their angle from the source (starting after the widest empty
+    angle, so that no sector straddles it: a source inside the field has nodes all round),
+    cut into consecutive sectors, UAV ``k`` taking the ``k``-th, each holding a share of
+    the nodes in proportion to the UAV's range (budget x airspeed). A sector keeps the nodes
+    its UAV can reach and fly home from (the flight model's leg times, the waypoint time).
+    Returns the sectors and each node's round trip (``inf`` where nobody takes it).
+    """
+    s, n_k = instance.source, instance.n_uavs
+    counts = weights > 0
+    counts[s] = False
+    counts[list(instance.starts)] = False
+    nodes = np.flatnonzero(counts)
+    d = instance.coords[nodes] - instance.coords[s]
+    angle = np.arctan2(d[:, 1], d[:, 0])
+    order = np.argsort(angle, kind="stable")
+    nodes, angle = nodes[order], angle[order]
+    if len(nodes) > 1:
+        gaps = np.diff(angle, append=angle[0] + 2.0 * np.pi)
+        nodes = np.roll(nodes, -((int(np.argmax(gaps)) + 1) % len(nodes)))
+    reach = np.array([instance.budgets[k] * instance.speeds[k] for k in range(n_k)])
+    cuts = np.round(np.cumsum(reach)[:-1] / reach.sum() * len(nodes)).astype(np.intp)
+    trip = np.full(instance.n, np.inf)
+    out = []
+    for k, part in enumerate(np.split(nodes, cuts)):
+        here = instance.coords[s]
+        there = instance.leg_times(here, instance.coords[part], k)
+        back = instance.leg_times(instance.coords[part], here, k)
+        t = there + instance.waypoint_time + back
+        ok = t <= instance.budgets[k]
+        trip[part[ok]] = t[ok]
+        out.append(part[ok])
+    return out, trip
 
 
 def _regions(
@@ -381,45 +447,81 @@ def plan_large(
     gb_out = greedy_best(instance, rng=rng, time_limit=None, dense=False, deadline=gb_deadline)
     gb = [list(t) for t in gb_out.tours]
     gb_seconds = time.perf_counter() - began
-    owner, near = _owners(instance, gb, weights)
+    n_uavs, src = instance.n_uavs, instance.source
+    floor = _marks(instance, list(range(n_uavs)), gb, weights)
+    # sectors where every UAV starts at the source and GB leaves something to gain
+    sectors = (
+        REGIONS == "sectors"
+        and all(v == src for v in instance.starts)
+        and (objective != "coverage" or floor.score < float(weights.sum()) - 1e-9)
+    )
+    if sectors:
+        parts, trip = _sectors(instance, weights)
+        count = [len(p) for p in parts]
+        assigned = max(1, sum(count))
+    else:
+        owner, near = _owners(instance, gb, weights)
+        assigned = max(1, int(np.count_nonzero(owner >= 0)))
     target = REGION_TARGET
     if timed:
         left = end - finish - time.perf_counter()
-        assigned = max(1, int(np.count_nonzero(owner >= 0)))
         target = int(np.clip(REGION_RATE * left / assigned, REGION_TARGET // 6, REGION_TARGET))
-    cap = int(REGION_CAP * target)
-    groups = _groups(instance, gb, owner, GROUP if group is None else group, target)
-    if ASSIGN == "angle":
-        owner = _by_angle(instance, gb, groups, owner, near)
-    regions = _regions(owner, near, groups, cap)
-    tours = [list(t) for t in gb]
-    sizes = [len(r) for r in regions]
+    size = GROUP if group is None else group
+    if sectors:
+        groups = _pack(list(range(n_uavs)), count, size, target)
+        regions = []
+        for uavs in groups:
+            nodes = np.concatenate([parts[k] for k in uavs])
+            if len(nodes) > MAX_REGION:  # the nodes of the shortest round trips
+                nodes = nodes[np.argsort(trip[nodes], kind="stable")[:MAX_REGION]]
+            regions.append(np.sort(nodes))
+        tours = [[instance.starts[k], src] for k in range(n_uavs)]  # none flies yet
+        total = _Marks(0.0, 0.0, 0.0)
+        sizes = [len(r) for r in regions]
+    else:
+        groups = _groups(instance, gb, owner, size, target)
+        if ASSIGN == "angle":
+            owner = _by_angle(instance, gb, groups, owner, near)
+        regions = _regions(owner, near, groups, int(REGION_CAP * target))
+        tours = [list(t) for t in gb]
+        total = floor
+        # the regions with the fewest nodes off their GB tours first: they are the likeliest
+        # to visit all they can before their slice ends, and what they leave goes to the
+        # others
+        sizes = [len(r) for r in regions]
+        own = [sum(len(gb[k]) - 2 for k in uavs) for uavs in groups]
+        order = sorted(
+            range(len(groups)), key=lambda g: ((sizes[g] - own[g]) / max(1, sizes[g]), g)
+        )
+        groups, regions = [groups[g] for g in order], [regions[g] for g in order]
+        # what a region's slice is in proportion to: its size, or 0 where it is not searched
+        # (too large; or, for coverage, no node off its GB tours: nothing it could add)
+        sizes = [
+            sizes[g]
+            if 0 < sizes[g] <= MAX_REGION and (objective != "coverage" or sizes[g] > own[g])
+            else 0
+            for g in order
+        ]
     info: dict[str, Any] = {
         "objective": objective,
-        "seed": "gb",
+        "seed": "sectors" if sectors else "gb",
+        "regions_from": "sectors" if sectors else "gb",
         "decomposed": len(groups),
         "gb_seconds": round(gb_seconds, 3),
         "region_target": target,
     }
     if gb_out.info and gb_out.info.get("cut_short"):
         info["gb_cut_short"] = True
-    kept = 0
-    total = _marks(instance, list(range(instance.n_uavs)), tours, weights)
-    if record is not None:
-        record(total.score, total.arrival)
-    # the regions with the fewest nodes off their GB tours first: they are the likeliest
-    # to visit all they can before their slice ends, and what they leave goes to the others
-    own = [sum(len(gb[k]) - 2 for k in uavs) for uavs in groups]
-    order = sorted(range(len(groups)), key=lambda g: ((sizes[g] - own[g]) / max(1, sizes[g]), g))
-    groups, regions = [groups[g] for g in order], [regions[g] for g in order]
-    # what a region's slice is in proportion to: its size, or 0 where it is not searched
-    # (too large; or, for coverage, no node off its GB tours: nothing it could add)
-    sizes = [
-        sizes[g]
-        if 0 < sizes[g] <= MAX_REGION and (objective != "coverage" or sizes[g] > own[g])
-        else 0
-        for g in order
-    ]
+    shown: list[_Marks] = []
+
+    def show() -> None:
+        """Report the best plan so far: the regions' tours or (sectors) GB's, if better."""
+        best = floor if sectors and not total.better_than(floor, objective) else total
+        if record is not None and (not shown or best.better_than(shown[-1], objective)):
+            shown.append(best)
+            record(best.score, best.arrival)
+
+    show()
     # one generator per region, drawn in region order before any search: a region's plan
     # does not depend on which thread ends first (``iterations`` runs stay deterministic)
     gens = rng.spawn(len(groups))
@@ -431,14 +533,15 @@ def plan_large(
 
     def merge(g: int, out: Output, ids: np.ndarray) -> None:
         """Take region ``g``'s plan where it beats its GB tours (in the caller's thread)."""
-        nonlocal kept, total
+        nonlocal total
         entry, uavs = entries[g], groups[g]
         found = [ids[np.asarray(t, dtype=np.intp)].tolist() for t in out.tours]
-        before = _marks(instance, uavs, [gb[k] for k in uavs], weights)
+        before = _marks(instance, uavs, [tours[k] for k in uavs], weights)
         after = _marks(instance, uavs, found, weights)
         sub_info = out.info or {}
-        entry["iterations"] = int(sub_info.get("iterations", 0))
-        entry["seed"] = str(sub_info.get("seed", ""))
+        if "iterations" in sub_info:  # a search (not GB in a sector short of time)
+            entry["iterations"] = int(sub_info["iterations"])
+            entry["seed"] = str(sub_info.get("seed", ""))
         if objective == "latency":
             entry["latency_phase"] = bool(sub_info.get("latency_phase"))
         if "set_up" in sub_info:
@@ -452,11 +555,9 @@ def plan_large(
                 total.time + after.time - before.time,
                 total.arrival + after.arrival - before.arrival,
             )
-            if record is not None:
-                record(total.score, total.arrival)
+            show()
         else:
             entry["kept"] = "gb"
-            kept += 1
 
     # up to ``workers`` regions at once, each search in its own thread (the kernels release
     # the GIL; every region has its own context); slices are handed out when a thread is
@@ -469,9 +570,8 @@ def plan_large(
             while g < len(groups) or running:
                 while g < len(groups) and len(running) < workers:
                     entry, uavs, nodes = entries[g], groups[g], regions[g]
-                    if not sizes[g]:
+                    if not sizes[g]:  # nothing to search (sectors: no node, its UAVs idle)
                         entry["kept"] = "gb"
-                        kept += 1
                         g += 1
                         continue
                     share: float | None = None
@@ -485,9 +585,12 @@ def plan_large(
                         share = min(share, SLICE_SHARE * left)
                         entry["at"] = round(now - began, 4)  # its slice began (s into the call)
                         if share < MIN_SLICE:
-                            entry["kept"] = "gb"
                             entry["limit"] = 0.0
-                            kept += 1
+                            if sectors:  # GB in the sector: milliseconds, no matrix
+                                sub, ids = _sub_instance(instance, uavs, nodes)
+                                quick = greedy_best(sub, rng=gens[g], time_limit=None, dense=False)
+                                merge(g, quick, ids)
+                            entry["kept"] = "gb"
                             g += 1
                             continue
                         entry["limit"] = round(share, 4)
@@ -506,7 +609,9 @@ def plan_large(
             for future in running:
                 future.cancel()  # the running ones end at their slices' ends
             raise
-    info["kept_gb"] = kept
+    if sectors and floor.better_than(total, objective):  # never below GB's plan
+        tours, info["seed"] = [list(t) for t in gb], "gb"
+    info["kept_gb"] = sum("kept" in e for e in entries)
     info["iterations"] = sum(int(e.get("iterations", 0)) for e in info["regions"])
     if objective == "latency":
         # each region's search ran with objective latency: how many reached its latency
