@@ -19,7 +19,7 @@ enough for them, one per group of UAVs:
    smaller regions when it is short, since a region's set-up is O(m^2) and its slice
    O(m)); a region is its group's sectors (at most ``MAX_REGION`` nodes: those of the
    shortest round trips). Its search starts from nothing (its own seeds: GB, DP, ...);
-   one left without time gets GB in the region. If the union of the regions' tours is
+   the UAVs of one left without time idle. If the union of the regions' tours is
    below GB's plan, GB's plan is the answer (``info["seed"]``).
 3. **Regions from GB's tours** (start nodes elsewhere, e.g. a replan in flight, or
    ``REGIONS`` ``"gb"``): UAVs whose GB tours neighbour (by the angle of the tour's
@@ -584,12 +584,9 @@ def plan_large(
                         share = SLICE_SHARE * pool_left * len(nodes) / max(1, sum(sizes[g:]))
                         share = min(share, SLICE_SHARE * left)
                         entry["at"] = round(now - began, 4)  # its slice began (s into the call)
-                        if share < MIN_SLICE:
+                        if share < MIN_SLICE:  # (sectors: its UAVs idle; GB's plan if
+                            # that leaves the union below it)
                             entry["limit"] = 0.0
-                            if sectors:  # GB in the sector: milliseconds, no matrix
-                                sub, ids = _sub_instance(instance, uavs, nodes)
-                                quick = greedy_best(sub, rng=gens[g], time_limit=None, dense=False)
-                                merge(g, quick, ids)
                             entry["kept"] = "gb"
                             g += 1
                             continue
