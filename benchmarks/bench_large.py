@@ -215,7 +215,8 @@ def report(rows: list[dict], command: str, minutes: float) -> str:
         "(source excluded), 0 if the plan fails `Plan.violations()` or visits a node twice. "
         "Each run in its own process: RSS = its peak `ru_maxrss` (Python, numpy, numba "
         "included); load = 1-minute load average after the run. regions = searched "
-        "regions (kept = regions whose search did not beat GB's tours, or had no time); "
+        "regions (angular sectors from the source, one per UAV, grouped; kept = regions "
+        "not searched for lack of time, or whose search did not beat their tours); "
         "gb in swarm = seconds of the call spent in GB before the regions.",
         "",
         "| field | nodes | UAVs | GB covered (%, s) | limit | swarm covered (%) | swarm / GB "

@@ -513,6 +513,8 @@ def plan_large(
     if gb_out.info and gb_out.info.get("cut_short"):
         info["gb_cut_short"] = True
     shown: list[_Marks] = []
+    # what a region not searched (or not beating its tours) flies: its GB tours or nothing
+    unsearched = "idle" if sectors else "gb"
 
     def show() -> None:
         """Report the best plan so far: the regions' tours or (sectors) GB's, if better."""
@@ -557,7 +559,7 @@ def plan_large(
             )
             show()
         else:
-            entry["kept"] = "gb"
+            entry["kept"] = unsearched
 
     # up to ``workers`` regions at once, each search in its own thread (the kernels release
     # the GIL; every region has its own context); slices are handed out when a thread is
@@ -571,7 +573,7 @@ def plan_large(
                 while g < len(groups) and len(running) < workers:
                     entry, uavs, nodes = entries[g], groups[g], regions[g]
                     if not sizes[g]:  # nothing to search (sectors: no node, its UAVs idle)
-                        entry["kept"] = "gb"
+                        entry["kept"] = unsearched
                         g += 1
                         continue
                     share: float | None = None
@@ -587,7 +589,7 @@ def plan_large(
                         if share < MIN_SLICE:  # (sectors: its UAVs idle; GB's plan if
                             # that leaves the union below it)
                             entry["limit"] = 0.0
-                            entry["kept"] = "gb"
+                            entry["kept"] = unsearched
                             g += 1
                             continue
                         entry["limit"] = round(share, 4)

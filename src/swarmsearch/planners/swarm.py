@@ -206,23 +206,27 @@ phases (0.4 for the coverage phase; makespan probes share the rest).
 Large instances: above :data:`~swarmsearch.planners._swarm_large.LARGE_NODES` (10,000)
 nodes, where n x n matrices would not fit (80 GB at 100,000), the plan is made region by
 region (:mod:`swarmsearch.planners._swarm_large`): GB on the whole instance with the k-d
-tree, every other node to the UAV whose GB tour passes nearest, UAVs with neighbouring
-tours grouped into regions of up to a few thousand nodes, and the dense search above on
-each region, ``workers`` regions at once in threads (one search chain each), on a share
-of the time left; a region keeps its GB tours unless its search beats them, so the plan
-is never below GB's.
-``info["decomposed"]`` is the number of regions, ``info["regions"]`` says per region its
-UAVs (from 1), nodes, time slice, iterations and whether it kept GB's tours. Objectives
+tree (the floor); where every UAV starts at the source, the nodes cut into one angular
+sector per UAV seen from the source (shares by range), neighbouring sectors grouped into
+regions of up to a few thousand nodes (else regions from GB's tours: every other node to
+the UAV whose GB tour passes nearest, UAVs with neighbouring tours grouped); the dense
+search above on each region, ``workers`` regions at once in threads (one search chain
+each), on a share of the time left; GB's plan if the regions' union is below it, so the
+plan is never below GB's.
+``info["decomposed"]`` is the number of regions, ``info["regions_from"]`` how they were
+drawn (``"sectors"`` or ``"gb"``), ``info["regions"]`` says per region its UAVs (from 1),
+nodes, time slice, iterations and whether it was searched. Objectives
 ``coverage`` and ``latency`` (each region searched with it); the cover-all ones raise
 :class:`~swarmsearch.errors.UnsupportedError` there. The registry takes up to
 :data:`~swarmsearch.planners._swarm_large.MAX_NODES` (100,000) nodes. Measured
 (``benchmarks/bench_large.py``, 50 UAVs, source at a corner, GB covering 37-70 %, two
-regions at once on a quiet 2-core machine, load 1.5-2; ``benchmarks/results/large.md``):
-swarm / GB coverage 1.34 and 1.33 (uniform, clustered) at 20,000 nodes @30 s; 1.20 /
-1.22 (uniform @30 / 60 s) and 1.17 / 1.20 (clustered) at 50,000; 1.16 / 1.18 / 1.18
-(uniform @30 / 60 / 120 s) and 1.12 / 1.12 / 1.13 (clustered) at 100,000, where GB takes
-0.3 s. Every plan feasible, every call within its limit (wall / limit <= 0.988), peak RSS
-0.46 GiB.
+regions at once on a 2-core machine shared with one other job, load 2.3-2.9;
+``benchmarks/results/large.md``): swarm / GB coverage 1.42 and 2.10 (uniform, clustered)
+at 20,000 nodes @30 s; 1.46 / 1.47 (uniform @30 / 60 s) and 1.55 / 1.55 (clustered) at
+50,000; 1.36 / 1.37 / 1.38 (uniform @30 / 60 / 120 s) and 1.42 / 1.42 / 1.42 (clustered,
+98.6-98.9 % of the nodes) at 100,000, where GB takes 0.3 s. Every plan feasible, every
+call within its limit (wall / limit <= 0.988), peak RSS 0.29 GiB. With an airspace
+(8 no-fly zones) at 100,000 nodes GB on the k-d tree took 28 of 30 s: the plan is GB's.
 
 Determinism: with ``iterations`` the search runs exactly that many iterations (per search
 phase and chain) in fixed batches whose random seeds come from ``rng``, and the chains
