@@ -60,7 +60,8 @@ def test_the_quick_run_checks_every_plan_and_its_figures_are_the_tours(quick):
         if r[swarm + "_set_up"]:
             assert "too short" in r[swarm + "_set_up"] and r[swarm + "_iterations"] == "0"
         else:
-            assert int(r[swarm + "_iterations"]) >= 0 and float(r[swarm + "_first_s"]) > 0
+            # (region by region the first best-so-far is GB's plan, a few ms in: 0.0 s)
+            assert int(r[swarm + "_iterations"]) >= 0 and float(r[swarm + "_first_s"]) >= 0
 
 
 def test_the_quick_report_states_the_target_and_the_checks(quick):

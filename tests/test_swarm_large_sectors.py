@@ -162,3 +162,35 @@ def test_start_nodes_off_the_source_keep_gb_tour_regions(small_threshold):
     p = swarmsearch.plan(inst, "swarm", rng=0, iterations=10, objective="coverage")
     assert p.info["regions_from"] == "gb"
     assert p.is_feasible()
+
+
+def test_mid_sizes_decompose_only_into_two_sectors_or_more(monkeypatch):
+    monkeypatch.setattr(large, "SECTOR_NODES", 300)
+    monkeypatch.setattr(large, "REGION_TARGET", 600)  # with a limit: 100-600 nodes a region
+    inst = _field("uniform", 500, 6, 0.5, 0)
+    rate = large.REGION_RATE
+    assert large.decomposes(inst, "coverage", 200 * 500 / rate, None)  # target 200 nodes
+    assert large.decomposes(inst, "latency", 200 * 500 / rate, None)
+    assert not large.decomposes(inst, "coverage", 600 * 500 / rate, None)  # one region
+    assert not large.decomposes(inst, "coverage", None, 10)  # target 600 with iterations
+    assert not large.decomposes(inst, "total-time", 1e-3, None)  # cover-all: dense
+    assert not large.decomposes(inst, "makespan", 1e-3, None)
+    assert not large.decomposes(inst.replace(starts=[0, 0, 7, 0, 0, 0]), "coverage", 1e-3, None)
+    small = _field("uniform", 299, 6, 0.5, 0)
+    assert not large.decomposes(small, "coverage", 1e-3, None)
+    monkeypatch.setattr(large, "REGION_TARGET", 120)
+    assert large.decomposes(inst, "coverage", None, 10)
+
+
+def test_a_mid_size_plan_by_sectors_is_feasible_and_above_gb(monkeypatch):
+    monkeypatch.setattr(large, "SECTOR_NODES", 300)
+    monkeypatch.setattr(large, "REGION_TARGET", 120)
+    inst = _field("uniform", 900, 12, 0.5, 11)
+    gb = swarmsearch.plan(inst, "gb")
+    p = swarmsearch.plan(inst, "swarm", rng=0, iterations=20, objective="coverage")
+    assert p.info["regions_from"] == "sectors" and p.info["decomposed"] >= 2
+    assert _check(inst, p.tours) > len(gb.visited) - 1
+    dense = swarmsearch.plan(
+        inst, "swarm", rng=0, iterations=20, objective="total-time", fallback=True
+    )
+    assert "regions_from" not in dense.info

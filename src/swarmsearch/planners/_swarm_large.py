@@ -125,6 +125,18 @@ MAX_REGION, EXTRA = 6000, 1.0
 #: built from them is scattered; a sector is compact, and in it GB or DP already makes a
 #: petal the search polishes.
 REGIONS = "sectors"
+#: From SECTOR_NODES nodes up to LARGE_NODES, where every UAV starts at the source and
+#: the objective is coverage or latency, swarm decomposes too whenever the regions'
+#: target size (from the limit, as below, before GB) is under the node count, i.e. it
+#: would make two sectors' regions or more (:func:`decomposes`). Measured, one run each,
+#: sectors against the dense search (bench_scale's fields, load ~2.5): @3 s 2,000 nodes
+#: and 4 UAVs (two regions) uniform 1,235 / 1,225, gauss 1,249 / 1,216, holes 1,282 /
+#: 1,236, corridor-S 1,383 / 1,257; @10 s uniform 5,000 (6 UAVs) 3,065 / 2,927, gauss
+#: 5,000 3,385 / 3,251, uniform 10,000 (10 UAVs) 6,499 / 6,024; @30 s uniform 5,000
+#: 3,040 / 2,997, uniform 10,000 6,569 / 6,193, gauss 10,000 6,515 / 6,333. One region
+#: (2,000 nodes @30 s) is the dense search on fewer nodes: level (1,271 / 1,255, 1,303 /
+#: 1,292), so the dense search stays there.
+SECTOR_NODES = 2000
 #: How the nodes off the GB tours are shared: to the UAV whose tour passes nearest
 #: ("nearest"), or to the group whose angular sector holds them ("angle").
 ASSIGN = "angle"
@@ -152,6 +164,30 @@ def check_objective(instance: Instance, objective: str) -> None:
             f"{instance.n}: use objective {' or '.join(LARGE_OBJECTIVES)} (searched "
             "region by region)"
         )
+
+
+def decomposes(
+    instance: Instance, objective: str, time_limit: float | None, iterations: int | None
+) -> bool:
+    """Whether ``swarm`` plans ``instance`` region by region (:func:`plan_large`): above
+    :data:`LARGE_NODES` nodes always; from :data:`SECTOR_NODES` on with every UAV at the
+    source, objective coverage or latency, and a target region size below the node count
+    (two regions or more)."""
+    if instance.n > LARGE_NODES:
+        return True
+    if (
+        REGIONS != "sectors"
+        or instance.n < SECTOR_NODES
+        or objective not in LARGE_OBJECTIVES
+        or any(v != instance.source for v in instance.starts)
+    ):
+        return False
+    target = REGION_TARGET
+    if time_limit is not None and iterations is None:
+        target = int(
+            np.clip(REGION_RATE * time_limit / instance.n, REGION_TARGET // 6, REGION_TARGET)
+        )
+    return target < instance.n
 
 
 @dataclasses.dataclass

@@ -212,7 +212,11 @@ regions of up to a few thousand nodes (else regions from GB's tours: every other
 the UAV whose GB tour passes nearest, UAVs with neighbouring tours grouped); the dense
 search above on each region, ``workers`` regions at once in threads (one search chain
 each), on a share of the time left; GB's plan if the regions' union is below it, so the
-plan is never below GB's.
+plan is never below GB's. From :data:`~swarmsearch.planners._swarm_large.SECTOR_NODES`
+(2,000) nodes on, with every UAV at the source and objective ``coverage`` or ``latency``,
+the plan is made by sectors too whenever the limit makes regions smaller than the
+instance (:func:`~swarmsearch.planners._swarm_large.decomposes`: e.g. 5,000 nodes @10 s,
+10,000 @30 s): measured ahead of the dense search by 1-8 %.
 ``info["decomposed"]`` is the number of regions, ``info["regions_from"]`` how they were
 drawn (``"sectors"`` or ``"gb"``), ``info["regions"]`` says per region its UAVs (from 1),
 nodes, time slice, iterations and whether it was searched. Objectives
@@ -1509,7 +1513,7 @@ def swarm(
     large.check_objective(instance, objective)
     compile_info = _ensure_compiled()
     run = _Run(began, time_limit, progress, counted=iterations is not None, workers=int(workers))
-    if instance.n > large.LARGE_NODES:
+    if large.decomposes(instance, objective, time_limit, iterations):
         out = _solve_large(instance, rng, run, objective, iterations)
     else:
         out = _solve(instance, rng, run, objective, iterations, bool(fallback))
