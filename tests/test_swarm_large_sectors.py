@@ -194,3 +194,31 @@ def test_a_mid_size_plan_by_sectors_is_feasible_and_above_gb(monkeypatch):
         inst, "swarm", rng=0, iterations=20, objective="total-time", fallback=True
     )
     assert "regions_from" not in dense.info
+
+
+@pytest.mark.parametrize("limit", [0.02, 0.05, 0.2, 10.0])
+def test_gb_gets_most_of_a_short_limit(monkeypatch, small_threshold, limit):
+    # the time kept back for putting the plan together is at most a fifth of the limit
+    # (a fixed 0.05 s cut GB short at once under a 0.05 s limit: a plan of no tour)
+    calls: list[float] = []
+    real = large.greedy_best
+
+    def spy(*args, **kwargs):
+        calls.append(kwargs["deadline"])
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(large, "greedy_best", spy)
+    inst = _field("uniform", 500, 6, 0.5, 0)
+    began = time.perf_counter()
+    out = large.plan_large(
+        inst,
+        np.random.default_rng(0),
+        began=began,
+        time_limit=limit,
+        objective="coverage",
+        iterations=None,
+        solve=_idle,
+        weights=swarm._node_weights(inst, every_node=False),
+    )
+    assert calls[0] >= began + 0.8 * limit - 1e-9 and calls[0] <= began + limit
+    assert out.info["seed"] == "gb" or out.info.get("gb_cut_short")

@@ -146,9 +146,10 @@ SLICE_SHARE, MIN_SLICE = 0.92, 0.02
 #: Region searches run at once, each in its own thread (the numba kernels release the GIL;
 #: every region has its own context and generator).
 WORKERS = 2
-#: Seconds (or a share of the limit, whichever is larger) kept back for putting the plan
-#: together after the last region.
-FINISH_SECONDS, FINISH_SHARE = 0.05, 0.01
+#: Seconds (or a share of the limit, whichever is larger, but at most FINISH_CAP of the
+#: limit) kept back for putting the plan together after the last region (with 0.05 s
+#: whatever the limit, a call given 0.05 s cut GB short at once and returned no tour).
+FINISH_SECONDS, FINISH_SHARE, FINISH_CAP = 0.05, 0.01, 0.2
 
 #: ``solve(sub_instance, rng, time_limit, objective, iterations) -> Output``: the dense
 #: search on one region (its own clock starts when it is called).
@@ -477,7 +478,7 @@ def plan_large(
     timed = time_limit is not None and iterations is None
     limit = float(time_limit) if time_limit is not None else 0.0
     end = began + limit
-    finish = max(FINISH_SECONDS, FINISH_SHARE * limit)
+    finish = min(max(FINISH_SECONDS, FINISH_SHARE * limit), FINISH_CAP * limit)
     # GB is the floor: it may take the whole limit (only then are its tours cut short)
     gb_deadline = end - finish if timed else None
     gb_out = greedy_best(instance, rng=rng, time_limit=None, dense=False, deadline=gb_deadline)
