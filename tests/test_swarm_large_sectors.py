@@ -178,6 +178,8 @@ def test_mid_sizes_decompose_only_into_two_sectors_or_more(monkeypatch):
     assert not large.decomposes(inst.replace(starts=[0, 0, 7, 0, 0, 0]), "coverage", 1e-3, None)
     small = _field("uniform", 299, 6, 0.5, 0)
     assert not large.decomposes(small, "coverage", 1e-3, None)
+    alone = _field("uniform", 500, 1, 0.5, 0)
+    assert not large.decomposes(alone, "coverage", 1e-3, None)
     monkeypatch.setattr(large, "REGION_TARGET", 120)
     assert large.decomposes(inst, "coverage", None, 10)
 

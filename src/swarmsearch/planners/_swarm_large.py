@@ -171,14 +171,15 @@ def decomposes(
     instance: Instance, objective: str, time_limit: float | None, iterations: int | None
 ) -> bool:
     """Whether ``swarm`` plans ``instance`` region by region (:func:`plan_large`): above
-    :data:`LARGE_NODES` nodes always; from :data:`SECTOR_NODES` on with every UAV at the
-    source, objective coverage or latency, and a target region size below the node count
-    (two regions or more)."""
+    :data:`LARGE_NODES` nodes always; from :data:`SECTOR_NODES` on with two UAVs or more,
+    every one at the source, objective coverage or latency, and a target region size below
+    the node count (two regions or more)."""
     if instance.n > LARGE_NODES:
         return True
     if (
         REGIONS != "sectors"
         or instance.n < SECTOR_NODES
+        or instance.n_uavs < 2  # one sector: the dense search itself
         or objective not in LARGE_OBJECTIVES
         or any(v != instance.source for v in instance.starts)
     ):
