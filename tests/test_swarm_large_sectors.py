@@ -224,3 +224,40 @@ def test_gb_gets_most_of_a_short_limit(monkeypatch, small_threshold, limit):
     )
     assert calls[0] >= began + 0.8 * limit - 1e-9 and calls[0] <= began + limit
     assert out.info["seed"] == "gb" or out.info.get("gb_cut_short")
+
+
+def test_a_sector_far_larger_than_its_tours_is_cut_to_the_nearest_nodes(small_threshold):
+    # two UAVs of short range on 3,000 nodes: GB visits ~200, a sector holds ~1,100
+    inst = _field("uniform", 3000, 2, 0.1, 21)
+    weights = swarm._node_weights(inst, every_node=False)
+    parts, trip = large._sectors(inst, weights)
+    gb = swarmsearch.plan(inst, "gb")
+    seen: list[np.ndarray] = []
+
+    def spy(sub, gen, limit, goal, count):
+        seen.append(np.asarray(sub.coords))
+        return _idle(sub, gen, limit, goal, count)
+
+    large.plan_large(
+        inst,
+        np.random.default_rng(0),
+        began=time.perf_counter(),
+        time_limit=None,
+        objective="coverage",
+        iterations=3,
+        solve=spy,
+        weights=weights,
+        group=1,
+    )
+    visits = len(gb.visited) - 1
+    cap = int(large.REGION_CAP * large.REGION_TARGET)
+    assert len(seen) == 2 and all(len(p) > 3 * max(cap, visits) for p in parts)
+    for k, coords in enumerate(seen):
+        keep = max(cap, int(large.SECTOR_TRIM * visits / 2))  # equal ranges: half each
+        assert len(coords) - 1 == keep  # the source and the region's nodes
+        # the nodes kept are those of the shortest round trips in the sector
+        held = {tuple(c) for c in coords[1:].tolist()}
+        inside = [v for v in parts[k].tolist() if tuple(inst.coords[v].tolist()) in held]
+        dropped = [v for v in parts[k].tolist() if tuple(inst.coords[v].tolist()) not in held]
+        assert len(inside) == keep
+        assert max(trip[inside]) <= min(trip[dropped])

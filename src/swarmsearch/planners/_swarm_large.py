@@ -17,10 +17,11 @@ enough for them, one per group of UAVs:
    of neighbouring sectors are grouped while their nodes stay within a target size
    (``REGION_TARGET`` with ``iterations``, else from the time per node, ``REGION_RATE``:
    smaller regions when it is short, since a region's set-up is O(m^2) and its slice
-   O(m)); a region is its group's sectors (at most ``MAX_REGION`` nodes: those of the
-   shortest round trips). Its search starts from nothing (its own seeds: GB, DP, ...);
-   the UAVs of one left without time idle. If the union of the regions' tours is
-   below GB's plan, GB's plan is the answer (``info["seed"]``).
+   O(m)); a region is its group's sectors, cut to the nodes of the shortest round trips
+   where it holds more than ``MAX_REGION`` or ``SECTOR_TRIM`` x its UAVs' share of GB's
+   visits (and ``REGION_CAP`` x the target). Its search starts from nothing (its own
+   seeds: GB, DP, ...); the UAVs of one left without time idle. If the union of the
+   regions' tours is below GB's plan, GB's plan is the answer (``info["seed"]``).
 3. **Regions from GB's tours** (start nodes elsewhere, e.g. a replan in flight, or
    ``REGIONS`` ``"gb"``): UAVs whose GB tours neighbour (by the angle of the tour's
    centroid from the source) are grouped within the target size. Every node on a GB
@@ -137,6 +138,15 @@ REGIONS = "sectors"
 #: (2,000 nodes @30 s) is the dense search on fewer nodes: level (1,271 / 1,255, 1,303 /
 #: 1,292), so the dense search stays there.
 SECTOR_NODES = 2000
+#: A sector region holds at most SECTOR_TRIM x its UAVs' share (by range) of the nodes GB
+#: visits, or REGION_CAP x the target, whichever is more (the nodes of the shortest round
+#: trips; ``None``: no cut): with few UAVs on many nodes a sector is far larger than a
+#: tour, and its set-up, O(m^2), took the slice (bench_clock's field of 10,000 nodes and 3
+#: UAVs @1 s: the regions fell back to GB). Measured, 3 x 3 km fields of 5,000 / 10,000
+#: nodes, 3 / 6 UAVs, @1 / 3 s, seeds 0-1 (12 calls, load ~2.5): 36,227 -> 37,002 points
+#: in all, 9 calls up (10,000 nodes, 3 UAVs @1 s: 2,236 -> 2,490, 2,262 -> 2,513), 2 down
+#: (-23, -6). At 20,000-100,000 nodes and 50 UAVs nothing is cut.
+SECTOR_TRIM: float | None = 2.0
 #: How the nodes off the GB tours are shared: to the UAV whose tour passes nearest
 #: ("nearest"), or to the group whose angular sector holds them ("angle").
 ASSIGN = "angle"
@@ -342,6 +352,16 @@ def _pack(order: list[int], count: list[int], size: int | None, target: int) -> 
     return groups
 
 
+def _ranges(instance: Instance) -> list[float]:
+    """Each UAV's range: budget x airspeed (m)."""
+    return [b * v for b, v in zip(instance.budgets, instance.speeds, strict=True)]
+
+
+def floor_count(tours: list[list[int]]) -> int:
+    """Nodes the tours visit (without their ends)."""
+    return sum(max(0, len(t) - 2) for t in tours)
+
+
 def _sectors(instance: Instance, weights: np.ndarray) -> tuple[list[np.ndarray], np.ndarray]:
     """Every node that counts in one angular sector per UAV, seen from the source.
 
@@ -352,7 +372,7 @@ def _sectors(instance: Instance, weights: np.ndarray) -> tuple[list[np.ndarray],
     its UAV can reach and fly home from (the flight model's leg times, the waypoint time).
     Returns the sectors and each node's round trip (``inf`` where nobody takes it).
     """
-    s, n_k = instance.source, instance.n_uavs
+    s = instance.source
     counts = weights > 0
     counts[s] = False
     counts[list(instance.starts)] = False
@@ -364,7 +384,7 @@ def _sectors(instance: Instance, weights: np.ndarray) -> tuple[list[np.ndarray],
     if len(nodes) > 1:
         gaps = np.diff(angle, append=angle[0] + 2.0 * np.pi)
         nodes = np.roll(nodes, -((int(np.argmax(gaps)) + 1) % len(nodes)))
-    reach = np.array([instance.budgets[k] * instance.speeds[k] for k in range(n_k)])
+    reach = np.array(_ranges(instance))
     cuts = np.round(np.cumsum(reach)[:-1] / reach.sum() * len(nodes)).astype(np.intp)
     trip = np.full(instance.n, np.inf)
     out = []
@@ -505,13 +525,21 @@ def plan_large(
         left = end - finish - time.perf_counter()
         target = int(np.clip(REGION_RATE * left / assigned, REGION_TARGET // 6, REGION_TARGET))
     size = GROUP if group is None else group
+    cap = int(REGION_CAP * target)
     if sectors:
         groups = _pack(list(range(n_uavs)), count, size, target)
         regions = []
+        # a sector far larger than what its UAVs can visit (few UAVs, many nodes) is cut to
+        # SECTOR_TRIM x their share of GB's visits, the nodes of the shortest round trips
+        per_range = floor_count(gb) / max(1e-9, sum(_ranges(instance)))
         for uavs in groups:
             nodes = np.concatenate([parts[k] for k in uavs])
-            if len(nodes) > MAX_REGION:  # the nodes of the shortest round trips
-                nodes = nodes[np.argsort(trip[nodes], kind="stable")[:MAX_REGION]]
+            keep = MAX_REGION
+            if SECTOR_TRIM is not None:
+                share = per_range * sum(_ranges(instance)[k] for k in uavs)
+                keep = min(keep, max(cap, int(SECTOR_TRIM * share)))
+            if len(nodes) > keep:
+                nodes = nodes[np.argsort(trip[nodes], kind="stable")[:keep]]
             regions.append(np.sort(nodes))
         tours = [[instance.starts[k], src] for k in range(n_uavs)]  # none flies yet
         total = _Marks(0.0, 0.0, 0.0)
@@ -520,7 +548,7 @@ def plan_large(
         groups = _groups(instance, gb, owner, size, target)
         if ASSIGN == "angle":
             owner = _by_angle(instance, gb, groups, owner, near)
-        regions = _regions(owner, near, groups, int(REGION_CAP * target))
+        regions = _regions(owner, near, groups, cap)
         tours = [list(t) for t in gb]
         total = floor
         # the regions with the fewest nodes off their GB tours first: they are the likeliest
