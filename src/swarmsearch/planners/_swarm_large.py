@@ -536,8 +536,8 @@ def plan_large(
             nodes = np.concatenate([parts[k] for k in uavs])
             keep = MAX_REGION
             if SECTOR_TRIM is not None:
-                share = per_range * sum(_ranges(instance)[k] for k in uavs)
-                keep = min(keep, max(cap, int(SECTOR_TRIM * share)))
+                visits = per_range * sum(_ranges(instance)[k] for k in uavs)
+                keep = min(keep, max(cap, int(SECTOR_TRIM * visits)))
             if len(nodes) > keep:
                 nodes = nodes[np.argsort(trip[nodes], kind="stable")[:keep]]
             regions.append(np.sort(nodes))
