@@ -124,7 +124,9 @@ MAX_REGION, EXTRA = 6000, 1.0
 #: (1.336), clustered 2.082 (1.328). GB's 50 tours from one source interleave (they all
 #: take the nearest node left, first near the source, then wherever it is), so a region
 #: built from them is scattered; a sector is compact, and in it GB or DP already makes a
-#: petal the search polishes.
+#: petal the search polishes. Not always ahead with small regions: on a field of 6 tight
+#: clusters, 800 nodes and 10 UAVs, regions of ~120 nodes (``tests``), GB's tours gave
+#: 250 and sectors 244 (sectors cut each cluster between several UAVs).
 REGIONS = "sectors"
 #: From SECTOR_NODES nodes up to LARGE_NODES, where every UAV starts at the source and
 #: the objective is coverage or latency, swarm decomposes too whenever the regions'
