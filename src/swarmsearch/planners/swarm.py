@@ -107,7 +107,7 @@ Design
    new best (seconds since the call began; latency as below, in the planner's view), and
    the ``progress`` option, a callable, is called with the same three numbers.
 5. **Neighbour lists.** Every move joins a node to one of its ``k`` nearest neighbours (k
-   = 20; 60 up to 200 nodes; by the round-trip cost ``c(i, j) + c(j, i)`` of the first UAV
+   = 20; 30 up to 200 nodes; by the round-trip cost ``c(i, j) + c(j, i)`` of the first UAV
    class), and every move is evaluated in O(1) from prefix times, so a pass costs O(n k). Up
    to ``GRANULAR_NODES`` (1,000) nodes so does an iteration: recreate, the replace move and
    the 2-for-1 exchange look at every unvisited node. Above, they look only at the unvisited
@@ -259,8 +259,12 @@ logger = logging.getLogger("swarmsearch")
 
 OBJECTIVES = ("latency", "coverage", "total-time", "makespan")
 
-#: Neighbour-list length, and on instances of at most ``INSERTION_SEED_NODES`` nodes.
-NEIGHBOURS, SMALL_NEIGHBOURS = 20, 60
+#: Neighbour-list length, and on instances of at most ``INSERTION_SEED_NODES`` nodes (30: 60
+#: before made an iteration on TOP's 100-node set 4 three times as slow for about the same
+#: plan per iteration: TOP sets 4-6, 18 instances x 2 seeds, 1,500 iterations, total score
+#: 36,860 with 60, 36,892 with 30, 36,848 with 20; at 5 s, 1,915 / 4,081 / 6,384 iterations
+#: and a mean gap of 0.553 / 0.280 / 0.303 %; issue 14, ``benchmarks/results/top.md``).
+NEIGHBOURS, SMALL_NEIGHBOURS = 20, 30
 #: Equal scores on more than KICK_NODES nodes (:func:`_large_even`): neighbour lists of
 #: LARGE_NEIGHBOURS, and the restart is the kick of clustered fields (issue 14,
 #: ``benchmarks/bench_scale.py``: an iteration cost O(n k) there before the granular
