@@ -135,21 +135,25 @@ def _idle(sub, gen, limit, goal, count):
     return Output([[sub.starts[k], sub.source] for k in range(sub.n_uavs)], {"iterations": 0})
 
 
-def test_a_sector_plan_below_gb_gives_way_to_gb(small_threshold):
-    inst = _field("uniform", 500, 6, 0.5, 0)
-    weights = swarm._node_weights(inst, every_node=False)
-    seen: list[tuple[float, float]] = []
-    out = large.plan_large(
+def _plan_large(inst, solve, *, began=None, time_limit=None, iterations=5, **kw):
+    """:func:`large.plan_large` with objective coverage and region searches ``solve``."""
+    return large.plan_large(
         inst,
         np.random.default_rng(0),
-        began=time.perf_counter(),
-        time_limit=None,
+        began=time.perf_counter() if began is None else began,
+        time_limit=time_limit,
         objective="coverage",
-        iterations=5,
-        solve=_idle,
-        weights=weights,
-        record=lambda score, arrival: seen.append((score, arrival)),
+        iterations=iterations,
+        solve=solve,
+        weights=swarm._node_weights(inst, every_node=False),
+        **kw,
     )
+
+
+def test_a_sector_plan_below_gb_gives_way_to_gb(small_threshold):
+    inst = _field("uniform", 500, 6, 0.5, 0)
+    seen: list[tuple[float, float]] = []
+    out = _plan_large(inst, _idle, record=lambda score, arrival: seen.append((score, arrival)))
     gb = swarmsearch.plan(inst, "gb")
     assert out.info["regions_from"] == "sectors" and out.info["seed"] == "gb"
     assert [list(t) for t in out.tours] == [list(t) for t in gb.tours]
@@ -212,16 +216,7 @@ def test_gb_gets_most_of_a_short_limit(monkeypatch, small_threshold, limit):
     monkeypatch.setattr(large, "greedy_best", spy)
     inst = _field("uniform", 500, 6, 0.5, 0)
     began = time.perf_counter()
-    out = large.plan_large(
-        inst,
-        np.random.default_rng(0),
-        began=began,
-        time_limit=limit,
-        objective="coverage",
-        iterations=None,
-        solve=_idle,
-        weights=swarm._node_weights(inst, every_node=False),
-    )
+    out = _plan_large(inst, _idle, began=began, time_limit=limit, iterations=None)
     assert calls[0] >= began + 0.8 * limit - 1e-9 and calls[0] <= began + limit
     assert out.info["seed"] == "gb" or out.info.get("gb_cut_short")
 
@@ -238,17 +233,7 @@ def test_a_sector_far_larger_than_its_tours_is_cut_to_the_nearest_nodes(small_th
         seen.append(np.asarray(sub.coords))
         return _idle(sub, gen, limit, goal, count)
 
-    large.plan_large(
-        inst,
-        np.random.default_rng(0),
-        began=time.perf_counter(),
-        time_limit=None,
-        objective="coverage",
-        iterations=3,
-        solve=spy,
-        weights=weights,
-        group=1,
-    )
+    _plan_large(inst, spy, iterations=3, group=1)
     visits = len(gb.visited) - 1
     cap = int(large.REGION_CAP * large.REGION_TARGET)
     assert len(seen) == 2 and all(len(p) > 3 * max(cap, visits) for p in parts)
