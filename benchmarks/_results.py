@@ -26,6 +26,15 @@ RESULTS = Path(__file__).resolve().parent / "results"
 NOTES = "<!-- notes: written by hand, kept when the benchmark regenerates this file -->"
 
 
+def new_parser(doc: str, quick_help: str) -> argparse.ArgumentParser:
+    """A benchmark's parser: described by ``doc``'s first line, with ``--quick`` (what
+    ``quick_help`` says), ``--only``, ``--write`` and ``--out``."""
+    parser = argparse.ArgumentParser(description=doc.splitlines()[0])
+    add_selection_options(parser, quick_help)
+    add_options(parser)
+    return parser
+
+
 def add_options(parser: argparse.ArgumentParser) -> None:
     """Add ``--write`` and ``--out DIR``."""
     where = parser.add_mutually_exclusive_group()
@@ -139,6 +148,18 @@ def selected(
     if unknown:
         parser.error(f"--only: unknown instance {unknown[0]} (known: {', '.join(known)})")
     return list(args.only or (quick if args.quick else known))
+
+
+def selected_run(
+    parser: argparse.ArgumentParser,
+    args: argparse.Namespace,
+    known: Sequence[str],
+    quick: Sequence[str],
+) -> tuple[list[str], Path]:
+    """The instances this run plans (:func:`selected`) and the folder it writes to
+    (:func:`output_dir`, refusing ``--write`` for a partial run)."""
+    names = selected(parser, args, known, quick)
+    return names, output_dir(parser, args, selection_flags(args))
 
 
 def selection_flags(args: argparse.Namespace) -> list[str]:

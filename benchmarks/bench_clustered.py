@@ -22,16 +22,14 @@ DIR``; ``--write`` replaces the committed ones (a full run only)::
 
 from __future__ import annotations
 
-import argparse
 import os
 
 import numpy as np
 
 from _results import (
     add_limit_options,
-    add_options,
-    add_selection_options,
     checked_limits,
+    new_parser,
     output_dir,
     partial_flags,
     selected,
@@ -198,10 +196,8 @@ def table(rows: list[dict], limits: tuple[float, ...], pyvrp_limit: float) -> st
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    add_selection_options(parser, f"only {', '.join(QUICK)}")
+    parser = new_parser(__doc__, f"only {', '.join(QUICK)}")
     add_limit_options(parser, SWARM_LIMITS, PYVRP_LIMIT)
-    add_options(parser)
     args = parser.parse_args()
     names = selected(parser, args, [i[0] for i in INSTANCES], QUICK)
     limits = checked_limits(parser, args)

@@ -23,23 +23,12 @@ Writes ``hard.md`` and ``hard.csv`` into a new temporary folder or ``--out DIR``
 
 from __future__ import annotations
 
-import argparse
 import os
 from statistics import mean
 
 import numpy as np
 
-from _results import (
-    add_options,
-    add_selection_options,
-    output_dir,
-    run_cells,
-    run_heads,
-    selected,
-    selection_flags,
-    write_csv,
-    write_text,
-)
+from _results import new_parser, run_cells, run_heads, selected_run, write_csv, write_text
 from bench_clustered import nn_tour_length  # one nearest-neighbour tour for both benchmarks
 from swarmsearch.instance import Instance
 from swarmsearch.planners import plan
@@ -218,12 +207,9 @@ def table(rows: list[dict]) -> str:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    add_selection_options(parser, f"only {', '.join(QUICK)}")
-    add_options(parser)
+    parser = new_parser(__doc__, f"only {', '.join(QUICK)}")
     args = parser.parse_args()
-    names = selected(parser, args, [i[0] for i in INSTANCES], QUICK)
-    out = output_dir(parser, args, selection_flags(args))
+    names, out = selected_run(parser, args, [i[0] for i in INSTANCES], QUICK)
     rows = run(names)
     write_csv(out, "hard.csv", rows)
     write_text(out, "hard.md", table(rows))

@@ -26,7 +26,6 @@ its instance's digest, to be re-checked) into a new temporary folder or ``--out 
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 from collections.abc import Callable
@@ -34,17 +33,7 @@ from statistics import mean
 
 import numpy as np
 
-from _results import (
-    add_options,
-    add_selection_options,
-    output_dir,
-    run_cells,
-    run_heads,
-    selected,
-    selection_flags,
-    write_csv,
-    write_text,
-)
+from _results import new_parser, run_cells, run_heads, selected_run, write_csv, write_text
 from bench_clustered import nn_tour_length
 from swarmsearch.atomic import write_text_atomic
 from swarmsearch.instance import Instance
@@ -239,12 +228,9 @@ def table(rows: list[dict], runs: list[tuple[str, float]]) -> str:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    add_selection_options(parser, f"only {', '.join(QUICK)}, and PyVRP@1 s against swarm@1 s")
-    add_options(parser)
+    parser = new_parser(__doc__, f"only {', '.join(QUICK)}, and PyVRP@1 s against swarm@1 s")
     args = parser.parse_args()
-    names = selected(parser, args, [i[0] for i in INSTANCES], QUICK)
-    out = output_dir(parser, args, selection_flags(args))
+    names, out = selected_run(parser, args, [i[0] for i in INSTANCES], QUICK)
     runs = QUICK_RUNS if args.quick else RUNS
     rows, tours = run(names, runs)
     write_csv(out, "heldout.csv", rows)

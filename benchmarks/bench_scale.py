@@ -32,7 +32,6 @@ committed ones (a full run only). ``--quick`` plans one 2,000-node field at 2 s:
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import resource
@@ -41,9 +40,8 @@ from typing import Any
 
 from _results import (
     add_limit_options,
-    add_options,
-    add_selection_options,
     checked_limits,
+    new_parser,
     output_dir,
     partial_flags,
     run_cells,
@@ -201,9 +199,7 @@ def table(rows: list[dict], limits: tuple[float, ...], pyvrp_limit: float) -> st
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    add_selection_options(parser, f"only {', '.join(QUICK)}, at {QUICK_LIMIT:g} s")
-    add_options(parser)
+    parser = new_parser(__doc__, f"only {', '.join(QUICK)}, at {QUICK_LIMIT:g} s")
     add_limit_options(parser, SWARM_LIMITS, PYVRP_LIMIT)
     args = parser.parse_args()
     limits = checked_limits(parser, args)

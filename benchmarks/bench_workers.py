@@ -27,14 +27,12 @@ only)::
 
 from __future__ import annotations
 
-import argparse
 import os
 import time
 from statistics import mean
 
 from _results import (
-    add_options,
-    add_selection_options,
+    new_parser,
     output_dir,
     selected,
     selection_flags,
@@ -169,9 +167,7 @@ def table(rows: list[dict], limit: float, iterations: int) -> str:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    add_selection_options(parser, f"only {', '.join(QUICK)}, @0.3 s, 1 seed, 16 iterations")
-    add_options(parser)
+    parser = new_parser(__doc__, f"only {', '.join(QUICK)}, @0.3 s, 1 seed, 16 iterations")
     parser.add_argument("--limit", type=float, default=LIMIT, help="seconds per timed call")
     parser.add_argument("--seeds", type=int, default=SEEDS, help="seeds of the timed part")
     parser.add_argument("--iterations", type=int, default=ITERATIONS, help="per chain (fixed)")
