@@ -726,7 +726,6 @@ def insert_all(st, pb, noise, ratio_eps, alpha=1.0, lat=0.0):
     added = np.zeros(m)
     where = np.full(m, -1, dtype=np.int64)
     at = np.full(m, -1, dtype=np.int64)
-    near = np.zeros(n, dtype=np.bool_)
     tours, lens, times, pos = st[0], st[1], st[2], st[5]
     cost, budgets, starts, s, cls = pb[0], pb[1], pb[4], pb[5], pb[8]
     clock = pb[10]
@@ -743,9 +742,16 @@ def insert_all(st, pb, noise, ratio_eps, alpha=1.0, lat=0.0):
         if out_of_time(clock, 1.0):
             return 0
     count = 0
+    # the nodes listing each node (a reverse map of the m lists, built at the first pick
+    # that inserts: most calls of the local search insert nothing): an insertion between
+    # a and b re-prices the nodes that list a, u or b from their reverse lists, where a
+    # scan of every list per pick was ~60 % of the recreate step on 600 nodes
+    lptr = np.zeros(0, dtype=np.int64)
+    lidx = np.zeros(0, dtype=np.int64)
+    redo = np.zeros(m, dtype=np.bool_)
     while True:
-        # a pick scans the m nodes, and re-prices after it look at their neighbour lists
-        if out_of_time(clock, m * (1.0 + nb.shape[1] / 16.0) / 8.0):
+        # a pick scans the m nodes, and the re-prices after it their reverse lists
+        if out_of_time(clock, m / 8.0 + 1.0):
             return count
         best_r, best_idx = -1.0, -1
         for idx in range(m):
@@ -762,34 +768,56 @@ def insert_all(st, pb, noise, ratio_eps, alpha=1.0, lat=0.0):
         _insert_node(st, pb, k, p, u)
         count += 1
         where[best_idx] = -2  # inserted
-        near[a] = near[u] = near[b] = True
+        if len(lptr) == 0:
+            lptr, lidx = _list_map(nb, free, m, n)
+            tick(clock, m * nb.shape[1] / 8.0)
+        for c in (a, u, b):
+            for e in range(lptr[c], lptr[c + 1]):
+                redo[lidx[e]] = True
         for idx in range(m):
             if where[idx] == -2:
                 continue
-            redo = False
-            for w in nb[free[idx]]:
-                if near[w]:
-                    redo = True
-                    break
-            if not redo and where[idx] == k:
+            again = redo[idx]
+            redo[idx] = False
+            if not again and where[idx] == k:
                 # by added time, a best place in tour k stays the best while it fits and
                 # its arc was not the one split (the places elsewhere did not change, the
                 # new ones are next to a, u or b); by latency every later arrival moved
                 q = at[idx]
                 if lat > 0.0 or q == p or times[k] + added[idx] > budgets[k]:
-                    redo = True
+                    again = True
                 elif q > p:
                     at[idx] = q + 1
-            if redo and lat > 0.0:
+            if again and lat > 0.0:
                 ratio[idx], added[idx], where[idx], at[idx] = _price_latency(
                     st, pb, free[idx], lat, alpha, ratio_eps
                 )
-            elif redo:
+            elif again:
                 ratio[idx], added[idx], where[idx], at[idx] = _price(
                     tours, lens, times, tour_of, pos, cost, budgets, nb, starts, s, cls, score,
                     free[idx], alpha, ratio_eps,
                 )  # fmt: skip
-        near[a] = near[u] = near[b] = False
+        redo[best_idx] = False
+
+
+@njit(cache=True, nogil=True)
+def _list_map(nb, free, m, n):
+    """Where each node appears in the lists of ``free[:m]``, in CSR form: ``lidx[lptr[v]:
+    lptr[v + 1]]`` are the indices ``idx`` (into ``free``) whose node lists ``v`` (a repeated
+    entry once per repeat)."""
+    lptr = np.zeros(n + 1, dtype=np.int64)
+    for idx in range(m):
+        for w in nb[free[idx]]:
+            lptr[w + 1] += 1
+    for v in range(n):
+        lptr[v + 1] += lptr[v]
+    fill = lptr[:-1].copy()
+    lidx = np.empty(lptr[n], dtype=np.int64)
+    for idx in range(m):
+        for w in nb[free[idx]]:
+            lidx[fill[w]] = idx
+            fill[w] += 1
+    return lptr, lidx
 
 
 @njit(cache=True, nogil=True)
@@ -1236,11 +1264,28 @@ def relocate(st, pb, buf):
                     continue  # a repeated bridge: the same targets
                 b = tour_of[w]
                 if b >= 0:
+                    # _eval_target, written out: a call per target, with its arrays, took
+                    # ten times the arithmetic (2.5 ms against 0.25 ms for the ~37,000
+                    # targets of a 600-node field; the same moves)
+                    h = cls[b]
+                    inner_f, inner_b = inner
+                    if h != g:
+                        inner_f = _segment_cost(tours, cost, a, i, m, h, False)
+                        inner_b = _segment_cost(tours, cost, a, i, m, h, True)
                     for j in (pos[w], pos[w] + 1):
-                        best = _eval_target(
-                            tours, lens, times, cost, budgets, cls, a, i, m, gain, inner, b, j,
-                            best,
-                        )  # fmt: skip
+                        if j < 1 or j > lens[b] - 1 or (a == b and i <= j <= i + m):
+                            continue
+                        x, y = tours[b, j - 1], tours[b, j]
+                        fwd = cost[h, x, v] + cost[h, e, y] - cost[h, x, y] + inner_f
+                        bwd = cost[h, x, e] + cost[h, v, y] - cost[h, x, y] + inner_b
+                        ins = min(fwd, bwd)
+                        delta = ins - gain
+                        if delta >= best[0]:
+                            continue
+                        new_b = times[b] + delta if a == b else times[b] + ins
+                        if new_b > budgets[b]:
+                            continue
+                        best = (delta, float(b), float(j), 1.0 if bwd < fwd else 0.0)
                 elif b == -2:
                     for c in range(n_tours):
                         if w == s:
