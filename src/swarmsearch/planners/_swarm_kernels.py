@@ -316,67 +316,64 @@ def position_in(tour_of, pos, lens, starts, s, v, k):
 
 # -- insertion ------------------------------------------------------------------------------
 @njit(cache=True, nogil=True)
-def _try_insert(tours, times, cost, budgets, cls, u, k, p, best_d, best_k, best_p):
-    g = cls[k]
-    a = tours[k, p - 1]
-    b = tours[k, p]
-    d = cost[g, a, u] + cost[g, u, b] - cost[g, a, b]
-    if d < best_d and times[k] + d <= budgets[k]:
-        return d, k, p
-    return best_d, best_k, best_p
-
-
-@njit(cache=True, nogil=True)
-def _try_insert_latency(st, pb, u, k, p, best_d, best_k, best_p, lat):
-    """Like :func:`_try_insert`, ranked by added score-weighted arrival times (times ``lat``):
-    ``u``'s own arrival, and the delay of every later node's arrival."""
-    tours, lens, times, cum, psum = st[0], st[1], st[2], st[3], st[7]
-    cost, budgets, score = pb[0], pb[1], pb[3]
-    g = pb[8][k]
-    a = tours[k, p - 1]
-    b = tours[k, p]
-    d = cost[g, a, u] + cost[g, u, b] - cost[g, a, b]
-    later = psum[k, lens[k] - 1] - psum[k, p - 1]
-    key = lat * (score[u] * (cum[k, p - 1] + cost[g, a, u]) + d * later)
-    if key < best_d and times[k] + d <= budgets[k]:
-        return key, k, p
-    return best_d, best_k, best_p
-
-
-@njit(cache=True, nogil=True)
 def best_insertion(st, pb, u, lat=0.0):
     """Cheapest feasible insertion of ``u`` next to one of its neighbours: (cost, tour, pos).
 
     The cost is the added flight time, or with ``lat > 0`` the added score-weighted arrival
-    times (times ``lat``).
+    times (times ``lat``): ``u``'s own arrival, and the delay of every later node's arrival.
+    The places, in order: the empty tours, then before and after each neighbour on a
+    tour, and a tour's last or first place where the neighbour is the source or its start
+    node (a repeated bridge once); the first of the cheapest is taken.
     """
-    tours, lens, times, tour_of, pos = st[0], st[1], st[2], st[4], st[5]
-    cost, budgets, nb, starts, s, cls = pb[0], pb[1], pb[2], pb[4], pb[5], pb[8]
+    tours, lens, times, cum, tour_of, pos, psum = st[0], st[1], st[2], st[3], st[4], st[5], st[7]
+    cost, budgets, score, nb, starts, s, cls = pb[0], pb[1], pb[3], pb[2], pb[4], pb[5], pb[8]
+    if lat <= 0.0:
+        return _best_insertion_time(
+            tours, lens, times, tour_of, pos, cost, budgets, nb, starts, s, cls, u
+        )
     n_tours = len(lens)
     bd, bk, bp = np.inf, -1, -1
-    if lat > 0.0:
-        for k in range(n_tours):
-            if lens[k] == 2:
-                bd, bk, bp = _try_insert_latency(st, pb, u, k, 1, bd, bk, bp, lat)
-        prev = -1
-        for w in nb[u]:
+    prev = -2
+    for c in range(-1, nb.shape[1]):
+        # c = -1: the empty tours; then the neighbours (written out, one place at a time:
+        # a call per place with the state's arrays cost more than the arithmetic)
+        w = -1 if c < 0 else nb[u, c]
+        if c >= 0:
             if w == prev:
                 continue  # a repeated bridge: the same places
             prev = w
-            k = tour_of[w]
-            if k >= 0:
-                bd, bk, bp = _try_insert_latency(st, pb, u, k, pos[w], bd, bk, bp, lat)
-                bd, bk, bp = _try_insert_latency(st, pb, u, k, pos[w] + 1, bd, bk, bp, lat)
-            elif k == -2:
-                for q in range(n_tours):
-                    if w == s and lens[q] > 2:
-                        bd, bk, bp = _try_insert_latency(st, pb, u, q, lens[q] - 1, bd, bk, bp, lat)
-                    if w == starts[q] and lens[q] > 2:
-                        bd, bk, bp = _try_insert_latency(st, pb, u, q, 1, bd, bk, bp, lat)
-        return bd, bk, bp
-    return _best_insertion_time(
-        tours, lens, times, tour_of, pos, cost, budgets, nb, starts, s, cls, u
-    )
+        on = -3 if c < 0 else tour_of[w]
+        for q in range(n_tours):
+            for side in range(2):
+                if on == -3:  # an empty tour's one place
+                    if side or lens[q] != 2:
+                        continue
+                    k, p = q, 1
+                elif on >= 0:  # before, then after the neighbour, in its tour only
+                    if q != on:
+                        continue
+                    k, p = q, pos[w] + side
+                elif on == -2:  # the source (a tour's last place), a start (its first)
+                    if lens[q] <= 2:
+                        continue
+                    if side == 0:
+                        if w != s:
+                            continue
+                        k, p = q, lens[q] - 1
+                    else:
+                        if w != starts[q]:
+                            continue
+                        k, p = q, 1
+                else:
+                    continue
+                g = cls[k]
+                a, b = tours[k, p - 1], tours[k, p]
+                d = cost[g, a, u] + cost[g, u, b] - cost[g, a, b]
+                later = psum[k, lens[k] - 1] - psum[k, p - 1]
+                key = lat * (score[u] * (cum[k, p - 1] + cost[g, a, u]) + d * later)
+                if key < bd and times[k] + d <= budgets[k]:
+                    bd, bk, bp = key, k, p
+    return bd, bk, bp
 
 
 @njit(cache=True, nogil=True)
@@ -384,26 +381,44 @@ def _best_insertion_time(tours, lens, times, tour_of, pos, cost, budgets, nb, st
     """:func:`best_insertion` by added flight time, from the arrays one by one (fast)."""
     n_tours = len(lens)
     bd, bk, bp = np.inf, -1, -1
-    for k in range(n_tours):
-        if lens[k] == 2:
-            bd, bk, bp = _try_insert(tours, times, cost, budgets, cls, u, k, 1, bd, bk, bp)
-    prev = -1
-    for w in nb[u]:
-        if w == prev:
-            continue  # a repeated bridge (:func:`swarm._bridges`): the same places
-        prev = w
-        k = tour_of[w]
-        if k >= 0:
-            bd, bk, bp = _try_insert(tours, times, cost, budgets, cls, u, k, pos[w], bd, bk, bp)
-            bd, bk, bp = _try_insert(tours, times, cost, budgets, cls, u, k, pos[w] + 1, bd, bk, bp)
-        elif k == -2:
-            for q in range(n_tours):
-                if w == s and lens[q] > 2:
-                    bd, bk, bp = _try_insert(
-                        tours, times, cost, budgets, cls, u, q, lens[q] - 1, bd, bk, bp
-                    )
-                if w == starts[q] and lens[q] > 2:
-                    bd, bk, bp = _try_insert(tours, times, cost, budgets, cls, u, q, 1, bd, bk, bp)
+    prev = -2
+    for c in range(-1, nb.shape[1]):
+        # as best_insertion's places, written out (a call per place with its arrays took
+        # most of the pricing: ~0.5 us a node on 600 nodes)
+        w = -1 if c < 0 else nb[u, c]
+        if c >= 0:
+            if w == prev:
+                continue  # a repeated bridge (:func:`swarm._bridges`): the same places
+            prev = w
+        on = -3 if c < 0 else tour_of[w]
+        for q in range(n_tours):
+            for side in range(2):
+                if on == -3:
+                    if side or lens[q] != 2:
+                        continue
+                    k, p = q, 1
+                elif on >= 0:
+                    if q != on:
+                        continue
+                    k, p = q, pos[w] + side
+                elif on == -2:
+                    if lens[q] <= 2:
+                        continue
+                    if side == 0:
+                        if w != s:
+                            continue
+                        k, p = q, lens[q] - 1
+                    else:
+                        if w != starts[q]:
+                            continue
+                        k, p = q, 1
+                else:
+                    continue
+                g = cls[k]
+                a, b = tours[k, p - 1], tours[k, p]
+                d = cost[g, a, u] + cost[g, u, b] - cost[g, a, b]
+                if d < bd and times[k] + d <= budgets[k]:
+                    bd, bk, bp = d, k, p
     return bd, bk, bp
 
 
@@ -729,7 +744,22 @@ def insert_all(st, pb, noise, ratio_eps, alpha=1.0, lat=0.0):
     tours, lens, times, pos = st[0], st[1], st[2], st[5]
     cost, budgets, starts, s, cls = pb[0], pb[1], pb[4], pb[5], pb[8]
     clock = pb[10]
+    # with no empty tour, a node none of whose neighbours is on a tour (or the source)
+    # fits nowhere: it is not priced (most unvisited nodes of a field are such, and a
+    # call per node with the state's arrays cost more than the loop over its list)
+    none_empty = lens.min() > 2
     for idx in range(m):
+        if none_empty:
+            listed = False
+            for w in nb[free[idx]]:
+                if tour_of[w] != -1:
+                    listed = True
+                    break
+            if not listed:
+                added[idx] = np.inf  # (as priced: ratio -1, nowhere)
+                if out_of_time(clock, 1.0):
+                    return 0
+                continue
         if lat > 0.0:
             ratio[idx], added[idx], where[idx], at[idx] = _price_latency(
                 st, pb, free[idx], lat, alpha, ratio_eps
@@ -824,11 +854,15 @@ def _list_map(nb, free, m, n):
 def replace_pass(st, pb):
     """Swap an unvisited node for a visited one when it scores more, or as much but shorter.
 
-    One sweep over the unvisited nodes that count, in index order; with granular candidate
-    sets on (``pb[11]`` not empty) over those of :func:`candidates` only (the tours
-    changed and the nodes freed since the last sweep).
+    One sweep over the unvisited nodes that count, in index order (a node the sweep frees
+    after its current one is swept too); with granular candidate sets on (``pb[11]`` not
+    empty) over those of :func:`candidates` only (the tours changed and the nodes freed
+    since the last sweep). Each node takes the first replacement that applies among the
+    visits next to its neighbours (written out here: a call per node with the state's
+    arrays took most of the pass, 0.11 ms against 0.03 ms a sweep on 600 nodes).
     """
-    tour_of, score = st[4], pb[3]
+    tours, lens, times, tour_of, pos = st[0], st[1], st[2], st[4], st[5]
+    cost, budgets, nb, score, cls = pb[0], pb[1], pb[2], pb[3], pb[8]
     count = 0
     if pb[11].shape[0] > 0:
         changed, freed = pb[13], pb[14]
@@ -836,75 +870,64 @@ def replace_pass(st, pb):
         release(pb, free, m)
         changed[REP, :] = 0
         freed[REP, :] = 0
-        # in index order, as the full sweep: the candidates and the nodes the sweep frees
-        # after its current one (``later``: few)
-        later = np.empty(16, dtype=np.int64)
-        n_later = 0
-        idx = 0
-        while True:
-            u, pick = -1, -1
-            if idx < m:
-                u = free[idx]
-            for e in range(n_later):
-                if later[e] >= 0 and (u < 0 or later[e] < u):
-                    u, pick = later[e], e
-            if u < 0:
-                return count
-            if pick >= 0:
-                later[pick] = -1
-            else:
-                idx += 1
-            if tour_of[u] != -1:
-                continue
-            if out_of_time(pb[10], 1.0):
-                return count
-            w = _replace_one(st, pb, u)
-            if w >= 0:
-                count += 1
-                if w > u and score[w] > 0.0:
-                    if n_later == len(later):
-                        later = np.concatenate((later, np.full(len(later), -1, dtype=np.int64)))
-                    later[n_later] = w
-                    n_later += 1
-    for u in range(len(tour_of)):
-        if tour_of[u] != -1 or score[u] <= 0.0:
+    else:
+        free = np.flatnonzero((tour_of == -1) & (score > 0.0))
+        m = len(free)
+    # in index order: the nodes to sweep and those the sweep frees after its current one
+    # (``later``: few)
+    later = np.empty(16, dtype=np.int64)
+    n_later = 0
+    idx = 0
+    while True:
+        u, pick = -1, -1
+        if idx < m:
+            u = free[idx]
+        for e in range(n_later):
+            if later[e] >= 0 and (u < 0 or later[e] < u):
+                u, pick = later[e], e
+        if u < 0:
+            return count
+        if pick >= 0:
+            later[pick] = -1
+        else:
+            idx += 1
+        if tour_of[u] != -1:
             continue
         if out_of_time(pb[10], 1.0):
             return count
-        if _replace_one(st, pb, u) >= 0:
+        w = -1
+        for w0 in nb[u]:
+            k = tour_of[w0]
+            if k < 0:
+                continue
+            p0 = pos[w0]
+            for p in (p0 - 1, p0, p0 + 1):
+                if p < 1 or p > lens[k] - 2:
+                    continue
+                x = tours[k, p]
+                if score[u] < score[x]:
+                    continue
+                a, b, g = tours[k, p - 1], tours[k, p + 1], cls[k]
+                d = cost[g, a, u] + cost[g, u, b] - cost[g, a, x] - cost[g, x, b]
+                if times[k] + d > budgets[k]:
+                    continue
+                if score[u] > score[x] or d < -EPS:
+                    tours[k, p] = u
+                    tour_of[x] = -1
+                    pb[14][:, x] = 1  # freed
+                    refresh(st, pb, k)
+                    mark_around(st, pb, k, p)
+                    w = x
+                    break
+            if w >= 0:
+                break
+        if w >= 0:
             count += 1
-    return count
-
-
-@njit(cache=True, nogil=True)
-def _replace_one(st, pb, u):
-    """Apply the first replacement of a visited node near unvisited ``u``: the node it
-    frees, or -1 if none applies."""
-    tours, lens, times, tour_of, pos = st[0], st[1], st[2], st[4], st[5]
-    cost, budgets, nb, score, cls = pb[0], pb[1], pb[2], pb[3], pb[8]
-    for w0 in nb[u]:
-        k = tour_of[w0]
-        if k < 0:
-            continue
-        p0 = pos[w0]
-        for p in (p0 - 1, p0, p0 + 1):
-            if p < 1 or p > lens[k] - 2:
-                continue
-            w = tours[k, p]
-            if score[u] < score[w]:
-                continue
-            a, b, g = tours[k, p - 1], tours[k, p + 1], cls[k]
-            d = cost[g, a, u] + cost[g, u, b] - cost[g, a, w] - cost[g, w, b]
-            if times[k] + d > budgets[k]:
-                continue
-            if score[u] > score[w] or d < -EPS:
-                tours[k, p] = u
-                tour_of[w] = -1
-                pb[14][:, w] = 1  # freed
-                refresh(st, pb, k)
-                mark_around(st, pb, k, p)
-                return w
-    return -1
+            if w > u and score[w] > 0.0:
+                if n_later == len(later):
+                    later = np.concatenate((later, np.full(len(later), -1, dtype=np.int64)))
+                later[n_later] = w
+                n_later += 1
 
 
 @njit(cache=True, nogil=True)
