@@ -303,19 +303,6 @@ def _remove_span(st, pb, k, lo, hi):
 
 
 @njit(cache=True, nogil=True)
-def position_in(tour_of, pos, lens, starts, s, v, k):
-    """Position of node ``v`` in tour ``k`` (the first one for the source-start), or -1."""
-    if tour_of[v] == k:
-        return pos[v]
-    if v == starts[k]:
-        return 0
-    if v == s:
-        return lens[k] - 1
-    return -1
-
-
-# -- insertion ------------------------------------------------------------------------------
-@njit(cache=True, nogil=True)
 def best_insertion(st, pb, u, lat=0.0):
     """Cheapest feasible insertion of ``u`` next to one of its neighbours: (cost, tour, pos).
 
@@ -1147,8 +1134,15 @@ def two_opt(st, pb, k):
         if out_of_time(pb[10], 1.0):
             return count
         for c in nb[a]:
-            j = position_in(tour_of, pos, lens, starts, s, c, k)
-            if j < 0:
+            # c's position in tour k (the first one for the source-start), written out: a
+            # call per neighbour with the arrays cost more than the lookup
+            if tour_of[c] == k:
+                j = pos[c]
+            elif c == starts[k]:
+                j = 0
+            elif c == s:
+                j = lens[k] - 1
+            else:
                 continue
             if i + 1 < j <= lens[k] - 2:
                 d = tours[k, j + 1]
@@ -1220,38 +1214,6 @@ def _segment_cost(tours, cost, a, i, m, g, backwards):
 
 
 @njit(cache=True, nogil=True)
-def _eval_target(tours, lens, times, cost, budgets, cls, a, i, m, gain, inner, b, j, best):
-    """Time change of moving segment (a, i, m) before position j of tour b (best so far).
-
-    ``gain`` is what tour ``a`` saves, the segment's own arcs included; ``inner`` are the
-    segment's arcs flown forwards and backwards in tour ``a``'s costs. The segment is
-    inserted forwards or backwards, priced in tour ``b``'s costs. (The arrays come one
-    by one: the state tuples are large to pass to a hot function.)
-    """
-    if j < 1 or j > lens[b] - 1:
-        return best
-    if a == b and i <= j <= i + m:
-        return best
-    g = cls[b]
-    inner_f, inner_b = inner
-    if g != cls[a]:
-        inner_f = _segment_cost(tours, cost, a, i, m, g, False)
-        inner_b = _segment_cost(tours, cost, a, i, m, g, True)
-    v, e = tours[a, i], tours[a, i + m - 1]
-    x, y = tours[b, j - 1], tours[b, j]
-    fwd = cost[g, x, v] + cost[g, e, y] - cost[g, x, y] + inner_f
-    bwd = cost[g, x, e] + cost[g, v, y] - cost[g, x, y] + inner_b
-    ins = min(fwd, bwd)
-    delta = ins - gain
-    if delta >= best[0]:
-        return best
-    new_b = times[b] + delta if a == b else times[b] + ins
-    if new_b > budgets[b]:
-        return best
-    return (delta, float(b), float(j), 1.0 if bwd < fwd else 0.0)
-
-
-@njit(cache=True, nogil=True)
 def relocate(st, pb, buf):
     """Or-opt within and between tours: move a segment of 1-3 nodes next to a neighbour.
 
@@ -1285,17 +1247,34 @@ def relocate(st, pb, buf):
                 w = nb[v, c]
                 if c > 0 and w == nb[v, c - 1]:
                     continue  # a repeated bridge: the same targets
-                b = tour_of[w]
-                if b >= 0:
-                    # _eval_target, written out: a call per target, with its arrays, took
-                    # ten times the arithmetic (2.5 ms against 0.25 ms for the ~37,000
-                    # targets of a 600-node field; the same moves)
+                on = tour_of[w]
+                if on == -1:
+                    continue
+                # the targets: before and after w in its tour, or where w is the source
+                # or a start node, every tour's last or first place. The segment goes in
+                # forwards or backwards, priced in tour b's costs; ``gain`` is what tour a
+                # saves, the segment's own arcs included. (Written out: a call per target
+                # with its arrays took ten times the arithmetic, 2.5 ms against 0.25 ms
+                # for the ~37,000 targets of a 600-node field; the same moves.)
+                for b in range(n_tours):
+                    if on >= 0 and b != on:
+                        continue
                     h = cls[b]
                     inner_f, inner_b = inner
                     if h != g:
                         inner_f = _segment_cost(tours, cost, a, i, m, h, False)
                         inner_b = _segment_cost(tours, cost, a, i, m, h, True)
-                    for j in (pos[w], pos[w] + 1):
+                    for side in range(2):
+                        if on >= 0:
+                            j = pos[w] + side
+                        elif side == 0:
+                            if w != s:
+                                continue
+                            j = lens[b] - 1
+                        else:
+                            if w != starts[b]:
+                                continue
+                            j = 1
                         if j < 1 or j > lens[b] - 1 or (a == b and i <= j <= i + m):
                             continue
                         x, y = tours[b, j - 1], tours[b, j]
@@ -1309,18 +1288,6 @@ def relocate(st, pb, buf):
                         if new_b > budgets[b]:
                             continue
                         best = (delta, float(b), float(j), 1.0 if bwd < fwd else 0.0)
-                elif b == -2:
-                    for c in range(n_tours):
-                        if w == s:
-                            best = _eval_target(
-                                tours, lens, times, cost, budgets, cls, a, i, m, gain, inner, c,
-                                lens[c] - 1, best,
-                            )  # fmt: skip
-                        if w == starts[c]:
-                            best = _eval_target(
-                                tours, lens, times, cost, budgets, cls, a, i, m, gain, inner, c,
-                                1, best,
-                            )  # fmt: skip
             if best[1] >= 0:
                 _move_segment(st, pb, a, i, m, int(best[1]), int(best[2]), best[3] > 0.5, buf)
                 count += 1
