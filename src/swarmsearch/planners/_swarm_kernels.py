@@ -307,128 +307,92 @@ def best_insertion(st, pb, u, lat=0.0):
     """Cheapest feasible insertion of ``u`` next to one of its neighbours: (cost, tour, pos).
 
     The cost is the added flight time, or with ``lat > 0`` the added score-weighted arrival
-    times (times ``lat``): ``u``'s own arrival, and the delay of every later node's arrival.
-    The places, in order: the empty tours, then before and after each neighbour on a
-    tour, and a tour's last or first place where the neighbour is the source or its start
-    node (a repeated bridge once); the first of the cheapest is taken.
+    times (times ``lat``); (inf, -1, -1) where ``u`` fits nowhere (:func:`price_nodes`).
+    """
+    free = np.array([u], dtype=np.int64)
+    todo = np.zeros(1, dtype=np.int64)
+    ratio, added = np.empty(1), np.empty(1)
+    where, at = np.empty(1, dtype=np.int64), np.empty(1, dtype=np.int64)
+    price_nodes(st, pb, free, todo, 1, 1.0, 1.0, lat, ratio, added, where, at, False)
+    return added[0], where[0], at[0]
+
+
+@njit(cache=True, nogil=True)
+def price_nodes(st, pb, free, todo, n_todo, alpha, ratio_eps, lat, ratio, added, where, at,
+                check):  # fmt: skip
+    """Price the cheapest feasible insertion of each node ``free[todo[t]]``, ``t < n_todo``.
+
+    Into ``ratio``, ``added``, ``where``, ``at`` at index ``todo[t]``: the ratio ``score **
+    alpha / (cost + ratio_eps)``, the cost, the tour and the position; ratio -1, cost inf
+    and -1, -1 where the node fits nowhere. The cost is the added flight time, or with
+    ``lat > 0`` the added score-weighted arrival times (times ``lat``): the node's own
+    arrival, and the delay of every later node's arrival. The places, in order: the empty
+    tours, then before and after each neighbour on a tour, and a tour's last or first
+    place where the neighbour is the source or its start node (a repeated bridge once);
+    the first of the cheapest is taken. With ``check``, the clock (``pb[10]``) is read
+    after each node: returns False when the deadline passed (the rest not priced).
+
+    (One call for many nodes, the places written out: a call per node or per place with
+    the state's arrays took most of the recreate step, ~0.5 us a node on 600 nodes.)
     """
     tours, lens, times, cum, tour_of, pos, psum = st[0], st[1], st[2], st[3], st[4], st[5], st[7]
     cost, budgets, score, nb, starts, s, cls = pb[0], pb[1], pb[3], pb[2], pb[4], pb[5], pb[8]
-    if lat <= 0.0:
-        return _best_insertion_time(
-            tours, lens, times, tour_of, pos, cost, budgets, nb, starts, s, cls, u
-        )
     n_tours = len(lens)
-    bd, bk, bp = np.inf, -1, -1
-    prev = -2
-    for c in range(-1, nb.shape[1]):
-        # c = -1: the empty tours; then the neighbours (written out, one place at a time:
-        # a call per place with the state's arrays cost more than the arithmetic)
-        w = -1 if c < 0 else nb[u, c]
-        if c >= 0:
-            if w == prev:
-                continue  # a repeated bridge: the same places
-            prev = w
-        on = -3 if c < 0 else tour_of[w]
-        for q in range(n_tours):
-            for side in range(2):
-                if on == -3:  # an empty tour's one place
-                    if side or lens[q] != 2:
-                        continue
-                    k, p = q, 1
-                elif on >= 0:  # before, then after the neighbour, in its tour only
-                    if q != on:
-                        continue
-                    k, p = q, pos[w] + side
-                elif on == -2:  # the source (a tour's last place), a start (its first)
-                    if lens[q] <= 2:
-                        continue
-                    if side == 0:
-                        if w != s:
-                            continue
-                        k, p = q, lens[q] - 1
-                    else:
-                        if w != starts[q]:
+    for t in range(n_todo):
+        idx = todo[t]
+        u = free[idx]
+        bd, bk, bp = np.inf, -1, -1
+        prev = -2
+        for c in range(-1, nb.shape[1]):
+            # c = -1: the empty tours; then the neighbours
+            w = -1 if c < 0 else nb[u, c]
+            if c >= 0:
+                if w == prev:
+                    continue  # a repeated bridge (:func:`swarm._bridges`): the same places
+                prev = w
+            on = 0 if c < 0 else tour_of[w]
+            if on < 0 and on != -2:
+                continue  # unvisited
+            for q in range(n_tours):
+                for side in range(2):
+                    if c < 0:  # an empty tour's one place
+                        if side or lens[q] != 2:
                             continue
                         k, p = q, 1
-                else:
-                    continue
-                g = cls[k]
-                a, b = tours[k, p - 1], tours[k, p]
-                d = cost[g, a, u] + cost[g, u, b] - cost[g, a, b]
-                later = psum[k, lens[k] - 1] - psum[k, p - 1]
-                key = lat * (score[u] * (cum[k, p - 1] + cost[g, a, u]) + d * later)
-                if key < bd and times[k] + d <= budgets[k]:
-                    bd, bk, bp = key, k, p
-    return bd, bk, bp
-
-
-@njit(cache=True, nogil=True)
-def _best_insertion_time(tours, lens, times, tour_of, pos, cost, budgets, nb, starts, s, cls, u):
-    """:func:`best_insertion` by added flight time, from the arrays one by one (fast)."""
-    n_tours = len(lens)
-    bd, bk, bp = np.inf, -1, -1
-    prev = -2
-    for c in range(-1, nb.shape[1]):
-        # as best_insertion's places, written out (a call per place with its arrays took
-        # most of the pricing: ~0.5 us a node on 600 nodes)
-        w = -1 if c < 0 else nb[u, c]
-        if c >= 0:
-            if w == prev:
-                continue  # a repeated bridge (:func:`swarm._bridges`): the same places
-            prev = w
-        on = -3 if c < 0 else tour_of[w]
-        for q in range(n_tours):
-            for side in range(2):
-                if on == -3:
-                    if side or lens[q] != 2:
-                        continue
-                    k, p = q, 1
-                elif on >= 0:
-                    if q != on:
-                        continue
-                    k, p = q, pos[w] + side
-                elif on == -2:
-                    if lens[q] <= 2:
-                        continue
-                    if side == 0:
-                        if w != s:
+                    elif on >= 0:  # before, then after the neighbour, in its tour only
+                        if q != on:
                             continue
-                        k, p = q, lens[q] - 1
-                    else:
-                        if w != starts[q]:
+                        k, p = q, pos[w] + side
+                    else:  # the source (a tour's last place), a start node (its first)
+                        if lens[q] <= 2:
                             continue
-                        k, p = q, 1
-                else:
-                    continue
-                g = cls[k]
-                a, b = tours[k, p - 1], tours[k, p]
-                d = cost[g, a, u] + cost[g, u, b] - cost[g, a, b]
-                if d < bd and times[k] + d <= budgets[k]:
-                    bd, bk, bp = d, k, p
-    return bd, bk, bp
-
-
-@njit(cache=True, nogil=True)
-def _price(tours, lens, times, tour_of, pos, cost, budgets, nb, starts, s, cls, score, u, alpha,
-           ratio_eps):  # fmt: skip
-    """:func:`best_insertion` of ``u`` by added flight time and its ratio ``score ** alpha /
-    (cost + ratio_eps)``: (ratio, cost, tour, pos); ratio -1 where ``u`` fits nowhere."""
-    d, k, p = _best_insertion_time(tours, lens, times, tour_of, pos, cost, budgets, nb, starts,
-                                   s, cls, u)  # fmt: skip
-    if k < 0:
-        return -1.0, d, k, p
-    return (score[u] if alpha == 1.0 else score[u] ** alpha) / (max(d, 0.0) + ratio_eps), d, k, p
-
-
-@njit(cache=True, nogil=True)
-def _price_latency(st, pb, u, lat, alpha, ratio_eps):
-    """Like :func:`_price`, by added score-weighted arrival times (times ``lat > 0``)."""
-    score = pb[3]
-    d, k, p = best_insertion(st, pb, u, lat)
-    if k < 0:
-        return -1.0, d, k, p
-    return (score[u] if alpha == 1.0 else score[u] ** alpha) / (max(d, 0.0) + ratio_eps), d, k, p
+                        if side == 0:
+                            if w != s:
+                                continue
+                            k, p = q, lens[q] - 1
+                        else:
+                            if w != starts[q]:
+                                continue
+                            k, p = q, 1
+                    g = cls[k]
+                    a, b = tours[k, p - 1], tours[k, p]
+                    d = cost[g, a, u] + cost[g, u, b] - cost[g, a, b]
+                    key = d
+                    if lat > 0.0:
+                        later = psum[k, lens[k] - 1] - psum[k, p - 1]
+                        key = lat * (score[u] * (cum[k, p - 1] + cost[g, a, u]) + d * later)
+                    if key < bd and times[k] + d <= budgets[k]:
+                        bd, bk, bp = key, k, p
+        added[idx], where[idx], at[idx] = bd, bk, bp
+        if bk < 0:
+            ratio[idx] = -1.0
+        else:
+            ratio[idx] = (score[u] if alpha == 1.0 else score[u] ** alpha) / (
+                max(bd, 0.0) + ratio_eps
+            )
+        if check and out_of_time(pb[10], 1.0):
+            return False
+    return True
 
 
 @njit(cache=True, nogil=True)
@@ -597,28 +561,14 @@ def _insert_granular(st, pb, noise, ratio_eps, alpha, lat):
     where = np.empty(n, dtype=np.int64)
     at = np.empty(n, dtype=np.int64)
 
-    lens, pos = st[1], st[5]
-    cost, nb, starts, s, cls = pb[0], pb[2], pb[4], pb[5], pb[8]
-
-    # priced as in insert_all, branch for branch: one helper taking the state tuples for
-    # both cost 10-12 % more CPU per iteration (600-2,000 nodes, measured in stop 16)
-    def value(idx):  # (:func:`_price`; ratio -1: fits nowhere)
-        if lat > 0.0:
-            ratio[idx], added[idx], where[idx], at[idx] = _price_latency(
-                st, pb, free[idx], lat, alpha, ratio_eps
-            )
-        else:
-            ratio[idx], added[idx], where[idx], at[idx] = _price(
-                tours, lens, times, tour_of, pos, cost, budgets, nb, starts, s, cls, score,
-                free[idx], alpha, ratio_eps,
-            )  # fmt: skip
-
+    # the nodes to price after a pick, each once (:func:`price_nodes`, in one call)
+    todo = np.arange(n)
+    queued = np.zeros(n, dtype=np.bool_)
     clock = pb[10]
-    for idx in range(m):
-        value(idx)
-        if out_of_time(clock, 1.0):
-            release(pb, free, m)
-            return 0
+    if not price_nodes(st, pb, free, todo, m, alpha, ratio_eps, lat, ratio, added, where, at,
+                       True):  # fmt: skip
+        release(pb, free, m)
+        return 0
     count = 0
     while True:
         if out_of_time(clock, m / 8.0 + 1.0):
@@ -639,13 +589,16 @@ def _insert_granular(st, pb, noise, ratio_eps, alpha, lat):
         _insert_node(st, pb, k, p, u)
         count += 1
         where[best_idx] = -2  # inserted
+        n_todo = 0
         for idx in range(m):
             if where[idx] == k:
                 # as in insert_all: a best place in tour k stays while it fits and its arc
                 # was not the one split (by latency every later arrival moved)
                 q = at[idx]
                 if lat > 0.0 or q == p or times[k] + added[idx] > budgets[k]:
-                    value(idx)
+                    queued[idx] = True
+                    todo[n_todo] = idx
+                    n_todo += 1
                 elif q > p:
                     at[idx] = q + 1
         for q in (p, p + 1):
@@ -668,8 +621,10 @@ def _insert_granular(st, pb, noise, ratio_eps, alpha, lat):
                     slot[x] = m
                     free[m] = x
                     m += 1
-                if where[idx] != -2:
-                    value(idx)
+                if where[idx] != -2 and not queued[idx]:
+                    queued[idx] = True
+                    todo[n_todo] = idx
+                    n_todo += 1
         for c in (a, u, b):
             if tour_of[c] == -2:
                 continue  # the source or a start node: left out (:func:`candidates`)
@@ -687,7 +642,14 @@ def _insert_granular(st, pb, noise, ratio_eps, alpha, lat):
                     slot[x] = m
                     free[m] = x
                     m += 1
-                value(idx)
+                if not queued[idx]:
+                    queued[idx] = True
+                    todo[n_todo] = idx
+                    n_todo += 1
+        price_nodes(st, pb, free, todo, n_todo, alpha, ratio_eps, lat, ratio, added, where, at,
+                    False)  # fmt: skip
+        for t in range(n_todo):
+            queued[todo[t]] = False
     release(pb, free, m)
     changed[INS, :] = 0
     freed[INS, :] = 0
@@ -712,10 +674,8 @@ def insert_all(st, pb, noise, ratio_eps, alpha=1.0, lat=0.0):
     of the cost (the recreate step was ~90 % of an iteration on 600 nodes). With granular
     candidate sets on (``pb[11]`` not empty), :func:`_insert_granular`.
 
-    (A node is priced by :func:`_price`, a function of its own: priced by a closure over
-    the state tuples, as before, ruin + recreate + re-insert took 1.14-1.29 times as long
-    on 600-node fields, and a 1 s call ran 10-25 % fewer iterations,
-    ``benchmarks/results/hard.md``.)
+    (The nodes are priced in batches by :func:`price_nodes`: all of them first, then
+    after each pick the ones to re-price.)
     """
     if pb[11].shape[0] > 0:
         return _insert_granular(st, pb, noise, ratio_eps, alpha, lat)
@@ -728,36 +688,12 @@ def insert_all(st, pb, noise, ratio_eps, alpha=1.0, lat=0.0):
     added = np.zeros(m)
     where = np.full(m, -1, dtype=np.int64)
     at = np.full(m, -1, dtype=np.int64)
-    tours, lens, times, pos = st[0], st[1], st[2], st[5]
-    cost, budgets, starts, s, cls = pb[0], pb[1], pb[4], pb[5], pb[8]
+    tours, times = st[0], st[2]
+    budgets = pb[1]
     clock = pb[10]
-    # with no empty tour, a node none of whose neighbours is on a tour (or the source)
-    # fits nowhere: it is not priced (most unvisited nodes of a field are such, and a
-    # call per node with the state's arrays cost more than the loop over its list)
-    none_empty = lens.min() > 2
-    for idx in range(m):
-        if none_empty:
-            listed = False
-            for w in nb[free[idx]]:
-                if tour_of[w] != -1:
-                    listed = True
-                    break
-            if not listed:
-                added[idx] = np.inf  # (as priced: ratio -1, nowhere)
-                if out_of_time(clock, 1.0):
-                    return 0
-                continue
-        if lat > 0.0:
-            ratio[idx], added[idx], where[idx], at[idx] = _price_latency(
-                st, pb, free[idx], lat, alpha, ratio_eps
-            )
-        else:
-            ratio[idx], added[idx], where[idx], at[idx] = _price(
-                tours, lens, times, tour_of, pos, cost, budgets, nb, starts, s, cls, score,
-                free[idx], alpha, ratio_eps,
-            )  # fmt: skip
-        if out_of_time(clock, 1.0):
-            return 0
+    todo = np.arange(m)
+    if not price_nodes(st, pb, free, todo, m, alpha, ratio_eps, lat, ratio, added, where, at, True):
+        return 0
     count = 0
     # the nodes listing each node (a reverse map of the m lists, built at the first pick
     # that inserts: most calls of the local search insert nothing): an insertion between
@@ -791,6 +727,7 @@ def insert_all(st, pb, noise, ratio_eps, alpha=1.0, lat=0.0):
         for c in (a, u, b):
             for e in range(lptr[c], lptr[c + 1]):
                 redo[lidx[e]] = True
+        n_todo = 0
         for idx in range(m):
             if where[idx] == -2:
                 continue
@@ -805,15 +742,11 @@ def insert_all(st, pb, noise, ratio_eps, alpha=1.0, lat=0.0):
                     again = True
                 elif q > p:
                     at[idx] = q + 1
-            if again and lat > 0.0:
-                ratio[idx], added[idx], where[idx], at[idx] = _price_latency(
-                    st, pb, free[idx], lat, alpha, ratio_eps
-                )
-            elif again:
-                ratio[idx], added[idx], where[idx], at[idx] = _price(
-                    tours, lens, times, tour_of, pos, cost, budgets, nb, starts, s, cls, score,
-                    free[idx], alpha, ratio_eps,
-                )  # fmt: skip
+            if again:
+                todo[n_todo] = idx
+                n_todo += 1
+        price_nodes(st, pb, free, todo, n_todo, alpha, ratio_eps, lat, ratio, added, where, at,
+                    False)  # fmt: skip
         redo[best_idx] = False
 
 
