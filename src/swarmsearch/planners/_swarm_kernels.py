@@ -55,6 +55,13 @@ those next to the tours changed since they last ran (:func:`candidates`). A move
 rewriting the tours it touches and recomputing their times from scratch (O(tour length)),
 so no rounding error accumulates: the budget test ``times[k] <= budgets[k]`` is exact in
 our sums.
+
+The hot loops price their candidate moves inline, with no function call per node or per
+place: a numba call that takes arrays (or the state tuples) pays for every array it
+passes, and per priced move that cost ten times the move's arithmetic (an all-dirty
+relocation pass on 600 nodes: 2.5 ms with a call per target, 0.25 ms written out;
+insertions are priced in batches by :func:`price_nodes`). Small helpers are called per
+applied move, which is rare, or once per pass.
 """
 
 # numba kernels can only use numba's own legacy np.random state (seeded per batch):
