@@ -341,32 +341,41 @@ def reference_replace(inst: Instance, ctx: sw._Context, tours: list[list[int]]) 
     """One replacement sweep in plain Python: each unvisited node in index order takes the
     first visit next to one of its neighbours (before, at, after it) that it outscores, or
     matches in less time, within the budget; a node freed after its turn is swept too."""
-    scores, nb = ctx.pb[3], ctx.pb[2]
+    scores = ctx.pb[3]
     count = 0
     for u in range(inst.n):
         if any(u in t for t in tours) or scores[u] <= 0:
             continue
-        done = False
-        for w0 in nb[u]:
-            at = [(k, t.index(int(w0))) for k, t in enumerate(tours) if int(w0) in t[1:-1]]
-            if not at:
-                continue
-            k, p0 = at[0]
-            for p in (p0 - 1, p0, p0 + 1):
-                if not 1 <= p <= len(tours[k]) - 2 or scores[u] < scores[tours[k][p]]:
-                    continue
-                new = tours[k][:p] + [u] + tours[k][p + 1 :]
-                if flown(inst, k, new) > inst.budgets[k] + 1e-9:
-                    continue
-                shorter = flown(inst, k, new) < flown(inst, k, tours[k]) - 1e-9
-                if scores[u] > scores[tours[k][p]] or shorter:
-                    tours[k] = new
-                    count += 1
-                    done = True
-                    break
-            if done:
-                break
+        found = first_replacement(inst, ctx, tours, u)
+        if found is not None:
+            k, new = found
+            tours[k] = new
+            count += 1
     return count
+
+
+def first_replacement(
+    inst: Instance, ctx: sw._Context, tours: list[list[int]], u: int
+) -> tuple[int, list[int]] | None:
+    """The first replacement :func:`reference_replace` finds for ``u``: (tour, new tour)."""
+    scores, nb = ctx.pb[3], ctx.pb[2]
+    for w0 in nb[u]:
+        at = [(k, t.index(int(w0))) for k, t in enumerate(tours) if int(w0) in t[1:-1]]
+        if not at:
+            continue
+        k, p0 = at[0]
+        for p in (p0 - 1, p0, p0 + 1):
+            if not 1 <= p <= len(tours[k]) - 2 or scores[u] < scores[tours[k][p]]:
+                continue
+            new = tours[k][:p] + [u] + tours[k][p + 1 :]
+            if flown(inst, k, new) > inst.budgets[k] + 1e-9:
+                continue
+            if (
+                scores[u] > scores[tours[k][p]]
+                or flown(inst, k, new) < flown(inst, k, tours[k]) - 1e-9
+            ):
+                return k, new
+    return None
 
 
 def reference_two_opt(inst: Instance, ctx: sw._Context, k: int, tour: list[int]) -> int:
