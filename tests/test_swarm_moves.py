@@ -226,7 +226,7 @@ def test_no_replacement_or_reversal_improves_a_local_optimum(seed: int) -> None:
                 assert scores[u] == scores[tours[k][p]]
                 assert flown(inst, k, new) >= flown(inst, k, tours[k]) - 1e-6
     for k, tour in enumerate(tours):
-        here = {v: p for p, v in enumerate(tour)}
+        here = {v: p for p, v in enumerate(tour[:-1])}  # the start at 0, as the kernel
         for i in range(len(tour) - 2):
             for c in nb[tour[i]]:
                 j = here.get(int(c))
