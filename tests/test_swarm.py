@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import itertools
+import subprocess
+import sys
 from functools import cache
 
 import numpy as np
@@ -376,19 +378,55 @@ def test_latency_objective_spreads_the_work() -> None:
     assert fast.latency < 0.8 * cover.latency
 
 
-@pytest.mark.parametrize(("n", "n_uavs"), [(30, 3), (260, 1)])
-def test_warmup_compiles_every_kernel_a_call_uses(n: int, n_uavs: int) -> None:
-    """After ``warmup()`` no planning call compiles (or loads) a kernel of its own: one UAV
-    above ``INSERTION_SEED_NODES`` runs the tour-then-drop kernels, which the warm-up's
-    small instance does not reach by itself."""
-    from swarmsearch.planners import _swarm_kernels as kern
-    from swarmsearch.planners.swarm import warmup
+#: Run in a fresh interpreter (another test of this process may have loaded a kernel's
+#: specialization already): warm up, then plan on fields that reach the set-up's other
+#: paths, and print the kernels that gained a specialization (compiled or loaded) in a call.
+_WARM_PROBE = """
+import sys
+import numpy as np
+from swarmsearch import Instance, generators
+from swarmsearch import _airspace_kernels, _matrix_kernel
+from swarmsearch.planners import _nearest_kernels, _swarm_kernels, plan
+from swarmsearch.planners.swarm import warmup
 
-    warmup()
-    kernels = [getattr(kern, name) for name in dir(kern)]
-    kernels = [f for f in kernels if hasattr(f, "signatures")]
-    before = [len(f.signatures) for f in kernels]
-    inst = generators.random(n, 2000, 2000, n_uavs=n_uavs, rng=3, budget_min=5, budget_max=5)
-    plan(inst, "swarm", rng=0, iterations=50)
-    new = [f.__name__ for f, b in zip(kernels, before, strict=True) if len(f.signatures) > b]
+warmup()
+mods = (_swarm_kernels, _nearest_kernels, _matrix_kernel, _airspace_kernels)
+kernels = [f for m in mods for f in vars(m).values() if hasattr(f, "signatures")]
+before = [len(f.signatures) for f in kernels]
+rng = np.random.default_rng(4)
+n, uavs, clustered, wind, workers = map(int, sys.argv[1:6])
+if clustered:  # blobs far apart: clusters confine the lists (bridges, route-first seed)
+    centres = rng.uniform(0, 6000, size=(6, 2))
+    xy = np.vstack([[0.0, 0.0], *(c + rng.normal(0, 60, size=(n // 6, 2)) for c in centres)])
+    inst = Instance(xy, source=0, speed=10.0, budgets=[900.0] * uavs)
+else:
+    inst = generators.random(n, 2000, 2000, n_uavs=uavs, rng=3, budget_min=5, budget_max=5)
+if wind:  # asymmetric legs: the neighbour lists come from c + c.T, a writable array
+    inst = inst.replace(wind=(3.0, 1.0))
+plan(inst, "swarm", rng=0, iterations=20, workers=workers)
+print(",".join(f.__name__ for f, b in zip(kernels, before) if len(f.signatures) > b))
+"""
+
+
+@pytest.mark.parametrize(
+    ("n", "n_uavs", "clustered", "wind", "workers"),
+    [(30, 3, 0, 0, 1), (260, 1, 0, 0, 1), (600, 3, 1, 0, 1), (600, 3, 1, 1, 1),
+     (1200, 3, 0, 0, 1), (1200, 3, 0, 1, 1), (1200, 3, 1, 1, 1), (600, 3, 1, 0, 2),
+     (1200, 3, 0, 1, 2)],
+)  # fmt: skip
+def test_warmup_compiles_every_kernel_a_call_uses(
+    n: int, n_uavs: int, clustered: int, wind: int, workers: int
+) -> None:
+    """After ``warmup()`` no planning call compiles (or loads) a kernel of its own: one UAV
+    above ``INSERTION_SEED_NODES`` runs the tour-then-drop kernels; clustered fields the
+    bridges and the route-first seed; wind (asymmetric legs) and more than
+    ``GRANULAR_NODES`` nodes other types and kernels of the set-up; parallel chains
+    the barrier's kernels. (A kernel compiled
+    inside a call took ~1 s of a 1 s limit: the plan was GB's, after 1.4 s.)"""
+    args = [str(v) for v in (n, n_uavs, clustered, wind, workers)]
+    out = subprocess.run(
+        [sys.executable, "-c", _WARM_PROBE, *args], capture_output=True, text=True, timeout=300
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    new = out.stdout.strip().splitlines()[-1] if out.stdout.strip() else ""
     assert not new, new

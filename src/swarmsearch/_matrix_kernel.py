@@ -27,6 +27,10 @@ def still_air_rows(coords: np.ndarray, airspeed: float, lo: int, hi: int, out: n
 
 
 def warm() -> None:
-    """Compile (or load from numba's cache) the kernel."""
+    """Compile (or load from numba's cache) the kernel, for writable and for read-only
+    coordinates (an :class:`~swarmsearch.instance.Instance`'s own are read-only: another
+    numba type, which compiled inside the first planning call above 1,000 nodes)."""
     coords = np.zeros((2, 2))
+    still_air_rows(coords, 1.0, 0, 2, np.empty((2, 2)))
+    coords.flags.writeable = False
     still_air_rows(coords, 1.0, 0, 2, np.empty((2, 2)))

@@ -1398,6 +1398,10 @@ def _warm() -> None:
     run = _Run(time.perf_counter(), None, None)
     _solve(inst, np.random.default_rng(0), run, "latency", BATCH, False)
     _solve(inst, np.random.default_rng(0), run, "makespan", BATCH, False)
+    # the parallel chains' barrier calls kernels from Python that one chain does not (and
+    # copies a chain's best only where the chains differ, which on 4 nodes they do not)
+    chains = dataclasses.replace(run, workers=2)
+    _solve(inst, np.random.default_rng(0), chains, "latency", BATCH, False)
     # the tour-then-drop seed runs with one UAV above INSERTION_SEED_NODES only: its
     # kernels compiled here too, not inside a planning call's time limit
     one = Instance(inst.coords, source=0, speed=1.0, budgets=[3.0])
@@ -1406,18 +1410,26 @@ def _warm() -> None:
     # and the route-first seed's split with several UAVs from the source
     pair = _context(inst, _node_weights(inst, every_node=False), np.array([4.0, 4.0]))
     _route_first(pair, None)
+    st = _state(pair, [[0, 1, 0], [0, 2, 0]])
+    kern.copy_state(st, _copy(st))
     # the first read of the clock inside a kernel (object mode) took ~40 ms once
     kern.out_of_time(kern.new_clock(-1.0), 0.0)
     # GB and DP on the grid (the floor of the decomposition above large.LARGE_NODES)
     greedy_best(inst, rng=np.random.default_rng(0), time_limit=None, dense=False)
     windy = inst.replace(wind=(0.1, 0.0))
     dual_path(windy, rng=np.random.default_rng(0), time_limit=None, dense=False)
-    # the set-up's kernels above 1,000 nodes: the still-air matrix, the neighbour lists
+    # the set-up's kernels above 1,000 nodes: the still-air matrix, the neighbour lists;
+    # and the bridges of clustered fields. Their matrix is the instance's own, read-only, in
+    # calm air and a writable sum in wind: two numba types, both compiled here (the
+    # read-only one compiled inside the first call on a calm clustered field: ~1 s, and a
+    # 1 s call returned GB's plan after 1.4 s)
     warm_matrix()
-    near = np.ones((3, 3))
-    kern.nearest_rows(near, 2, 0, 3, np.empty((3, 2), dtype=np.int64))
     two = np.array([0, 1, 1], dtype=np.int64)
-    kern.nearest_in_clusters(near, two, 2, 1, 0, 3, np.empty((3, 1), dtype=np.int64))
+    for writable in (True, False):
+        near = np.ones((3, 3))
+        near.flags.writeable = writable
+        kern.nearest_rows(near, 2, 0, 3, np.empty((3, 2), dtype=np.int64))
+        kern.nearest_in_clusters(near, two, 2, 1, 0, 3, np.empty((3, 1), dtype=np.int64))
 
 
 def warmup() -> float:
