@@ -430,3 +430,28 @@ def test_warmup_compiles_every_kernel_a_call_uses(
     assert out.returncode == 0, out.stderr[-2000:]
     new = out.stdout.strip().splitlines()[-1] if out.stdout.strip() else ""
     assert not new, new
+
+
+def test_a_kernel_compiled_inside_a_call_is_reported(caplog: pytest.LogCaptureFixture) -> None:
+    """The safety net behind the warm-up: a kernel that gains a specialization inside a
+    call (here a fresh numba function, compiled on its first call) is named in a warning
+    (and in ``info["late_kernels"]``, by ``swarm``); one already compiled is not."""
+    from numba import njit
+
+    from swarmsearch.planners import swarm as sw
+
+    @njit
+    def halve(x: float) -> float:
+        return x / 2
+
+    before = sw._specializations([halve])
+    halve(3.0)
+    with caplog.at_level("WARNING", logger="swarmsearch"):
+        assert sw._late_kernels([halve], before) == ["halve"]
+    assert "halve inside this call" in caplog.text
+    again = sw._specializations([halve])
+    halve(5.0)
+    assert sw._late_kernels([halve], again) == []
+    # a planning call after the warm-up loads nothing of its own
+    sw.warmup()
+    assert "late_kernels" not in plan(tiny(1), "swarm", iterations=3).info

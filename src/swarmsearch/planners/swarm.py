@@ -124,7 +124,9 @@ Design
    first call in a fresh environment compiles them (tens of seconds, once); ``swarmsearch
    warmup`` does it ahead of use. A call that has to compile logs a warning and reports
    ``info["compile_time"]``; that time counts against its ``time_limit`` like any other
-   set-up.
+   set-up. The warm-up compiles every type a call passes (read-only matrices too); a
+   kernel that still gains a specialization inside a later call is named in a warning
+   and in ``info["late_kernels"]``.
 6. **Clusters.** The nodes' clusters are the components of the neighbour graph (10
    nearest) cut at arcs longer than 2.5 times the shorter local spacing of their two
    ends (the cost to the 3rd nearest neighbour). Where some cluster is larger than the
@@ -1387,6 +1389,35 @@ def _ensure_compiled(warn: bool = True) -> tuple[float, bool] | None:
     return seconds, compiled
 
 
+def _kernels() -> list[Any]:
+    """Every numba kernel the planners may call (swarm's, the routing's, the matrix's and the
+    airspace's)."""
+    from swarmsearch import _airspace_kernels, _matrix_kernel
+    from swarmsearch.planners import _nearest_kernels
+
+    mods = (kern, _nearest_kernels, _matrix_kernel, _airspace_kernels)
+    return [f for m in mods for f in vars(m).values() if hasattr(f, "overloads")]
+
+
+def _specializations(kernels: list[Any]) -> list[int]:
+    """How many specializations each kernel has in this process (compiled or loaded): ~3 us."""
+    return [len(f.overloads) for f in kernels]
+
+
+def _late_kernels(kernels: list[Any], before: list[int]) -> list[str]:
+    """The kernels that gained a specialization since ``before``: inside a planning call
+    after the warm-up, a compile (or a load from numba's cache) that ``_warm`` missed, which
+    took that call's time (a compile: up to seconds). Logged as a warning."""
+    late = [f.__name__ for f, b in zip(kernels, before, strict=True) if len(f.overloads) > b]
+    if late:
+        logger.warning(
+            "swarm: numba compiled or loaded %s inside this call (the warm-up does not cover "
+            "it; its time counted against the time limit)",
+            ", ".join(late),
+        )
+    return late
+
+
 def _cache_misses() -> int:
     """Kernel compilations so far in this process (numba's cache missed)."""
     names = ("ils_batch", "local_search", "refresh", "latency_of", "drop_to_budget")
@@ -1528,12 +1559,17 @@ def swarm(
     iterations = None if iterations is None else int(iterations)
     large.check_objective(instance, objective)
     compile_info = _ensure_compiled()
+    kernels = _kernels()
+    before = _specializations(kernels)
     run = _Run(began, time_limit, progress, counted=iterations is not None, workers=int(workers))
     if large.decomposes(instance, objective, time_limit, iterations):
         out = _solve_large(instance, rng, run, objective, iterations)
     else:
         out = _solve(instance, rng, run, objective, iterations, bool(fallback))
     info = dict(out.info or {})
+    late = _late_kernels(kernels, before)
+    if late:
+        info["late_kernels"] = late
     if compile_info is not None:
         info["compile_time"] = round(compile_info[0], 3)
         info["compiled"] = compile_info[1]
