@@ -32,7 +32,7 @@ def test_equal_scores_above_the_threshold_get_short_lists_and_the_kick():
     # so before the change the restart kick (params[19] > 0) was off here
     assert not sw._confined(label, sw.NEIGHBOURS)
     assert ctx.pb[2].shape[1] == sw.LARGE_NEIGHBOURS
-    assert ctx.params[19] > 0
+    assert ctx.params[19] > 0 and ctx.params[24] > 0  # cluster moves, and the kick
     # every node's list holds its nearest other nodes (by distance), nearest first
     d = np.hypot(*(inst.coords[:, None, :] - inst.coords[None]).transpose(2, 0, 1))
     np.fill_diagonal(d, np.inf)
@@ -50,12 +50,16 @@ def test_small_or_weighted_fields_keep_the_search_they_had(case):
     ctx = _context(field(n, scores))
     assert not sw._confined(ctx.pb[9], sw.NEIGHBOURS)
     assert ctx.pb[2].shape[1] == sw.NEIGHBOURS and ctx.params[19] == 0.0
+    # the restart is a kick with equal scores at every size, not with unequal ones
+    assert ctx.params[24] == (1.0 if case == "small" else 0.0)
+    assert ctx.params[8] == sw.RESTART[case == "weighted"]
 
 
-def test_plans_on_a_large_even_field_are_feasible_through_restarts(monkeypatch):
+@pytest.mark.parametrize("n", [300, sw.KICK_NODES + 200])
+def test_plans_on_an_even_field_are_feasible_through_restarts(monkeypatch, n):
     # restarts after 5 iterations without a new best: the kick runs many times in 40
-    monkeypatch.setattr(sw, "RESTART", 5)
-    inst = field(sw.KICK_NODES + 200, uavs=2)
+    monkeypatch.setattr(sw, "RESTART", (5, 5))
+    inst = field(n, uavs=2)
     gb = plan(inst, "gb")
     for objective in ("coverage", "latency"):
         p = plan(inst, "swarm", rng=3, iterations=40, objective=objective)

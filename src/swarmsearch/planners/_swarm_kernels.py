@@ -1882,8 +1882,8 @@ def ils_batch(cur, best, cand, pb, buf, n_iter, seed, temp0, weight, need, param
     simulated-annealing test on ``weight * score - secondary``; candidates scoring less
     than ``need`` are rejected (``need`` = the full score for the cover-all objectives and
     the latency phase). After ``params[8]`` iterations without a new best, ``cur``
-    restarts from ``best``; on clustered fields (``params[19] > 0``), with more than one
-    tour and no ``need``, with one of its tours emptied and rebuilt (a kick).
+    restarts from ``best``; with ``params[24] > 0`` (clustered fields, equal scores), more
+    than one tour and no ``need``, with one of its tours emptied and rebuilt (a kick).
 
     The temperature follows the iteration count only, never the clock: it falls linearly
     from ``temp0`` to 0 over ``params[14]`` iterations, then reheats (``stats[1]`` counts
@@ -1895,7 +1895,7 @@ def ils_batch(cur, best, cand, pb, buf, n_iter, seed, temp0, weight, need, param
     waypoint overhead, latency insertion scale, ruin scale, p_cluster, largest cluster
     dropped in multiples of the longest tour, p_overfill, largest overfill as a share of
     the budgets, whether the local search ends with the 2-for-1 exchange (not while
-    overfilled): :func:`exchange_pass`): recreate ranks insertions by
+    overfilled): :func:`exchange_pass`, whether the restart is a kick): recreate ranks insertions by
     ``score ** alpha / added cost``, ``alpha`` uniform in [alpha_lo, alpha_hi], the cost
     being added time, or in mode 1 added score-weighted arrival times times the scale.
     ``stats[0]`` counts the iterations since the last new best or restart (it carries over
@@ -1921,10 +1921,10 @@ def ils_batch(cur, best, cand, pb, buf, n_iter, seed, temp0, weight, need, param
         if stats[0] >= restart:
             copy_state(best, cur)
             stats[0] = 0
-            if params[19] > 0.0 and need == -np.inf and len(cur[1]) > 1:
-                # on clustered fields the restart is a kick: one tour of the best is
-                # emptied whatever its length and rebuilt around the others (where tours
-                # crowd the same clusters, it goes elsewhere)
+            if params[24] > 0.0 and need == -np.inf and len(cur[1]) > 1:
+                # the restart is a kick: one tour of the best is emptied whatever its
+                # length and rebuilt around the others (where tours crowd the same
+                # clusters or regions, it goes elsewhere)
                 mark[:] = 0
                 clear_changes(pb)  # cur is the best: a local optimum
                 ruin_tour(cur, pb, len(cur[4]))

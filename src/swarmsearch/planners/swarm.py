@@ -324,8 +324,18 @@ P_OVERFILL, OVERFILL, OVERFILL_FLIGHTS = 0.5, 0.1, 20.0
 #: Whether the local search of an iteration ends with the 2-for-1 exchange
 #: (:func:`~swarmsearch.planners._swarm_kernels.exchange_pass`).
 EXCHANGE = True
-#: Iterations without a new best after which the search restarts from the best.
-RESTART = 300
+#: Iterations without a new best after which the search restarts from the best (equal
+#: scores, unequal scores).
+RESTART = (150, 300)
+#: Whether the restart is a kick (one tour of the best emptied and rebuilt around the
+#: others) on fields of equal scores that no cluster confines, as on clustered fields and
+#: large even ones (:func:`_large_even`). 12 tuning fields of 600 nodes (uniform, Gaussian,
+#: corridors, holes, grid; 3-4 UAVs; other seeds than ``benchmarks/bench_hard.py``'s) x 6
+#: seeds @1 s, interleaved, load 1.9-2.0: 30,721 nodes without, 30,752 with, 30,809 and
+#: 30,785 (two runs) with RESTART 150 (75: 30,753; 150 without the kick: 30,737); the
+#: fields with holes and 3 UAVs gained most (2,672 -> 2,739 / 2,726): two tours crowding
+#: one region, as on clustered fields.
+KICK_EVEN = True
 #: Probability that recreate starts by inserting a random unvisited node (equal scores,
 #: unequal scores): on weighted instances it leads the tours into new regions.
 P_SEED = (0.0, 0.6)
@@ -661,11 +671,11 @@ def _context(
     max_remove = min(MAX_REMOVE, max(8, instance.n // 4))
     params = np.array(
         [max_remove, MAX_STRING, NOISE, 1e-3 * nn, MAX_ROUNDS, RUIN_FRACTION, P_RANDOM, P_WORST,
-         RESTART, ALPHA[0], ALPHA[1], P_TOUR[weighted], TOUR_RUIN * max_remove,
+         RESTART[weighted], ALPHA[0], ALPHA[1], P_TOUR[weighted], TOUR_RUIN * max_remove,
          P_SEED[weighted], CYCLE, 0, instance.waypoint_time, 1.0 / mean_weight, RUIN_SCALE,
          P_CLUSTER[weighted] if confined or large else 0.0, CLUSTER_RUIN, P_OVERFILL,
          min(OVERFILL, OVERFILL_FLIGHTS * nn / max(float(budgets.max()), 1e-9)),
-         float(EXCHANGE)],
+         float(EXCHANGE), float(confined or large or (KICK_EVEN and not weighted))],
         dtype=np.float64,
     )  # fmt: skip
     m = instance.n + 2
