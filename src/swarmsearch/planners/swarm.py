@@ -142,7 +142,9 @@ Design
    same clusters was a trap: 2,000 Gaussian nodes @20 s, seeds 1 and 3: 36,689 and
    35,804 without, 42,180 and 44,328 with). Elsewhere (a uniform field is one cluster)
    none of this applies and the search is the one it was, but for the kick with equal
-   scores above 1,000 nodes (:func:`_large_even`).
+   scores (:data:`KICK_EVEN`; on every field, after 150 iterations without a new best:
+   a field with holes and 3 UAVs had the same trap) and their short lists above 1,000
+   nodes (:func:`_large_even`).
 7. **Parallel chains.** The numba kernels release the GIL; with ``workers`` > 1 (default:
    the CPUs this process may use, at most ``DEFAULT_WORKERS``; 1 with ``iterations``)
    every iterated local search (3. above; the latency, makespan and total-time phases
