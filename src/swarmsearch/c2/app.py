@@ -372,6 +372,8 @@ def create_app(
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         service.hub.loop = asyncio.get_running_loop()
         task = asyncio.create_task(service.run()) if run_engine else None
+        if run_engine:
+            service.warm_up()  # in the background: the server answers meanwhile
         try:
             yield
         finally:

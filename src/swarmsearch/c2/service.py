@@ -83,6 +83,42 @@ def exit_with_parent(parent: int) -> None:
     threading.Thread(target=watch, name="parent-watch", daemon=True).start()
 
 
+def warm_kernels() -> float:
+    """Compile (or load from numba's cache) the routing and ``swarm`` kernels, as
+    ``swarmsearch warmup`` does; returns the seconds it took. At server start-up, so that
+    the first replan does not pay for it inside its time limit (a compile: about a minute
+    on a fresh install; a load from the cache: ~0.5 s in every new process)."""
+    from swarmsearch import airspace
+    from swarmsearch.planners.swarm import warmup
+
+    began = time.perf_counter()
+    airspace.warmup()
+    warmup()
+    return time.perf_counter() - began
+
+
+#: Seconds a planning worker's warm-up took (None: not warmed, or it failed).
+_warm_seconds: float | None = None
+
+
+def planning_worker(parent: int) -> None:
+    """Initializer of the planning workers: exit with the server (:func:`exit_with_parent`),
+    then warm the kernels (:func:`warm_kernels`) before the worker takes a replan. A failed
+    warm-up is logged and leaves the worker as it was (an initializer that raises would
+    break the whole pool: no replan at all)."""
+    global _warm_seconds
+    exit_with_parent(parent)
+    try:
+        _warm_seconds = warm_kernels()
+    except Exception:
+        logger.exception("planning worker: warming the kernels failed")
+
+
+def warmed() -> float:
+    """This worker's warm-up seconds (warming it now if its initializer did not)."""
+    return _warm_seconds if _warm_seconds is not None else warm_kernels()
+
+
 class UnknownMissionError(SwarmSearchError):
     """No mission has that id."""
 
@@ -554,16 +590,7 @@ class C2Service:
         """Run the planner: in a worker process (``plan_in="process"``) or right here."""
         if self.settings.plan_in == "thread":
             return compute_replan(job, self.settings.plan_workers)
-        with self.lock:
-            if self._procs is None:  # started on first use: most servers rarely replan
-                ctx = multiprocessing.get_context("spawn")  # no fork of a threaded server
-                self._procs = ProcessPoolExecutor(
-                    self.settings.plan_workers,
-                    mp_context=ctx,
-                    initializer=exit_with_parent,
-                    initargs=(os.getpid(),),
-                )
-            procs = self._procs
+        procs = self._plan_processes()
         try:
             return procs.submit(compute_replan, job, self.settings.plan_workers).result()
         except BrokenProcessPool:
@@ -574,6 +601,45 @@ class C2Service:
                     self._procs = None
             procs.shutdown(wait=False, cancel_futures=True)
             raise
+
+    def _plan_processes(self) -> ProcessPoolExecutor:
+        """The planning workers' pool (``plan_in="process"``), started on first use (by
+        :meth:`warm_up` at server start-up, or by a replan after a broken pool)."""
+        with self.lock:
+            if self._procs is None:
+                ctx = multiprocessing.get_context("spawn")  # no fork of a threaded server
+                self._procs = ProcessPoolExecutor(
+                    self.settings.plan_workers,
+                    mp_context=ctx,
+                    initializer=planning_worker,
+                    initargs=(os.getpid(),),
+                )
+            return self._procs
+
+    def warm_up(self) -> list[Future[float]]:
+        """Warm the planners' kernels in the background where replans will run: each
+        planning worker process warms itself as it starts (:func:`planning_worker`; these
+        jobs start them), or one planning thread warms this process. Returns the jobs'
+        futures (seconds each); a failure is logged, and the replans then compile as
+        they go."""
+        if self.settings.plan_in == "thread":
+            jobs = [self._pool.submit(warm_kernels)]
+        else:
+            procs = self._plan_processes()
+            jobs = [procs.submit(warmed) for _ in range(self.settings.plan_workers)]
+
+        def told(job: Future[float]) -> None:
+            if job.cancelled():
+                return
+            err = job.exception()
+            if err is not None:
+                logger.error("warming the planners' kernels failed: %s", err, exc_info=err)
+            else:
+                logger.info("planners' kernels ready (%.1f s)", job.result())
+
+        for job in jobs:
+            job.add_done_callback(told)
+        return jobs
 
     def _apply(self, engine: MissionEngine, job: ReplanJob, result: ReplanResult) -> bool:
         try:
