@@ -403,27 +403,38 @@ else:
     inst = generators.random(n, 2000, 2000, n_uavs=uavs, rng=3, budget_min=5, budget_max=5)
 if wind:  # asymmetric legs: the neighbour lists come from c + c.T, a writable array
     inst = inst.replace(wind=(3.0, 1.0))
+if len(sys.argv) > 6:  # a no-fly zone: the legs are routed around it in the set-up
+    from shapely.geometry import box
+    from swarmsearch.airspace import Airspace
+
+    from shapely.geometry import Point
+
+    zone = box(*map(float, sys.argv[6].split(",")))
+    xy = np.asarray(inst.coords)
+    keep = [v for v in range(inst.n) if not zone.buffer(1.0).contains(Point(xy[v]))]
+    inst = Instance(xy[keep], source=keep.index(inst.source), speed=10.0,
+                    budgets=list(inst.budgets), airspace=Airspace.build(zone, margin=0.0))
 plan(inst, "swarm", rng=0, iterations=20, workers=workers)
 print(",".join(f.__name__ for f, b in zip(kernels, before) if len(f.signatures) > b))
 """
 
 
 @pytest.mark.parametrize(
-    ("n", "n_uavs", "clustered", "wind", "workers"),
-    [(30, 3, 0, 0, 1), (260, 1, 0, 0, 1), (600, 3, 1, 0, 1), (600, 3, 1, 1, 1),
-     (1200, 3, 0, 0, 1), (1200, 3, 0, 1, 1), (1200, 3, 1, 1, 1), (600, 3, 1, 0, 2),
-     (1200, 3, 0, 1, 2)],
+    ("n", "n_uavs", "clustered", "wind", "workers", "zone"),
+    [(30, 3, 0, 0, 1, ""), (260, 1, 0, 0, 1, ""), (600, 3, 1, 0, 1, ""), (600, 3, 1, 1, 1, ""),
+     (1200, 3, 0, 0, 1, ""), (1200, 3, 0, 1, 1, ""), (1200, 3, 1, 1, 1, ""),
+     (600, 3, 1, 0, 2, ""), (1200, 3, 0, 1, 2, ""), (300, 3, 0, 0, 1, "800,800,1200,1200")],
 )  # fmt: skip
 def test_warmup_compiles_every_kernel_a_call_uses(
-    n: int, n_uavs: int, clustered: int, wind: int, workers: int
+    n: int, n_uavs: int, clustered: int, wind: int, workers: int, zone: str
 ) -> None:
     """After ``warmup()`` no planning call compiles (or loads) a kernel of its own: one UAV
     above ``INSERTION_SEED_NODES`` runs the tour-then-drop kernels; clustered fields the
     bridges and the route-first seed; wind (asymmetric legs) and more than
     ``GRANULAR_NODES`` nodes other types and kernels of the set-up; parallel chains
-    the barrier's kernels. (A kernel compiled
-    inside a call took ~1 s of a 1 s limit: the plan was GB's, after 1.4 s.)"""
-    args = [str(v) for v in (n, n_uavs, clustered, wind, workers)]
+    the barrier's kernels; a no-fly zone the routing's. (A kernel compiled inside a call
+    took ~1 s of a 1 s limit: the plan was GB's, after 1.4 s.)"""
+    args = [str(v) for v in (n, n_uavs, clustered, wind, workers)] + ([zone] if zone else [])
     out = subprocess.run(
         [sys.executable, "-c", _WARM_PROBE, *args], capture_output=True, text=True, timeout=300
     )

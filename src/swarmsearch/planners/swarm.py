@@ -1437,6 +1437,12 @@ def _cache_misses() -> int:
 
 
 def _warm() -> None:
+    # the routing kernels first: an instance with no-fly zones routes its legs inside the
+    # call's set-up (they loaded there, in every new process: blocked, sight, path_times,
+    # reach, finish)
+    from swarmsearch import airspace
+
+    airspace.warmup()
     inst = Instance([[0, 0], [1, 0], [0, 1], [1, 1]], source=0, speed=1.0, budgets=[4.0, 4.0])
     run = _Run(time.perf_counter(), None, None)
     _solve(inst, np.random.default_rng(0), run, "latency", BATCH, False)
